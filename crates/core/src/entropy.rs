@@ -1,0 +1,672 @@
+//! Per-frame action entropy from a proxy policy's samples (paper Eq. 1–2).
+//!
+//! Input: for one episode, `S[t]` = N sampled chunks of K actions (A dims each) predicted at
+//! frame t, in normalised action units ([`ChunkSamples`], layout `[T, N, K, A]`).
+//! For frame t the estimator pools, from every chunk j ∈ [max(0, t−K+1), t] that covers t, the
+//! N samples of the action that chunk predicts for t (chunk element t−j): M = N·min(t+1, K)
+//! points in R^A, all A dims jointly.
+//!
+//! Every estimator needs the same kernel sums `S_i = Σ_j exp(−‖x_i − x_j‖² / (2h²))` (self term
+//! included, so `S_i ≥ 1` and nothing underflows); they differ only in how S becomes H:
+//!
+//! | estimator | p̂(x_i) | H |
+//! |---|---|---|
+//! | [`Estimator::Paper`] | `S_i / (M (2π h²)^{A/2})` (normalised A-D Gaussian KDE) | `−(1/M) Σ_i ln p̂(x_i)` |
+//! | [`Estimator::Official`] | `S_i / M` (unnormalised kernel, h = 1) | `−(1/M) Σ_i ln(p̂(x_i) + 1e−8)` |
+//! | [`Estimator::PaperLiteral`] | `S_i / (M h √(2π))` (Eq. 1's 1-D constant) | `−Σ_i p̂ ln p̂` (Eq. 2 as printed) |
+//!
+//! `Paper` is the resubstitution estimate of the differential entropy that Eq. 2 stands for; it is
+//! computed in log space (`ln S_i − ln M − (A/2) ln(2πh²)`), so tight clusters cannot underflow.
+//! `PaperLiteral` is kept for fidelity experiments only: it is *large* where samples agree, i.e.
+//! it inverts the precision signal (`shared/reference/entropy.md`).
+//!
+//! The O(M²·A) pairwise sum is the hot loop: points are gathered structure-of-arrays, distances
+//! and kernels are computed in f32 over the upper triangle in 8-wide lanes (AVX2+FMA when the CPU
+//! has it, detected at run time), and frames run in parallel (rayon). Per-point sums and the final
+//! entropy are accumulated in f64. f32 is what the official PyTorch code uses as well.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::error::CoreError;
+
+/// N sampled action chunks per frame of one episode, `[T, N, K, A]` row-major, normalised units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChunkSamples {
+    data: Vec<f32>,
+    frames: usize,
+    samples: usize,
+    chunk: usize,
+    action_dim: usize,
+}
+
+impl ChunkSamples {
+    /// Wraps `data` of shape `[frames, samples, chunk, action_dim]`.
+    pub fn new(
+        data: Vec<f32>,
+        frames: usize,
+        samples: usize,
+        chunk: usize,
+        action_dim: usize,
+    ) -> Result<Self, CoreError> {
+        let expected = frames * samples * chunk * action_dim;
+        if expected == 0 || data.len() != expected {
+            return Err(CoreError::Shape(format!(
+                "samples [T={frames}, N={samples}, K={chunk}, A={action_dim}] need {expected} values (all dims > 0), found {}",
+                data.len()
+            )));
+        }
+        if let Some(pos) = data.iter().position(|v| !v.is_finite()) {
+            let a = pos % action_dim;
+            let k = (pos / action_dim) % chunk;
+            let n = (pos / (action_dim * chunk)) % samples;
+            let t = pos / (action_dim * chunk * samples);
+            return Err(CoreError::NonFinite(format!(
+                "sample value at [t={t}, n={n}, k={k}, a={a}] is {}",
+                data[pos]
+            )));
+        }
+        Ok(Self {
+            data,
+            frames,
+            samples,
+            chunk,
+            action_dim,
+        })
+    }
+
+    /// Number of frames T.
+    pub fn frames(&self) -> usize {
+        self.frames
+    }
+    /// Samples per frame N.
+    pub fn samples(&self) -> usize {
+        self.samples
+    }
+    /// Chunk length K.
+    pub fn chunk(&self) -> usize {
+        self.chunk
+    }
+    /// Action dimension A.
+    pub fn action_dim(&self) -> usize {
+        self.action_dim
+    }
+    /// The raw `[T, N, K, A]` values.
+    pub fn as_slice(&self) -> &[f32] {
+        &self.data
+    }
+
+    /// Action `a` predicted for time `j + k` by sample `n` of the chunk drawn at frame `j`.
+    fn action(&self, j: usize, n: usize, k: usize) -> &[f32] {
+        let off = ((j * self.samples + n) * self.chunk + k) * self.action_dim;
+        &self.data[off..off + self.action_dim]
+    }
+
+    /// Number of pooled points for frame t: N·min(t+1, K).
+    pub fn pool_size(&self, t: usize) -> usize {
+        self.samples * (t + 1).min(self.chunk)
+    }
+
+    /// Gathers the pool of frame t structure-of-arrays: `out[d * M + m]`, M = [`Self::pool_size`].
+    /// Point order: chunk j ascending, then sample n.
+    pub fn gather_pool(&self, t: usize, out: &mut Vec<f32>) {
+        let m = self.pool_size(t);
+        out.clear();
+        out.resize(m * self.action_dim, 0.0);
+        let j0 = (t + 1).saturating_sub(self.chunk);
+        let mut idx = 0;
+        for j in j0..=t {
+            for n in 0..self.samples {
+                for (d, &v) in self.action(j, n, t - j).iter().enumerate() {
+                    out[d * m + idx] = v;
+                }
+                idx += 1;
+            }
+        }
+    }
+}
+
+/// Which entropy estimate to compute from the kernel sums (see the module table).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Estimator {
+    /// Normalised Gaussian KDE, resubstitution entropy (default).
+    Paper,
+    /// The official code: unnormalised kernel, h = 1, `−mean ln(p + 1e−8)`.
+    Official,
+    /// Eq. 2 printed literally (`−Σ p ln p`, 1-D constant). Inverted signal; experiments only.
+    PaperLiteral,
+}
+
+/// Kernel bandwidth h in normalised action units.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Bandwidth {
+    /// A fixed h (the paper and official code use 1).
+    Fixed(f64),
+    /// Scott's rule, computed once per dataset by [`dataset_bandwidth`].
+    Scott,
+    /// Silverman's rule, computed once per dataset by [`dataset_bandwidth`].
+    Silverman,
+}
+
+/// Resolves a data-adaptive bandwidth once for a whole dataset.
+///
+/// A bandwidth that follows each frame's own spread cancels the spread and makes the entropy
+/// constant (`shared/reference/entropy.md`), so the rule is applied to the dataset instead:
+/// σ = √(mean over dims of the variance of all sample values), n = N·K (a full pool), d = A;
+/// Scott h = σ·n^(−1/(d+4)), Silverman h = σ·(n(d+2)/4)^(−1/(d+4)).
+pub fn dataset_bandwidth<'a>(
+    rule: Bandwidth,
+    episodes: impl IntoIterator<Item = &'a ChunkSamples>,
+) -> Result<f64, CoreError> {
+    if let Bandwidth::Fixed(h) = rule {
+        return check_bandwidth(h);
+    }
+    let (mut count, mut dims, mut pool) = (0usize, 0usize, 0usize);
+    let mut sum: Vec<f64> = Vec::new();
+    let mut sum_sq: Vec<f64> = Vec::new();
+    for ep in episodes {
+        if dims == 0 {
+            dims = ep.action_dim;
+            pool = ep.samples * ep.chunk;
+            sum = vec![0.0; dims];
+            sum_sq = vec![0.0; dims];
+        }
+        if ep.action_dim != dims {
+            return Err(CoreError::Shape(format!(
+                "action dim {} differs from the first episode's {dims}",
+                ep.action_dim
+            )));
+        }
+        for row in ep.data.chunks_exact(dims) {
+            for (d, &v) in row.iter().enumerate() {
+                sum[d] += v as f64;
+                sum_sq[d] += (v as f64) * (v as f64);
+            }
+        }
+        count += ep.data.len() / dims;
+    }
+    if count < 2 {
+        return Err(CoreError::Shape(
+            "a data-adaptive bandwidth needs at least 2 sample points".into(),
+        ));
+    }
+    let n = count as f64;
+    let mean_var = (0..dims)
+        .map(|d| (sum_sq[d] / n - (sum[d] / n).powi(2)).max(0.0))
+        .sum::<f64>()
+        / dims as f64;
+    let sigma = mean_var.sqrt();
+    let (p, d) = (pool as f64, dims as f64);
+    let factor = match rule {
+        Bandwidth::Scott => p.powf(-1.0 / (d + 4.0)),
+        Bandwidth::Silverman => (p * (d + 2.0) / 4.0).powf(-1.0 / (d + 4.0)),
+        Bandwidth::Fixed(_) => unreachable!("handled above"),
+    };
+    check_bandwidth(sigma * factor)
+}
+
+fn check_bandwidth(h: f64) -> Result<f64, CoreError> {
+    if h.is_finite() && h > 0.0 {
+        Ok(h)
+    } else {
+        Err(CoreError::Config(format!(
+            "bandwidth must be a finite number > 0, found {h}"
+        )))
+    }
+}
+
+/// Entropy of every frame of one episode. `bandwidth` is h (ignored by `Official`, which uses 1).
+pub fn episode_entropy(
+    samples: &ChunkSamples,
+    estimator: Estimator,
+    bandwidth: f64,
+) -> Result<Vec<f64>, CoreError> {
+    let h = match estimator {
+        Estimator::Official => 1.0,
+        _ => check_bandwidth(bandwidth)?,
+    };
+    let a = samples.action_dim;
+    Ok((0..samples.frames)
+        .into_par_iter()
+        .map_init(
+            || (Vec::new(), Vec::new(), Vec::new()),
+            |(pool, sums, scratch), t| {
+                samples.gather_pool(t, pool);
+                let m = samples.pool_size(t);
+                kernel_sums(pool, m, a, h, sums, scratch);
+                entropy_from_sums(sums, a, h, estimator)
+            },
+        )
+        .collect())
+}
+
+/// Entropy of one set of M points given structure-of-arrays (`points[d * M + m]`).
+pub fn pool_entropy(
+    points: &[f32],
+    m: usize,
+    estimator: Estimator,
+    bandwidth: f64,
+) -> Result<f64, CoreError> {
+    if m == 0 || points.len() % m != 0 {
+        return Err(CoreError::Shape(format!(
+            "{} values are not M = {m} points",
+            points.len()
+        )));
+    }
+    let h = match estimator {
+        Estimator::Official => 1.0,
+        _ => check_bandwidth(bandwidth)?,
+    };
+    let a = points.len() / m;
+    let (mut sums, mut scratch) = (Vec::new(), Vec::new());
+    kernel_sums(points, m, a, h, &mut sums, &mut scratch);
+    Ok(entropy_from_sums(&sums, a, h, estimator))
+}
+
+fn entropy_from_sums(sums: &[f64], a: usize, h: f64, estimator: Estimator) -> f64 {
+    let m = sums.len() as f64;
+    match estimator {
+        Estimator::Paper => {
+            let log_norm = m.ln() + 0.5 * a as f64 * (2.0 * std::f64::consts::PI * h * h).ln();
+            sums.iter().map(|s| log_norm - s.ln()).sum::<f64>() / m
+        }
+        Estimator::Official => -sums.iter().map(|s| (s / m + 1e-8).ln()).sum::<f64>() / m,
+        Estimator::PaperLiteral => {
+            let norm = m * h * (2.0 * std::f64::consts::PI).sqrt();
+            -sums
+                .iter()
+                .map(|s| {
+                    let p = s / norm;
+                    p * p.ln()
+                })
+                .sum::<f64>()
+        }
+    }
+}
+
+/// `sums[i] = Σ_j exp(−‖x_i − x_j‖² / (2h²))` over all j (self included).
+fn kernel_sums(
+    points: &[f32],
+    m: usize,
+    a: usize,
+    h: f64,
+    sums: &mut Vec<f64>,
+    scratch: &mut Vec<f32>,
+) {
+    let c = (1.0 / (2.0 * h * h)) as f32;
+    sums.clear();
+    sums.resize(m, 1.0);
+    scratch.clear();
+    scratch.resize(scratch_len(m), 0.0);
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+            unsafe { upper_triangle_avx2(points, m, a, c, sums, scratch) };
+            return;
+        }
+    }
+    upper_triangle(points, m, a, c, sums, scratch);
+}
+
+const LANES: usize = 8;
+
+/// Scratch layout: `[dist (padded) | column sums (padded + LANES)]`; the column window of row i
+/// is `i+1 .. i+1+lanes`, which may run up to 7 slots past m.
+fn scratch_len(m: usize) -> usize {
+    2 * m.div_ceil(LANES) * LANES + LANES
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn upper_triangle_avx2(
+    points: &[f32],
+    m: usize,
+    a: usize,
+    c: f32,
+    sums: &mut [f64],
+    scratch: &mut [f32],
+) {
+    upper_triangle(points, m, a, c, sums, scratch)
+}
+
+/// The pairwise loop. Row i visits j > i once and credits both i and j (the kernel is symmetric).
+#[inline(always)]
+fn upper_triangle(
+    points: &[f32],
+    m: usize,
+    a: usize,
+    c: f32,
+    sums: &mut [f64],
+    scratch: &mut [f32],
+) {
+    let (dist, col) = scratch.split_at_mut(m.div_ceil(LANES) * LANES);
+    for i in 0..m {
+        let len = m - i - 1;
+        if len == 0 {
+            break;
+        }
+        let lanes = len.div_ceil(LANES) * LANES;
+        let dist = &mut dist[..lanes];
+        dist.fill(0.0);
+        for d in 0..a {
+            let row = &points[d * m..(d + 1) * m];
+            let xi = row[i];
+            let xs = &row[i + 1..];
+            for (acc, &x) in dist.iter_mut().zip(xs) {
+                let diff = x - xi;
+                *acc = diff.mul_add(diff, *acc);
+            }
+        }
+        // Lanes past `len` hold distance 0 → kernel 1; they are masked out of the row sum below
+        // and land in column slots ≥ m, which are never read.
+        let mut row_acc = [0.0f32; LANES];
+        let col = &mut col[i + 1..i + 1 + lanes];
+        for (dc, cc) in dist.chunks_exact(LANES).zip(col.chunks_exact_mut(LANES)) {
+            for l in 0..LANES {
+                let e = exp_neg(dc[l] * c);
+                row_acc[l] += e;
+                cc[l] += e;
+            }
+        }
+        let tail = lanes - len;
+        let row_sum: f64 = row_acc.iter().map(|&v| v as f64).sum::<f64>() - tail as f64;
+        sums[i] += row_sum;
+    }
+    for (s, &cs) in sums.iter_mut().zip(col.iter()) {
+        *s += cs as f64;
+    }
+}
+
+/// exp(−x) for x ≥ 0 in f32, branch-free so that it vectorises: Cody–Waite reduction to
+/// r ∈ [−ln2/2, ln2/2] and a degree-6 polynomial (max relative error ≈ 2e−7); exp(−x) = 0 for
+/// x > 87 (below f32's normal range — negligible against the self term 1).
+#[inline(always)]
+fn exp_neg(x: f32) -> f32 {
+    const LOG2E: f32 = std::f32::consts::LOG2_E;
+    const LN2_HI: f32 = 0.693_145_75;
+    const LN2_LO: f32 = 1.428_606_8e-6;
+    const MAGIC: f32 = 12_582_912.0; // 1.5 · 2^23: adding it rounds to an integer
+    let y = -x.min(87.0);
+    let t = y * LOG2E + MAGIC;
+    let k = t - MAGIC;
+    let r = y - k * LN2_HI - k * LN2_LO;
+    let p = 1.0
+        + r * (1.0
+            + r * (0.5
+                + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
+    let ki = (t.to_bits() as i32).wrapping_sub(MAGIC.to_bits() as i32);
+    let scale = f32::from_bits(((ki + 127) as u32) << 23);
+    let v = p * scale;
+    if x > 87.0 {
+        0.0
+    } else {
+        v
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Straightforward f64 reference of the kernel sums.
+    fn reference_sums(points: &[f32], m: usize, h: f64) -> Vec<f64> {
+        let a = points.len() / m;
+        (0..m)
+            .map(|i| {
+                (0..m)
+                    .map(|j| {
+                        let d2: f64 = (0..a)
+                            .map(|d| (points[d * m + i] as f64 - points[d * m + j] as f64).powi(2))
+                            .sum();
+                        (-d2 / (2.0 * h * h)).exp()
+                    })
+                    .sum()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn exp_neg_is_accurate() {
+        for i in 0..=1740 {
+            let x = i as f32 * 0.05;
+            let want = (-(x as f64)).exp();
+            let got = exp_neg(x) as f64;
+            assert!(
+                (got - want).abs() <= 3e-7 * want + 1e-38,
+                "x={x} got {got} want {want}"
+            );
+        }
+        assert_eq!(exp_neg(100.0), 0.0);
+        assert_eq!(exp_neg(0.0), 1.0);
+    }
+
+    #[test]
+    fn kernel_sums_match_reference() {
+        for (m, h) in [
+            (1, 1.0),
+            (8, 0.3),
+            (16, 1.0),
+            (37, 0.3),
+            (37, 1.0),
+            (37, 2.5),
+        ] {
+            let a = 5;
+            let points: Vec<f32> = (0..m * a)
+                .map(|i| ((i * 7919 % 101) as f32 / 50.0) - 1.0)
+                .collect();
+            {
+                let (mut sums, mut scratch) = (Vec::new(), Vec::new());
+                kernel_sums(&points, m, a, h, &mut sums, &mut scratch);
+                let want = reference_sums(&points, m, h);
+                for (g, w) in sums.iter().zip(&want) {
+                    assert!((g - w).abs() < 1e-5 * w, "h={h}: {g} vs {w}");
+                }
+                let (mut s2, mut scratch2) = (vec![1.0; m], vec![0.0; scratch_len(m)]);
+                upper_triangle(
+                    &points,
+                    m,
+                    a,
+                    (1.0 / (2.0 * h * h)) as f32,
+                    &mut s2,
+                    &mut scratch2,
+                );
+                for (g, w) in s2.iter().zip(&want) {
+                    assert!((g - w).abs() < 1e-5 * w, "portable path h={h}: {g} vs {w}");
+                }
+            }
+        }
+    }
+
+    /// Two points at distance 1 in 1-D, h = 1: S = 1 + e^{−1/2} for both.
+    #[test]
+    fn two_points_by_hand() {
+        let pts = [0.0f32, 1.0];
+        let s = 1.0 + (-0.5f64).exp();
+        let official = -((s / 2.0 + 1e-8).ln());
+        let paper = (2.0f64).ln() + 0.5 * (2.0 * std::f64::consts::PI).ln() - s.ln();
+        let p_lit = s / (2.0 * (2.0 * std::f64::consts::PI).sqrt());
+        let literal = -2.0 * p_lit * p_lit.ln();
+        assert!((pool_entropy(&pts, 2, Estimator::Official, 1.0).unwrap() - official).abs() < 1e-6);
+        assert!((pool_entropy(&pts, 2, Estimator::Paper, 1.0).unwrap() - paper).abs() < 1e-6);
+        assert!(
+            (pool_entropy(&pts, 2, Estimator::PaperLiteral, 1.0).unwrap() - literal).abs() < 1e-6
+        );
+    }
+
+    /// Three points in 2-D (SoA: xs then ys) at (0,0), (1,0), (0,2); h = 0.5 for the paper estimator.
+    #[test]
+    fn three_points_by_hand() {
+        let pts = [0.0f32, 1.0, 0.0, 0.0, 0.0, 2.0];
+        let h: f64 = 0.5;
+        let k = |d2: f64| (-d2 / (2.0 * h * h)).exp();
+        let s = [
+            1.0 + k(1.0) + k(4.0),
+            1.0 + k(1.0) + k(5.0),
+            1.0 + k(4.0) + k(5.0),
+        ];
+        let norm = 3.0 * 2.0 * std::f64::consts::PI * h * h; // M (2π h²)^{A/2}, A = 2
+        let want = -s.iter().map(|v| (v / norm).ln()).sum::<f64>() / 3.0;
+        let got = pool_entropy(&pts, 3, Estimator::Paper, h).unwrap();
+        assert!((got - want).abs() < 1e-6, "{got} vs {want}");
+        let k1 = |d2: f64| (-d2 / 2.0f64).exp();
+        let s1 = [
+            1.0 + k1(1.0) + k1(4.0),
+            1.0 + k1(1.0) + k1(5.0),
+            1.0 + k1(4.0) + k1(5.0),
+        ];
+        let want_off = -s1.iter().map(|v| (v / 3.0 + 1e-8).ln()).sum::<f64>() / 3.0;
+        let got_off = pool_entropy(&pts, 3, Estimator::Official, 123.0).unwrap();
+        assert!((got_off - want_off).abs() < 1e-6, "{got_off} vs {want_off}");
+    }
+
+    fn lcg_points(m: usize, a: usize, scale: f32, seed: u64) -> Vec<f32> {
+        let mut s = seed;
+        (0..m * a)
+            .map(|_| {
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                ((s >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * scale
+            })
+            .collect()
+    }
+
+    /// Scaling points and bandwidth by c shifts the paper (differential) entropy by exactly A·ln c.
+    #[test]
+    fn paper_estimator_scales_by_a_log_c() {
+        let (m, a) = (60, 14);
+        let pts = lcg_points(m, a, 1.0, 7);
+        let base = pool_entropy(&pts, m, Estimator::Paper, 0.4).unwrap();
+        for c in [0.5f32, 2.0, 3.0] {
+            let scaled: Vec<f32> = pts.iter().map(|v| v * c).collect();
+            let got = pool_entropy(&scaled, m, Estimator::Paper, 0.4 * c as f64).unwrap();
+            let want = base + a as f64 * (c as f64).ln();
+            assert!((got - want).abs() < 1e-4, "c={c}: {got} vs {want}");
+        }
+    }
+
+    /// Identical samples give the minimum: Paper = (A/2) ln(2πh²), Official = −ln(1 + 1e−8).
+    #[test]
+    fn identical_samples_give_the_minimum() {
+        let (m, a) = (40, 3);
+        let same: Vec<f32> = (0..a)
+            .flat_map(|d| std::iter::repeat(d as f32 * 0.3).take(m))
+            .collect();
+        let h = 0.7f64;
+        let min_paper = 0.5 * a as f64 * (2.0 * std::f64::consts::PI * h * h).ln();
+        let got = pool_entropy(&same, m, Estimator::Paper, h).unwrap();
+        assert!((got - min_paper).abs() < 1e-9);
+        let got_off = pool_entropy(&same, m, Estimator::Official, 1.0).unwrap();
+        assert!((got_off + (1.0f64 + 1e-8).ln()).abs() < 1e-12);
+        let spread = lcg_points(m, a, 0.2, 3);
+        assert!(pool_entropy(&spread, m, Estimator::Paper, h).unwrap() > got);
+        assert!(pool_entropy(&spread, m, Estimator::Official, 1.0).unwrap() > got_off);
+    }
+
+    #[test]
+    fn permutation_invariant() {
+        let (m, a) = (50, 4);
+        let pts = lcg_points(m, a, 2.0, 11);
+        let perm: Vec<usize> = (0..m).map(|i| (i * 17 + 3) % m).collect();
+        let mut permuted = vec![0.0; m * a];
+        for d in 0..a {
+            for (new, &old) in perm.iter().enumerate() {
+                permuted[d * m + new] = pts[d * m + old];
+            }
+        }
+        for est in [
+            Estimator::Paper,
+            Estimator::Official,
+            Estimator::PaperLiteral,
+        ] {
+            let x = pool_entropy(&pts, m, est, 1.0).unwrap();
+            let y = pool_entropy(&permuted, m, est, 1.0).unwrap();
+            // f32 sums in another order: equal up to rounding.
+            assert!(
+                (x - y).abs() < 1e-7 * x.abs().max(1.0),
+                "{est:?}: {x} vs {y}"
+            );
+        }
+    }
+
+    /// Pooling follows Eq. 1: frame t takes element t−j of every chunk j ∈ [t−K+1, t].
+    #[test]
+    fn pool_takes_element_t_minus_j() {
+        let (t, n, k, a) = (6, 2, 3, 1);
+        // value = 100·j + 10·n + (j + k): the target time is the last digit.
+        let data: Vec<f32> = (0..t)
+            .flat_map(|j| {
+                (0..n).flat_map(move |s| (0..k).map(move |kk| (100 * j + 10 * s + j + kk) as f32))
+            })
+            .collect();
+        let cs = ChunkSamples::new(data, t, n, k, a).unwrap();
+        let mut pool = Vec::new();
+        cs.gather_pool(4, &mut pool);
+        assert_eq!(pool, vec![204.0, 214.0, 304.0, 314.0, 404.0, 414.0]);
+        cs.gather_pool(0, &mut pool);
+        assert_eq!(pool, vec![0.0, 10.0]);
+        assert_eq!(cs.pool_size(1), 4);
+    }
+
+    #[test]
+    fn low_spread_frames_have_low_entropy() {
+        // Frames 10..20 tight (σ 0.03), the rest wide (σ 0.6): both usable estimators must see it.
+        let (t, n, k, a) = (30, 6, 5, 14);
+        let mut data = Vec::with_capacity(t * n * k * a);
+        let mut s = 99u64;
+        for j in 0..t {
+            for _ in 0..n {
+                for kk in 0..k {
+                    let target = j + kk;
+                    let sigma = if (10..20).contains(&target) {
+                        0.03
+                    } else {
+                        0.6
+                    };
+                    for _ in 0..a {
+                        s = s
+                            .wrapping_mul(6364136223846793005)
+                            .wrapping_add(1442695040888963407);
+                        data.push(((s >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 3.46 * sigma);
+                    }
+                }
+            }
+        }
+        let cs = ChunkSamples::new(data, t, n, k, a).unwrap();
+        for est in [Estimator::Paper, Estimator::Official] {
+            let h = episode_entropy(&cs, est, 1.0).unwrap();
+            let max_precision = h[10..20].iter().cloned().fold(f64::MIN, f64::max);
+            let min_casual = h[22..].iter().cloned().fold(f64::MAX, f64::min);
+            assert!(
+                max_precision < min_casual,
+                "{est:?}: {max_precision} !< {min_casual}"
+            );
+        }
+    }
+
+    #[test]
+    fn rejects_bad_input() {
+        assert!(ChunkSamples::new(vec![0.0; 5], 1, 1, 2, 3).is_err());
+        let err = ChunkSamples::new(vec![0.0, f32::NAN], 1, 1, 1, 2).unwrap_err();
+        assert!(err.to_string().contains("[t=0, n=0, k=0, a=1]"), "{err}");
+        assert!(pool_entropy(&[0.0, 1.0], 2, Estimator::Paper, 0.0).is_err());
+    }
+
+    #[test]
+    fn dataset_bandwidth_rules() {
+        // One frame, N=2, K=1, A=1: values ±1 → σ = 1, n = 2, d = 1.
+        let cs = ChunkSamples::new(vec![-1.0, 1.0], 1, 2, 1, 1).unwrap();
+        let scott = dataset_bandwidth(Bandwidth::Scott, [&cs]).unwrap();
+        assert!((scott - 2f64.powf(-0.2)).abs() < 1e-12);
+        let silverman = dataset_bandwidth(Bandwidth::Silverman, [&cs]).unwrap();
+        assert!((silverman - (2.0f64 * 3.0 / 4.0).powf(-0.2)).abs() < 1e-12);
+        assert_eq!(
+            dataset_bandwidth(Bandwidth::Fixed(0.5), [&cs]).unwrap(),
+            0.5
+        );
+    }
+}

@@ -1,0 +1,280 @@
+//! From an entropy curve to precision/casual labels (paper §3.2 "Entropy preprocessing" and
+//! "Clustering for precision labeling").
+//!
+//! entropy → z-score → Isolation Forest flags → neighbour replacement → z-score again →
+//! points (z(t), z(H)) → HDBSCAN → precision rule → one [`Phase`] per frame.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::CoreError;
+use crate::hdbscan::{hdbscan, HdbscanConfig, NOISE};
+use crate::outliers::{isolation_forest_flags, replace_outliers, IsolationForestConfig};
+use crate::stats::zscore;
+
+/// The phase of a frame; stored as 0 (precision) / 1 (casual), as the official label files.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(into = "u8", try_from = "u8")]
+pub enum Phase {
+    /// Low entropy: grasping, inserting — down-sampled at r_low.
+    Precision = 0,
+    /// High entropy: free-air motion — down-sampled at r_high.
+    Casual = 1,
+}
+
+impl From<Phase> for u8 {
+    fn from(p: Phase) -> u8 {
+        p as u8
+    }
+}
+
+impl TryFrom<u8> for Phase {
+    type Error = String;
+    fn try_from(v: u8) -> Result<Self, String> {
+        match v {
+            0 => Ok(Phase::Precision),
+            1 => Ok(Phase::Casual),
+            other => Err(format!(
+                "a phase label is 0 (precision) or 1 (casual), found {other}"
+            )),
+        }
+    }
+}
+
+/// Which clusters become the precision set P.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PrecisionRule {
+    /// The paper: clusters whose mean z-entropy < 0; noise and other clusters are casual.
+    Paper,
+    /// Official ALOHA code: frames 0–49 forced to noise, then clusters with *any* z-entropy < 0.
+    OfficialAloha,
+    /// Official BiGym code: clusters cut into ≤ 25-frame pieces in time order, then any z-entropy < 1.
+    OfficialBigym,
+}
+
+impl PrecisionRule {
+    /// Whether the code this rule reproduces cleans outliers first (ALOHA does not).
+    pub fn default_outliers(self) -> bool {
+        !matches!(self, PrecisionRule::OfficialAloha)
+    }
+}
+
+/// Settings of the segmentation stage.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SegmentConfig {
+    /// Outlier cleaning before clustering; `None` skips it.
+    pub outliers: Option<IsolationForestConfig>,
+    /// Clustering settings.
+    pub hdbscan: HdbscanConfig,
+    /// How clusters become precision.
+    pub rule: PrecisionRule,
+}
+
+impl Default for SegmentConfig {
+    fn default() -> Self {
+        Self {
+            outliers: Some(IsolationForestConfig::default()),
+            hdbscan: HdbscanConfig::default(),
+            rule: PrecisionRule::Paper,
+        }
+    }
+}
+
+/// Everything segmentation derives for one episode (kept for plots and inspection).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Segmentation {
+    /// Frames the Isolation Forest replaced.
+    pub outliers: Vec<bool>,
+    /// The cleaned, re-z-scored entropy that clustering saw (column 1 of the points).
+    pub z_entropy: Vec<f64>,
+    /// HDBSCAN labels (−1 noise), before the precision rule.
+    pub clusters: Vec<i32>,
+    /// One phase per frame.
+    pub labels: Vec<Phase>,
+}
+
+/// Segments one episode's entropy curve.
+pub fn segment(entropy: &[f64], config: &SegmentConfig) -> Result<Segmentation, CoreError> {
+    if let Some(i) = entropy.iter().position(|v| !v.is_finite()) {
+        return Err(CoreError::NonFinite(format!(
+            "entropy[{i}] is {}",
+            entropy[i]
+        )));
+    }
+    let t = entropy.len();
+    let z = zscore(entropy);
+    let (outliers, z_entropy) = match &config.outliers {
+        Some(cfg) => {
+            let flags = isolation_forest_flags(&z, cfg)?;
+            let cleaned = replace_outliers(&z, &flags);
+            (flags, zscore(&cleaned))
+        }
+        None => (vec![false; t], z),
+    };
+    let time: Vec<f64> = zscore(&(0..t).map(|i| i as f64).collect::<Vec<_>>());
+    let points: Vec<f64> = time
+        .iter()
+        .zip(&z_entropy)
+        .flat_map(|(&a, &b)| [a, b])
+        .collect();
+    let mut clusters = hdbscan(&points, 2, &config.hdbscan)?;
+    let labels = apply_rule(&mut clusters, &z_entropy, config.rule);
+    Ok(Segmentation {
+        outliers,
+        z_entropy,
+        clusters,
+        labels,
+    })
+}
+
+/// Applies a precision rule. The official rules edit the cluster labels first (ALOHA: frames
+/// 0–49 become noise; BiGym: clusters are split), and those edits are kept in `clusters`.
+pub fn apply_rule(clusters: &mut [i32], z_entropy: &[f64], rule: PrecisionRule) -> Vec<Phase> {
+    match rule {
+        PrecisionRule::OfficialAloha => {
+            for c in clusters.iter_mut().take(50) {
+                *c = NOISE;
+            }
+        }
+        PrecisionRule::OfficialBigym => split_large_clusters(clusters, 25),
+        PrecisionRule::Paper => {}
+    }
+    let n_clusters = clusters
+        .iter()
+        .copied()
+        .max()
+        .map_or(0, |m| (m + 1).max(0) as usize);
+    let mut sum = vec![0.0; n_clusters];
+    let mut count = vec![0usize; n_clusters];
+    let mut min = vec![f64::INFINITY; n_clusters];
+    for (&c, &z) in clusters.iter().zip(z_entropy) {
+        if c >= 0 {
+            let c = c as usize;
+            sum[c] += z;
+            count[c] += 1;
+            min[c] = min[c].min(z);
+        }
+    }
+    let precise: Vec<bool> = (0..n_clusters)
+        .map(|c| match rule {
+            PrecisionRule::Paper => count[c] > 0 && sum[c] / (count[c] as f64) < 0.0,
+            PrecisionRule::OfficialAloha => min[c] < 0.0,
+            PrecisionRule::OfficialBigym => min[c] < 1.0,
+        })
+        .collect();
+    clusters
+        .iter()
+        .map(|&c| {
+            if c >= 0 && precise[c as usize] {
+                Phase::Precision
+            } else {
+                Phase::Casual
+            }
+        })
+        .collect()
+}
+
+/// BiGym's `split_large_clusters`: members of each cluster with more than `max_size` frames, in
+/// time order, are cut into consecutive groups of `max_size`, each given a new id.
+fn split_large_clusters(clusters: &mut [i32], max_size: usize) {
+    let original_max = clusters.iter().copied().max().unwrap_or(NOISE);
+    let mut next = original_max + 1;
+    for k in 0..=original_max {
+        let members: Vec<usize> = (0..clusters.len()).filter(|&i| clusters[i] == k).collect();
+        if members.len() <= max_size {
+            continue;
+        }
+        for group in members.chunks(max_size) {
+            for &i in group {
+                clusters[i] = next;
+            }
+            next += 1;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_rule_uses_the_mean() {
+        // Cluster 0: z = [-1, 0.5] (mean −0.25 → precision); cluster 1: z = [-0.1, 0.5] (mean 0.2).
+        let mut c = vec![0, 0, 1, 1, NOISE];
+        let z = [-1.0, 0.5, -0.1, 0.5, -3.0];
+        let labels = apply_rule(&mut c, &z, PrecisionRule::Paper);
+        use Phase::*;
+        assert_eq!(labels, vec![Precision, Precision, Casual, Casual, Casual]);
+        // Official ALOHA: any point < 0 → both clusters precision (no frame ≥ 50 here is forced).
+        let mut c2: Vec<i32> = std::iter::repeat(NOISE)
+            .take(50)
+            .chain([0, 0, 1, 1, NOISE])
+            .collect();
+        let z2: Vec<f64> = std::iter::repeat(-5.0).take(50).chain(z).collect();
+        let l2 = apply_rule(&mut c2, &z2, PrecisionRule::OfficialAloha);
+        assert_eq!(
+            &l2[50..],
+            &[Precision, Precision, Precision, Precision, Casual]
+        );
+        assert!(l2[..50].iter().all(|&p| p == Casual));
+    }
+
+    #[test]
+    fn aloha_forces_first_50_frames_to_noise() {
+        let mut c = vec![0; 60];
+        let z = vec![-1.0; 60];
+        let labels = apply_rule(&mut c, &z, PrecisionRule::OfficialAloha);
+        assert!(labels[..50].iter().all(|&p| p == Phase::Casual));
+        assert!(labels[50..].iter().all(|&p| p == Phase::Precision));
+        assert!(c[..50].iter().all(|&x| x == NOISE));
+    }
+
+    #[test]
+    fn bigym_splits_then_thresholds_at_one() {
+        // 30 frames of cluster 0: the first 25 have z ≥ 1 except none; the last 5 contain 0.9.
+        let mut c = vec![0; 30];
+        let mut z = vec![2.0; 30];
+        z[27] = 0.9;
+        let labels = apply_rule(&mut c, &z, PrecisionRule::OfficialBigym);
+        assert!(labels[..25].iter().all(|&p| p == Phase::Casual));
+        assert!(labels[25..].iter().all(|&p| p == Phase::Precision));
+        assert_eq!((c[0], c[29]), (1, 2));
+    }
+
+    #[test]
+    fn segments_a_planted_low_entropy_window() {
+        // 300 frames: entropy 3 ± noise, with a low plateau 0.5 on frames 120..180 and two spikes.
+        let mut h: Vec<f64> = (0..300)
+            .map(|i| 3.0 + 0.2 * ((i as f64) * 1.7).sin())
+            .collect();
+        for v in &mut h[120..180] {
+            *v = 0.5 + 0.05 * (*v - 3.0);
+        }
+        h[30] = 12.0;
+        h[250] = -6.0;
+        let seg = segment(&h, &SegmentConfig::default()).unwrap();
+        assert!(seg.outliers[30] && seg.outliers[250]);
+        let precision: Vec<usize> = (0..300)
+            .filter(|&i| seg.labels[i] == Phase::Precision)
+            .collect();
+        let inside = precision
+            .iter()
+            .filter(|&&i| (120..180).contains(&i))
+            .count();
+        assert!(inside >= 55, "only {inside} of 60 planted frames found");
+        assert!(
+            precision.len() - inside <= 5,
+            "{} false precision frames",
+            precision.len() - inside
+        );
+    }
+
+    #[test]
+    fn phase_serialises_as_int() {
+        assert_eq!(
+            serde_json::to_string(&vec![Phase::Precision, Phase::Casual]).unwrap(),
+            "[0,1]"
+        );
+        assert!(serde_json::from_str::<Phase>("2").is_err());
+    }
+}
