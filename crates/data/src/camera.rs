@@ -1,0 +1,142 @@
+//! Camera streams, read one frame at a time: a dataset's images never all sit in memory.
+
+use std::path::PathBuf;
+
+use crate::error::DataError;
+
+/// An RGB image, row-major `height × width × 3`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Image {
+    /// Rows.
+    pub height: usize,
+    /// Columns.
+    pub width: usize,
+    /// `height × width × 3` bytes.
+    pub data: Vec<u8>,
+}
+
+/// Where a stream's frames live.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CameraSource {
+    /// An HDF5 dataset `(T, H, W, 3)` of uint8 (ACT raw images, robomimic `obs/*_image`).
+    Hdf5Raw {
+        /// The HDF5 file.
+        file: PathBuf,
+        /// Path of the dataset inside it.
+        dataset: String,
+    },
+    /// ACT's compressed variant: `(T, max_len)` zero-padded JPEG bytes with their lengths.
+    Hdf5Jpeg {
+        /// The HDF5 file.
+        file: PathBuf,
+        /// Path of the dataset inside it.
+        dataset: String,
+        /// Encoded length of each frame (`/compress_len` row).
+        lengths: Vec<usize>,
+    },
+    /// A LeRobot video file; frames sit at `from_timestamp + frame / fps`.
+    Video {
+        /// The mp4 file.
+        file: PathBuf,
+        /// Start of this episode inside the file, seconds.
+        from_timestamp: f64,
+    },
+}
+
+/// One camera of one episode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraStream {
+    /// Camera name (`top`, `observation.images.top`, `agentview_image`).
+    pub name: String,
+    /// Image height.
+    pub height: usize,
+    /// Image width.
+    pub width: usize,
+    /// Number of frames in the source.
+    pub frames: usize,
+    /// Where they are.
+    pub source: CameraSource,
+    /// For derived episodes: the source frame shown at each position.
+    pub frame_map: Option<Vec<usize>>,
+}
+
+impl CameraStream {
+    /// Number of frames this stream shows.
+    pub fn len(&self) -> usize {
+        self.frame_map.as_ref().map_or(self.frames, Vec::len)
+    }
+    /// True without frames.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The same camera showing source frames `rows` in order (replicate-before-downsample export).
+    pub fn remap(&self, rows: &[usize]) -> CameraStream {
+        let map = rows
+            .iter()
+            .map(|&r| self.frame_map.as_ref().map_or(r, |m| m[r]))
+            .collect();
+        CameraStream {
+            frame_map: Some(map),
+            ..self.clone()
+        }
+    }
+
+    /// Decodes frame t (reads only that frame from disk).
+    pub fn frame(&self, t: usize) -> Result<Image, DataError> {
+        let src = match &self.frame_map {
+            Some(m) => *m.get(t).ok_or_else(|| self.out_of_range(t))?,
+            None => t,
+        };
+        if src >= self.frames {
+            return Err(self.out_of_range(t));
+        }
+        match &self.source {
+            CameraSource::Hdf5Raw { file, dataset } => {
+                let f = hdf5::File::open(file).map_err(|e| DataError::corrupt(file, "HDF5 file", e))?;
+                let ds = f.dataset(dataset).map_err(|e| DataError::corrupt(file, dataset.clone(), e))?;
+                let arr = ds
+                    .read_slice::<u8, _, ndarray::Ix4>(ndarray::s![src..src + 1, .., .., ..])
+                    .map_err(|e| DataError::corrupt(file, format!("{dataset}[{src}]"), e))?;
+                Ok(Image { height: self.height, width: self.width, data: arr.iter().copied().collect() })
+            }
+            CameraSource::Hdf5Jpeg { file, dataset, lengths } => {
+                let f = hdf5::File::open(file).map_err(|e| DataError::corrupt(file, "HDF5 file", e))?;
+                let ds = f.dataset(dataset).map_err(|e| DataError::corrupt(file, dataset.clone(), e))?;
+                let row = ds
+                    .read_slice_2d::<u8, _>(ndarray::s![src..src + 1, ..])
+                    .map_err(|e| DataError::corrupt(file, format!("{dataset}[{src}]"), e))?;
+                let bytes: Vec<u8> = row.iter().copied().take(lengths[src]).collect();
+                let mut dec = jpeg_decoder::Decoder::new(bytes.as_slice());
+                let pixels = dec.decode().map_err(|e| DataError::corrupt(file, format!("{dataset}[{src}] JPEG"), e))?;
+                let info = dec.info().ok_or_else(|| DataError::corrupt(file, format!("{dataset}[{src}] JPEG"), "no header"))?;
+                let (h, w) = (info.height as usize, info.width as usize);
+                let data = match info.pixel_format {
+                    jpeg_decoder::PixelFormat::RGB24 => pixels,
+                    jpeg_decoder::PixelFormat::L8 => pixels.iter().flat_map(|&v| [v, v, v]).collect(),
+                    other => return Err(DataError::invalid(file, format!("{dataset}[{src}]"), "an RGB or grey JPEG", format!("{other:?}"))),
+                };
+                Ok(Image { height: h, width: w, data })
+            }
+            CameraSource::Video { file, .. } => Err(DataError::unsupported(
+                file,
+                format!("decoding video frames of `{}`", self.name),
+                "this version reads LeRobot video features as paths and timestamps only; frame decoding (AV1/h264) comes with the image-policy work — use state observations for now",
+            )),
+        }
+    }
+
+    fn out_of_range(&self, t: usize) -> DataError {
+        let file = match &self.source {
+            CameraSource::Hdf5Raw { file, .. }
+            | CameraSource::Hdf5Jpeg { file, .. }
+            | CameraSource::Video { file, .. } => file,
+        };
+        DataError::invalid(
+            file,
+            self.name.clone(),
+            format!("a frame index < {}", self.len()),
+            t,
+        )
+    }
+}
