@@ -1,1 +1,60 @@
-fn main() {}
+//! `demospeedup`: entropy-guided demonstration acceleration (DemoSpeedup, CoRL 2025).
+//! The binary only parses arguments and calls one `cmd::<name>::run`; the method lives in
+//! `demospeedup-core`, the formats in `demospeedup-data`.
+
+mod cmd;
+mod plot;
+mod progress;
+mod run;
+mod stages;
+mod synthetic;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Accelerate imitation-learned robot policies by entropy-guided demonstration acceleration.
+#[derive(Parser)]
+#[command(name = "demospeedup", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Show a dataset's format, episodes, lengths, fps, features and statistics.
+    Inspect(cmd::inspect::Args),
+    /// Per-frame action entropy from a proxy policy's samples (`episode_<i>.npy`, [T, N, K, A]).
+    Entropy(cmd::entropy::Args),
+    /// Clean the entropy curves, cluster them, and label frames precision (0) / casual (1).
+    Segment(cmd::segment::Args),
+    /// Each frame's accelerated target chunk from the labels (Algorithm 1).
+    Plan(cmd::plan::Args),
+    /// Write the accelerated dataset (replicate-before-downsample) as ACT HDF5 or LeRobot v3.0.
+    Export(cmd::export::Args),
+    /// The main job on generated data: demonstrations + proxy samples → entropy → segment → plan → export.
+    Demo(cmd::demo::Args),
+    /// Time entropy + segment + plan on synthetic samples (BENCHMARKS.md).
+    Bench(cmd::bench::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Inspect(a) => cmd::inspect::run(a),
+        Command::Entropy(a) => cmd::entropy::run(a),
+        Command::Segment(a) => cmd::segment::run(a),
+        Command::Plan(a) => cmd::plan::run(a),
+        Command::Export(a) => cmd::export::run(a),
+        Command::Demo(a) => cmd::demo::run(a),
+        Command::Bench(a) => cmd::bench::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

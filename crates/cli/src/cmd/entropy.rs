@@ -1,0 +1,116 @@
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use demospeedup_core::entropy::dataset_bandwidth;
+use demospeedup_core::{episode_entropy, Bandwidth, ChunkSamples, Estimator};
+use demospeedup_data::npy::read_npy;
+use serde::Serialize;
+
+use crate::run::{write_config, write_json, EntropyFile, EpisodeEntropy};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Folder of `episode_<i>.npy`, float32 [T, N, K, A] in normalised action units.
+    #[arg(long)]
+    pub samples: PathBuf,
+    /// Run directory to write `entropy.json` into.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// `paper` (normalised KDE, resubstitution entropy), `official` (the released code), or
+    /// `paper-literal` (Eq. 2 as printed; inverted, for experiments).
+    #[arg(long, default_value = "paper", value_parser = parse_estimator)]
+    pub estimator: Estimator,
+    /// Kernel bandwidth h: a number, or `scott` / `silverman` (computed once for the dataset).
+    #[arg(long, default_value = "1.0")]
+    pub bandwidth: String,
+}
+
+fn parse_estimator(s: &str) -> Result<Estimator, String> {
+    match s {
+        "paper" => Ok(Estimator::Paper),
+        "official" => Ok(Estimator::Official),
+        "paper-literal" => Ok(Estimator::PaperLiteral),
+        o => Err(format!("unknown estimator `{o}`: expected paper, official or paper-literal")),
+    }
+}
+
+fn parse_bandwidth(s: &str) -> Result<Bandwidth> {
+    Ok(match s {
+        "scott" => Bandwidth::Scott,
+        "silverman" => Bandwidth::Silverman,
+        v => Bandwidth::Fixed(v.parse().with_context(|| format!("--bandwidth: expected a number, scott or silverman, found `{v}`"))?),
+    })
+}
+
+/// `episode_<i>.npy` files by ascending i.
+pub fn sample_files(dir: &Path) -> Result<Vec<(usize, PathBuf)>> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
+        let p = e?.path();
+        let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        if let Some(i) = name.strip_prefix("episode_").and_then(|r| r.strip_suffix(".npy")).and_then(|n| n.parse().ok()) {
+            out.push((i, p));
+        }
+    }
+    out.sort();
+    if out.is_empty() {
+        bail!("{}: no episode_<i>.npy files", dir.display());
+    }
+    Ok(out)
+}
+
+fn load(path: &Path, expect: Option<(usize, usize, usize)>) -> Result<ChunkSamples> {
+    let arr = read_npy(path)?;
+    let [t, n, k, a] = arr.shape[..] else {
+        bail!("{}: field `shape`: expected 4 dimensions [T, N, K, A], found {:?}", path.display(), arr.shape);
+    };
+    if let Some(e) = expect {
+        if (n, k, a) != e {
+            bail!("{}: field `shape`: expected [T, {}, {}, {}] (as the first episode), found {:?}", path.display(), e.0, e.1, e.2, arr.shape);
+        }
+    }
+    ChunkSamples::new(arr.data, t, n, k, a).with_context(|| path.display().to_string())
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let files = sample_files(&args.samples)?;
+    let rule = parse_bandwidth(&args.bandwidth)?;
+    let first = load(&files[0].1, None)?;
+    let shape = (first.samples(), first.chunk(), first.action_dim());
+    let h = match rule {
+        Bandwidth::Fixed(h) => h,
+        _ => {
+            // A data-adaptive bandwidth is computed once, over every episode (two passes).
+            let all: Vec<ChunkSamples> = files.iter().map(|(_, p)| load(p, Some(shape))).collect::<Result<_>>()?;
+            dataset_bandwidth(rule, all.iter())?
+        }
+    };
+    let pb = crate::progress::bar(files.len() as u64, "entropy");
+    let mut episodes = Vec::with_capacity(files.len());
+    let mut cached = Some(first);
+    for (i, p) in &files {
+        let s = match cached.take() {
+            Some(s) => s,
+            None => load(p, Some(shape))?,
+        };
+        let entropy = episode_entropy(&s, args.estimator, h).with_context(|| p.display().to_string())?;
+        episodes.push(EpisodeEntropy { episode: *i, entropy });
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    let name = serde_json::to_value(args.estimator)?.as_str().unwrap_or_default().to_string();
+    let file = EntropyFile { estimator: name.clone(), bandwidth: h, chunk: shape.1, samples_per_frame: shape.0, episodes };
+    write_json(&args.out.join("entropy.json"), &file)?;
+    #[derive(Serialize)]
+    struct Config<'a> {
+        samples: &'a Path,
+        estimator: &'a str,
+        bandwidth: &'a str,
+        resolved_bandwidth: f64,
+    }
+    write_config(&args.out, "entropy", &Config { samples: &args.samples, estimator: &name, bandwidth: &args.bandwidth, resolved_bandwidth: h })?;
+    let frames: usize = file.episodes.iter().map(|e| e.entropy.len()).sum();
+    super::record_metrics(&args.out, "entropy", serde_json::json!({"episodes": file.episodes.len(), "frames": frames, "estimator": name, "bandwidth": h, "N": shape.0, "K": shape.1, "A": shape.2}))?;
+    println!("entropy: {} episodes, {frames} frames (N = {}, K = {}, A = {}, {name}, h = {h:.4}) → {}", file.episodes.len(), shape.0, shape.1, shape.2, args.out.join("entropy.json").display());
+    Ok(())
+}

@@ -1,0 +1,57 @@
+use std::path::PathBuf;
+
+use anyhow::{bail, Result};
+use demospeedup_core::{PlanConfig, Walk};
+use demospeedup_data::{act_hdf5, export::accelerate, lerobot, read_any};
+
+use crate::run::{read_json, require, LabelsFile, PlanFile};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Run directory holding `labels.json` and `plan.json`.
+    #[arg(long)]
+    pub run: PathBuf,
+    /// The source dataset (read only).
+    #[arg(long)]
+    pub dataset: PathBuf,
+    /// `act-hdf5` or `lerobot` (v3.0).
+    #[arg(long)]
+    pub format: String,
+    /// Output folder (must not exist).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// LeRobot output: leave camera streams out (video encoding is not available yet).
+    #[arg(long)]
+    pub drop_cameras: bool,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let labels: LabelsFile = read_json(&require(&args.run, "labels.json", "segment")?)?;
+    let plan: PlanFile = read_json(&require(&args.run, "plan.json", "plan")?)?;
+    let walk = match plan.walk.as_str() {
+        "paper" => Walk::Paper,
+        "official-aloha" => Walk::OfficialAloha,
+        "official-bigym" => Walk::OfficialBigym,
+        o => bail!("{}: field `walk`: unknown walk `{o}`", args.run.join("plan.json").display()),
+    };
+    let config = PlanConfig { r_low: plan.r_low, r_high: plan.r_high, chunk: plan.chunk, walk };
+    let ds = read_any(&args.dataset)?;
+    ds.validate(1)?;
+    let phases: Vec<_> = labels.episodes.iter().map(|e| e.labels.clone()).collect();
+    let (fast, summary) = accelerate(&ds, &phases, &config)?;
+    match args.format.as_str() {
+        "act-hdf5" => act_hdf5::write(&fast, &args.out)?,
+        "lerobot" => lerobot::write_v30(&fast, &args.out, args.drop_cameras)?,
+        o => bail!("--format: expected act-hdf5 or lerobot, found `{o}`"),
+    };
+    super::record_metrics(&args.run, "export", serde_json::to_value(summary)?)?;
+    println!(
+        "export: {} source episodes ({} frames) → {} accelerated episodes ({} frames, every source frame shown) in {}",
+        summary.source_episodes,
+        summary.source_frames,
+        summary.episodes,
+        summary.frames,
+        args.out.display()
+    );
+    Ok(())
+}

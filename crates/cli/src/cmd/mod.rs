@@ -1,0 +1,22 @@
+//! One module per subcommand: `Args` (clap) and `run(args) -> anyhow::Result<()>`.
+
+pub mod bench;
+pub mod demo;
+pub mod entropy;
+pub mod export;
+pub mod inspect;
+pub mod plan;
+pub mod segment;
+
+use std::path::Path;
+
+use anyhow::Result;
+use serde_json::Value;
+
+/// Merges one stage's metrics into `<run>/metrics.json` (`{stage: {...}}`), atomically.
+pub fn record_metrics(run: &Path, stage: &str, metrics: Value) -> Result<()> {
+    let path = run.join("metrics.json");
+    let mut all: serde_json::Map<String, Value> = if path.is_file() { crate::run::read_json(&path)? } else { serde_json::Map::new() };
+    all.insert(stage.to_string(), metrics);
+    crate::run::write_json(&path, &all)
+}
