@@ -14,22 +14,45 @@ const CASUAL: RGBColor = RGBColor(214, 39, 40);
 fn font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
-        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, epaint_default_fonts::UBUNTU_LIGHT);
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            epaint_default_fonts::UBUNTU_LIGHT,
+        );
     });
 }
 
 /// Entropy (z-scored, after cleaning) over time, frames shaded green (precision) or red
 /// (casual), outliers marked, and ground truth as a strip below where known.
-pub fn entropy_plot(path: &Path, title: &str, z_entropy: &[f64], labels: &[Phase], outliers: &[bool], truth: Option<&[Phase]>) -> Result<()> {
+pub fn entropy_plot(
+    path: &Path,
+    title: &str,
+    z_entropy: &[f64],
+    labels: &[Phase],
+    outliers: &[bool],
+    truth: Option<&[Phase]>,
+) -> Result<()> {
     font();
     let tmp = path.with_extension("tmp.png");
     {
         let root = BitMapBackend::new(&tmp, (1000, 360)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
         let t = z_entropy.len().max(1);
-        let (lo, hi) = z_entropy.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| (l.min(v), h.max(v)));
-        let (lo, hi) = if lo.is_finite() && hi > lo { (lo - 0.3, hi + 0.3) } else { (-1.0, 1.0) };
-        let strip = if truth.is_some() { 0.08 * (hi - lo) } else { 0.0 };
+        let (lo, hi) = z_entropy
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| {
+                (l.min(v), h.max(v))
+            });
+        let (lo, hi) = if lo.is_finite() && hi > lo {
+            (lo - 0.3, hi + 0.3)
+        } else {
+            (-1.0, 1.0)
+        };
+        let strip = if truth.is_some() {
+            0.08 * (hi - lo)
+        } else {
+            0.0
+        };
         let mut chart = ChartBuilder::on(&root)
             .caption(title, ("sans-serif", 20))
             .margin(10)
@@ -37,27 +60,67 @@ pub fn entropy_plot(path: &Path, title: &str, z_entropy: &[f64], labels: &[Phase
             .y_label_area_size(50)
             .build_cartesian_2d(0f64..t as f64, (lo - strip)..hi)
             .map_err(|e| anyhow!("{e}"))?;
-        chart.configure_mesh().x_desc("frame").y_desc("z-entropy").disable_mesh().draw().map_err(|e| anyhow!("{e}"))?;
-        let shade = |p: Phase| if p == Phase::Precision { PRECISION.mix(0.18) } else { CASUAL.mix(0.12) };
         chart
-            .draw_series(labels.iter().enumerate().map(|(i, &p)| Rectangle::new([(i as f64, lo), (i as f64 + 1.0, hi)], shade(p).filled())))
+            .configure_mesh()
+            .x_desc("frame")
+            .y_desc("z-entropy")
+            .disable_mesh()
+            .draw()
+            .map_err(|e| anyhow!("{e}"))?;
+        let shade = |p: Phase| {
+            if p == Phase::Precision {
+                PRECISION.mix(0.18)
+            } else {
+                CASUAL.mix(0.12)
+            }
+        };
+        chart
+            .draw_series(labels.iter().enumerate().map(|(i, &p)| {
+                Rectangle::new([(i as f64, lo), (i as f64 + 1.0, hi)], shade(p).filled())
+            }))
             .map_err(|e| anyhow!("{e}"))?;
         if let Some(tr) = truth {
             chart
-                .draw_series(tr.iter().enumerate().map(|(i, &p)| Rectangle::new([(i as f64, lo - strip), (i as f64 + 1.0, lo)], if p == Phase::Precision { PRECISION.filled() } else { CASUAL.filled() })))
+                .draw_series(tr.iter().enumerate().map(|(i, &p)| {
+                    Rectangle::new(
+                        [(i as f64, lo - strip), (i as f64 + 1.0, lo)],
+                        if p == Phase::Precision {
+                            PRECISION.filled()
+                        } else {
+                            CASUAL.filled()
+                        },
+                    )
+                }))
                 .map_err(|e| anyhow!("{e}"))?;
         }
         chart
-            .draw_series(LineSeries::new(z_entropy.iter().enumerate().map(|(i, &v)| (i as f64 + 0.5, v)), BLACK.stroke_width(2)))
+            .draw_series(LineSeries::new(
+                z_entropy
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &v)| (i as f64 + 0.5, v)),
+                BLACK.stroke_width(2),
+            ))
             .map_err(|e| anyhow!("{e}"))?
             .label("entropy (z)")
             .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK));
         chart
-            .draw_series(outliers.iter().enumerate().filter(|(_, &o)| o).map(|(i, _)| Cross::new((i as f64 + 0.5, z_entropy[i]), 4, BLUE)))
+            .draw_series(
+                outliers
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, &o)| o)
+                    .map(|(i, _)| Cross::new((i as f64 + 0.5, z_entropy[i]), 4, BLUE)),
+            )
             .map_err(|e| anyhow!("{e}"))?
             .label("replaced outlier")
             .legend(|(x, y)| Cross::new((x + 10, y), 4, BLUE));
-        chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|e| anyhow!("{e}"))?;
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| anyhow!("{e}"))?;
         root.present().map_err(|e| anyhow!("{e}"))?;
     }
     std::fs::rename(&tmp, path)?;

@@ -83,13 +83,20 @@ impl EpisodePlanJson {
                 (i.to_vec(), p.to_vec())
             })
             .unzip();
-        Self { episode, summary, indices, pad }
+        Self {
+            episode,
+            summary,
+            indices,
+            pad,
+        }
     }
 }
 
 pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("{}: not the expected JSON", path.display()))
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text)
+        .with_context(|| format!("{}: not the expected JSON", path.display()))
 }
 
 pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
@@ -104,10 +111,16 @@ pub fn write_config<T: Serialize>(run: &Path, stage: &str, config: &T) -> Result
     write_atomic(&path, toml::to_string_pretty(config)?.as_bytes())?;
     let mut merged = String::from("# Every stage's settings; each table re-runs one stage.\n");
     let dir = run.join("config");
-    let mut entries: Vec<PathBuf> = std::fs::read_dir(&dir)?.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|e| e == "toml")).collect();
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(&dir)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
     entries.sort();
     for p in entries {
-        let name = p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        let name = p
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
         let body = std::fs::read_to_string(&p)?;
         merged.push_str(&format!("\n[{name}]\n{body}"));
     }
@@ -117,7 +130,10 @@ pub fn write_config<T: Serialize>(run: &Path, stage: &str, config: &T) -> Result
 pub fn require(run: &Path, file: &str, producer: &str) -> Result<PathBuf> {
     let p = run.join(file);
     if !p.is_file() {
-        bail!("{}: missing — run `demospeedup {producer}` with this run directory first", p.display());
+        bail!(
+            "{}: missing — run `demospeedup {producer}` with this run directory first",
+            p.display()
+        );
     }
     Ok(p)
 }

@@ -1,8 +1,10 @@
 //! Stage bodies shared by the subcommands, `demo` and `bench`: plain data in, plain data out.
 
 use anyhow::Result;
-use demospeedup_core::plan::{summarize, suggested_chunk, walk_from};
-use demospeedup_core::{plan_episode, segment, EpisodePlan, Phase, PlanConfig, PlanSummary, SegmentConfig, Segmentation};
+use demospeedup_core::plan::{suggested_chunk, summarize, walk_from};
+use demospeedup_core::{
+    plan_episode, segment, EpisodePlan, Phase, PlanConfig, PlanSummary, SegmentConfig, Segmentation,
+};
 use rayon::prelude::*;
 
 /// Segments every episode (episodes in parallel; each HDBSCAN is single-threaded). The Isolation
@@ -22,7 +24,10 @@ pub fn segment_all(entropy: &[Vec<f64>], config: &SegmentConfig) -> Result<Vec<S
 }
 
 /// Plans every episode and summarises.
-pub fn plan_all(labels: &[Vec<Phase>], config: &PlanConfig) -> Result<Vec<(EpisodePlan, PlanSummary)>> {
+pub fn plan_all(
+    labels: &[Vec<Phase>],
+    config: &PlanConfig,
+) -> Result<Vec<(EpisodePlan, PlanSummary)>> {
     labels
         .par_iter()
         .map(|l| {
@@ -38,7 +43,10 @@ pub fn plan_all(labels: &[Vec<Phase>], config: &PlanConfig) -> Result<Vec<(Episo
 pub fn overall_speedup(labels: &[Vec<Phase>], config: &PlanConfig) -> f64 {
     let (frames, steps) = labels.iter().fold((0usize, 0usize), |(f, s), l| {
         let w = walk_from(l, 0, config, usize::MAX);
-        (f + l.len(), s + w.iter().filter(|&&i| i < l.len()).count().max(1))
+        (
+            f + l.len(),
+            s + w.iter().filter(|&&i| i < l.len()).count().max(1),
+        )
     });
     frames as f64 / steps.max(1) as f64
 }
@@ -50,9 +58,21 @@ pub fn fast_chunk(labels: &[Vec<Phase>], config: &PlanConfig, proxy_chunk: usize
 
 /// Precision-class F1 of predicted labels against ground truth.
 pub fn precision_f1(pred: &[Phase], truth: &[Phase]) -> f64 {
-    let tp = pred.iter().zip(truth).filter(|(p, t)| **p == Phase::Precision && **t == Phase::Precision).count() as f64;
-    let fp = pred.iter().zip(truth).filter(|(p, t)| **p == Phase::Precision && **t == Phase::Casual).count() as f64;
-    let fneg = pred.iter().zip(truth).filter(|(p, t)| **p == Phase::Casual && **t == Phase::Precision).count() as f64;
+    let tp = pred
+        .iter()
+        .zip(truth)
+        .filter(|(p, t)| **p == Phase::Precision && **t == Phase::Precision)
+        .count() as f64;
+    let fp = pred
+        .iter()
+        .zip(truth)
+        .filter(|(p, t)| **p == Phase::Precision && **t == Phase::Casual)
+        .count() as f64;
+    let fneg = pred
+        .iter()
+        .zip(truth)
+        .filter(|(p, t)| **p == Phase::Casual && **t == Phase::Precision)
+        .count() as f64;
     if tp == 0.0 {
         return if fp == 0.0 && fneg == 0.0 { 1.0 } else { 0.0 };
     }

@@ -13,8 +13,20 @@ pub fn phases(frames: usize, rng: &mut ChaCha8Rng) -> Vec<Phase> {
     let mut out = Vec::with_capacity(frames);
     let mut casual = true;
     while out.len() < frames {
-        let len = if casual { rng.gen_range(frames / 8..frames / 4 + 2) } else { rng.gen_range(frames / 12..frames / 6 + 2) }.max(8);
-        out.extend(std::iter::repeat(if casual { Phase::Casual } else { Phase::Precision }).take(len));
+        let len = if casual {
+            rng.gen_range(frames / 8..frames / 4 + 2)
+        } else {
+            rng.gen_range(frames / 12..frames / 6 + 2)
+        }
+        .max(8);
+        out.extend(
+            std::iter::repeat(if casual {
+                Phase::Casual
+            } else {
+                Phase::Precision
+            })
+            .take(len),
+        );
         casual = !casual;
     }
     out.truncate(frames);
@@ -50,7 +62,10 @@ pub fn dataset(episodes: usize, frames: usize, dims: usize, seed: u64) -> Datase
                 index: i,
                 state: Matrix::new(frames, dims, state),
                 action,
-                extra: vec![Feature { name: "qvel".into(), values: Matrix::new(frames, dims, vec![0.0; frames * dims]) }],
+                extra: vec![Feature {
+                    name: "qvel".into(),
+                    values: Matrix::new(frames, dims, vec![0.0; frames * dims]),
+                }],
                 cameras: Vec::new(),
                 phases: Some(ph),
                 source: Default::default(),
@@ -58,13 +73,26 @@ pub fn dataset(episodes: usize, frames: usize, dims: usize, seed: u64) -> Datase
             }
         })
         .collect();
-    Dataset { root: Default::default(), format: Format::ActHdf5, fps: 50.0, robot: Some("synthetic".into()), tasks: Vec::new(), episodes: eps }
+    Dataset {
+        root: Default::default(),
+        format: Format::ActHdf5,
+        fps: 50.0,
+        robot: Some("synthetic".into()),
+        tasks: Vec::new(),
+        episodes: eps,
+    }
 }
 
 /// Proxy samples `[T, N, K, A]` in normalised units: each sample of chunk j predicts the
 /// normalised action of time j+k plus noise σ = 0.03 where time j+k is precision, 0.6 where casual
 /// (the planted spreads of `shared/reference/entropy.md`).
-pub fn samples(actions: &Matrix, phases: &[Phase], n: usize, k: usize, seed: u64) -> anyhow::Result<ChunkSamples> {
+pub fn samples(
+    actions: &Matrix,
+    phases: &[Phase],
+    n: usize,
+    k: usize,
+    seed: u64,
+) -> anyhow::Result<ChunkSamples> {
     let (t, a) = (actions.rows, actions.cols);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let unit = Normal::new(0.0f32, 1.0)?;
@@ -73,7 +101,11 @@ pub fn samples(actions: &Matrix, phases: &[Phase], n: usize, k: usize, seed: u64
         for _ in 0..n {
             for kk in 0..k {
                 let target = (j + kk).min(t - 1);
-                let sigma = if phases[target] == Phase::Precision { 0.03 } else { 0.6 };
+                let sigma = if phases[target] == Phase::Precision {
+                    0.03
+                } else {
+                    0.6
+                };
                 for &v in actions.row(target) {
                     data.push(v + sigma * unit.sample(&mut rng));
                 }

@@ -299,7 +299,7 @@ fn kernel_sums(
     sums.clear();
     sums.resize(m, 1.0);
     scratch.clear();
-    scratch.resize(scratch_len(m), 0.0);
+    scratch.resize(scratch_len(m, a), 0.0);
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
@@ -314,10 +314,11 @@ fn kernel_sums(
 
 const LANES: usize = 8;
 
-/// Scratch layout: `[dist (padded) | column sums (padded + LANES)]`; the column window of row i
-/// is `i+1 .. i+1+lanes`, which may run up to 7 slots past m.
-fn scratch_len(m: usize) -> usize {
-    2 * m.div_ceil(LANES) * LANES + LANES
+/// Scratch layout: `[points in zero-padded rows (A × stride) | column sums (stride)]`, stride =
+/// m rounded up to whole lanes plus one lane: a block starting at any j0 < m stays inside.
+fn scratch_len(m: usize, a: usize) -> usize {
+    let stride = m.div_ceil(LANES) * LANES + LANES;
+    a * stride + stride
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -333,7 +334,8 @@ unsafe fn upper_triangle_avx2(
     upper_triangle(points, m, a, c, sums, scratch)
 }
 
-/// The pairwise loop. Row i visits j > i once and credits both i and j (the kernel is symmetric).
+/// The pairwise loop. Row i visits j > i once, in blocks of 8 lanes whose squared distances
+/// stay in registers across all A dims, and credits the kernel to both i and j (symmetry).
 #[inline(always)]
 fn upper_triangle(
     points: &[f32],
@@ -343,38 +345,37 @@ fn upper_triangle(
     sums: &mut [f64],
     scratch: &mut [f32],
 ) {
-    let (dist, col) = scratch.split_at_mut(m.div_ceil(LANES) * LANES);
-    for i in 0..m {
-        let len = m - i - 1;
-        if len == 0 {
-            break;
-        }
-        let lanes = len.div_ceil(LANES) * LANES;
-        let dist = &mut dist[..lanes];
-        dist.fill(0.0);
-        for d in 0..a {
-            let row = &points[d * m..(d + 1) * m];
-            let xi = row[i];
-            let xs = &row[i + 1..];
-            for (acc, &x) in dist.iter_mut().zip(xs) {
-                let diff = x - xi;
-                *acc = diff.mul_add(diff, *acc);
-            }
-        }
-        // Lanes past `len` hold distance 0 → kernel 1; they are masked out of the row sum below
-        // and land in column slots ≥ m, which are never read.
+    let stride = m.div_ceil(LANES) * LANES + LANES;
+    let (padded, col) = scratch.split_at_mut(a * stride);
+    // Copy into rows of `stride` (a whole number of lanes, zero tail) so blocks never run out.
+    padded.fill(0.0);
+    for d in 0..a {
+        padded[d * stride..d * stride + m].copy_from_slice(&points[d * m..(d + 1) * m]);
+    }
+    let padded = &*padded;
+    for i in 0..m.saturating_sub(1) {
         let mut row_acc = [0.0f32; LANES];
-        let col = &mut col[i + 1..i + 1 + lanes];
-        for (dc, cc) in dist.chunks_exact(LANES).zip(col.chunks_exact_mut(LANES)) {
+        let mut j0 = i + 1;
+        while j0 < m {
+            let mut acc = [0.0f32; LANES];
+            for d in 0..a {
+                let row = &padded[d * stride..(d + 1) * stride];
+                let xi = row[i];
+                let xs = &row[j0..j0 + LANES];
+                for l in 0..LANES {
+                    let diff = xs[l] - xi;
+                    acc[l] = diff.mul_add(diff, acc[l]);
+                }
+            }
+            let cc = &mut col[j0..j0 + LANES];
             for l in 0..LANES {
-                let e = exp_neg(dc[l] * c);
+                let e = if j0 + l < m { exp_neg(acc[l] * c) } else { 0.0 };
                 row_acc[l] += e;
                 cc[l] += e;
             }
+            j0 += LANES;
         }
-        let tail = lanes - len;
-        let row_sum: f64 = row_acc.iter().map(|&v| v as f64).sum::<f64>() - tail as f64;
-        sums[i] += row_sum;
+        sums[i] += row_acc.iter().map(|&v| v as f64).sum::<f64>();
     }
     for (s, &cs) in sums.iter_mut().zip(col.iter()) {
         *s += cs as f64;
@@ -465,7 +466,7 @@ mod tests {
                 for (g, w) in sums.iter().zip(&want) {
                     assert!((g - w).abs() < 1e-5 * w, "h={h}: {g} vs {w}");
                 }
-                let (mut s2, mut scratch2) = (vec![1.0; m], vec![0.0; scratch_len(m)]);
+                let (mut s2, mut scratch2) = (vec![1.0; m], vec![0.0; scratch_len(m, a)]);
                 upper_triangle(
                     &points,
                     m,

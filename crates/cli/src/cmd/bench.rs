@@ -43,7 +43,13 @@ pub fn run(args: Args) -> Result<()> {
     let mut t_entropy = 0.0;
     let mut curves = Vec::with_capacity(args.episodes);
     for (i, ep) in ds.episodes.iter().enumerate() {
-        let s = synthetic::samples(&ep.action, ep.phases.as_deref().unwrap_or_default(), args.samples, args.chunk, 100 + i as u64)?;
+        let s = synthetic::samples(
+            &ep.action,
+            ep.phases.as_deref().unwrap_or_default(),
+            args.samples,
+            args.chunk,
+            100 + i as u64,
+        )?;
         let t0 = Instant::now();
         curves.push(episode_entropy(&s, estimator, 1.0)?);
         t_entropy += t0.elapsed().as_secs_f64();
@@ -55,19 +61,48 @@ pub fn run(args: Args) -> Result<()> {
     let t_segment = t0.elapsed().as_secs_f64();
     let labels: Vec<_> = segs.into_iter().map(|s| s.labels).collect();
     let t0 = Instant::now();
-    let cfg = PlanConfig { r_low: 2, r_high: 4, chunk: crate::stages::fast_chunk(&labels, &PlanConfig { r_low: 2, r_high: 4, chunk: 3, walk: Walk::Paper }, args.chunk), walk: Walk::Paper };
+    let cfg = PlanConfig {
+        r_low: 2,
+        r_high: 4,
+        chunk: crate::stages::fast_chunk(
+            &labels,
+            &PlanConfig {
+                r_low: 2,
+                r_high: 4,
+                chunk: 3,
+                walk: Walk::Paper,
+            },
+            args.chunk,
+        ),
+        walk: Walk::Paper,
+    };
     let plans = crate::stages::plan_all(&labels, &cfg)?;
     let t_plan = t0.elapsed().as_secs_f64();
-    let f1: f64 = labels.iter().zip(&ds.episodes).map(|(l, e)| crate::stages::precision_f1(l, e.phases.as_deref().unwrap_or_default())).sum::<f64>() / labels.len().max(1) as f64;
+    let f1: f64 = labels
+        .iter()
+        .zip(&ds.episodes)
+        .map(|(l, e)| crate::stages::precision_f1(l, e.phases.as_deref().unwrap_or_default()))
+        .sum::<f64>()
+        / labels.len().max(1) as f64;
     let total = t_entropy + t_segment + t_plan;
     let threads = rayon::current_num_threads();
-    println!("bench: {} episodes × {} frames, N = {}, K = {}, A = {}, {} estimator, {threads} threads", args.episodes, args.frames, args.samples, args.chunk, args.dims, args.estimator);
+    println!(
+        "bench: {} episodes × {} frames, N = {}, K = {}, A = {}, {} estimator, {threads} threads",
+        args.episodes, args.frames, args.samples, args.chunk, args.dims, args.estimator
+    );
     println!("  entropy  {t_entropy:8.3} s");
     println!("  segment  {t_segment:8.3} s  (isolation forest + HDBSCAN)");
-    println!("  plan     {t_plan:8.3} s  (K = {}, {} frames planned)", cfg.chunk, plans.iter().map(|(p, _)| p.frames()).sum::<usize>());
+    println!(
+        "  plan     {t_plan:8.3} s  (K = {}, {} frames planned)",
+        cfg.chunk,
+        plans.iter().map(|(p, _)| p.frames()).sum::<usize>()
+    );
     println!("  total    {total:8.3} s   (precision F1 vs planted phases {f1:.3})");
     if let Some(p) = args.json {
-        crate::run::write_json(&p, &serde_json::json!({"episodes": args.episodes, "frames": args.frames, "N": args.samples, "K": args.chunk, "A": args.dims, "threads": threads, "entropy_s": t_entropy, "segment_s": t_segment, "plan_s": t_plan, "total_s": total, "precision_f1": f1}))?;
+        crate::run::write_json(
+            &p,
+            &serde_json::json!({"episodes": args.episodes, "frames": args.frames, "N": args.samples, "K": args.chunk, "A": args.dims, "threads": threads, "entropy_s": t_entropy, "segment_s": t_segment, "plan_s": t_plan, "total_s": total, "precision_f1": f1}),
+        )?;
     }
     Ok(())
 }

@@ -32,7 +32,10 @@ pub struct Args {
 /// generated dataset with known phases and proxy samples whose spread follows those phases.
 pub fn run(args: Args) -> Result<()> {
     if args.out.join("entropy.json").exists() {
-        bail!("{}: already holds a run; choose another --out or remove it", args.out.display());
+        bail!(
+            "{}: already holds a run; choose another --out or remove it",
+            args.out.display()
+        );
     }
     std::fs::create_dir_all(&args.out)?;
     let ds = synthetic::dataset(args.episodes, args.frames, 14, args.seed);
@@ -44,13 +47,28 @@ pub fn run(args: Args) -> Result<()> {
     let pb = crate::progress::bar(ds.episodes.len() as u64, "samples");
     for (i, ep) in ds.episodes.iter().enumerate() {
         let phases = ep.phases.as_deref().unwrap_or_default();
-        let s = synthetic::samples(&ep.action, phases, args.samples, args.chunk, args.seed.wrapping_add(1000 + i as u64))?;
-        write_npy(&samples_dir.join(format!("episode_{i}.npy")), &[s.frames(), s.samples(), s.chunk(), s.action_dim()], s.as_slice())?;
+        let s = synthetic::samples(
+            &ep.action,
+            phases,
+            args.samples,
+            args.chunk,
+            args.seed.wrapping_add(1000 + i as u64),
+        )?;
+        write_npy(
+            &samples_dir.join(format!("episode_{i}.npy")),
+            &[s.frames(), s.samples(), s.chunk(), s.action_dim()],
+            s.as_slice(),
+        )?;
         pb.inc(1);
     }
     pb.finish_and_clear();
     println!("demo: {} episodes × {} frames written to {} (ground-truth phases inside), proxy samples N = {}, K = {} in {}", args.episodes, args.frames, data_dir.display(), args.samples, args.chunk, samples_dir.display());
-    super::entropy::run(super::entropy::Args { samples: samples_dir, out: args.out.clone(), estimator: demospeedup_core::Estimator::Paper, bandwidth: "1.0".into() })?;
+    super::entropy::run(super::entropy::Args {
+        samples: samples_dir,
+        out: args.out.clone(),
+        estimator: demospeedup_core::Estimator::Paper,
+        bandwidth: "1.0".into(),
+    })?;
     super::segment::run(super::segment::Args {
         run: args.out.clone(),
         rule: PrecisionRule::Paper,
@@ -62,12 +80,29 @@ pub fn run(args: Args) -> Result<()> {
         seed: args.seed,
         truth: Some(data_dir.clone()),
     })?;
-    super::plan::run(super::plan::Args { run: args.out.clone(), r_low: 2, r_high: 4, chunk: None, proxy_chunk: None, walk: demospeedup_core::Walk::Paper })?;
+    super::plan::run(super::plan::Args {
+        run: args.out.clone(),
+        r_low: 2,
+        r_high: 4,
+        chunk: None,
+        proxy_chunk: None,
+        walk: demospeedup_core::Walk::Paper,
+    })?;
     let fast = args.out.join("accelerated");
     if fast.exists() {
         std::fs::remove_dir_all(&fast)?;
     }
-    super::export::run(super::export::Args { run: args.out.clone(), dataset: data_dir, format: "act-hdf5".into(), out: fast, drop_cameras: false })?;
-    println!("demo: done — plots in {}, metrics in {}", args.out.join("plots").display(), args.out.join("metrics.json").display());
+    super::export::run(super::export::Args {
+        run: args.out.clone(),
+        dataset: data_dir,
+        format: "act-hdf5".into(),
+        out: fast,
+        drop_cameras: false,
+    })?;
+    println!(
+        "demo: done — plots in {}, metrics in {}",
+        args.out.join("plots").display(),
+        args.out.join("metrics.json").display()
+    );
     Ok(())
 }

@@ -30,7 +30,9 @@ fn parse_estimator(s: &str) -> Result<Estimator, String> {
         "paper" => Ok(Estimator::Paper),
         "official" => Ok(Estimator::Official),
         "paper-literal" => Ok(Estimator::PaperLiteral),
-        o => Err(format!("unknown estimator `{o}`: expected paper, official or paper-literal")),
+        o => Err(format!(
+            "unknown estimator `{o}`: expected paper, official or paper-literal"
+        )),
     }
 }
 
@@ -38,7 +40,9 @@ fn parse_bandwidth(s: &str) -> Result<Bandwidth> {
     Ok(match s {
         "scott" => Bandwidth::Scott,
         "silverman" => Bandwidth::Silverman,
-        v => Bandwidth::Fixed(v.parse().with_context(|| format!("--bandwidth: expected a number, scott or silverman, found `{v}`"))?),
+        v => Bandwidth::Fixed(v.parse().with_context(|| {
+            format!("--bandwidth: expected a number, scott or silverman, found `{v}`")
+        })?),
     })
 }
 
@@ -47,8 +51,15 @@ pub fn sample_files(dir: &Path) -> Result<Vec<(usize, PathBuf)>> {
     let mut out = Vec::new();
     for e in std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
         let p = e?.path();
-        let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        if let Some(i) = name.strip_prefix("episode_").and_then(|r| r.strip_suffix(".npy")).and_then(|n| n.parse().ok()) {
+        let name = p
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        if let Some(i) = name
+            .strip_prefix("episode_")
+            .and_then(|r| r.strip_suffix(".npy"))
+            .and_then(|n| n.parse().ok())
+        {
             out.push((i, p));
         }
     }
@@ -62,11 +73,22 @@ pub fn sample_files(dir: &Path) -> Result<Vec<(usize, PathBuf)>> {
 fn load(path: &Path, expect: Option<(usize, usize, usize)>) -> Result<ChunkSamples> {
     let arr = read_npy(path)?;
     let [t, n, k, a] = arr.shape[..] else {
-        bail!("{}: field `shape`: expected 4 dimensions [T, N, K, A], found {:?}", path.display(), arr.shape);
+        bail!(
+            "{}: field `shape`: expected 4 dimensions [T, N, K, A], found {:?}",
+            path.display(),
+            arr.shape
+        );
     };
     if let Some(e) = expect {
         if (n, k, a) != e {
-            bail!("{}: field `shape`: expected [T, {}, {}, {}] (as the first episode), found {:?}", path.display(), e.0, e.1, e.2, arr.shape);
+            bail!(
+                "{}: field `shape`: expected [T, {}, {}, {}] (as the first episode), found {:?}",
+                path.display(),
+                e.0,
+                e.1,
+                e.2,
+                arr.shape
+            );
         }
     }
     ChunkSamples::new(arr.data, t, n, k, a).with_context(|| path.display().to_string())
@@ -81,7 +103,10 @@ pub fn run(args: Args) -> Result<()> {
         Bandwidth::Fixed(h) => h,
         _ => {
             // A data-adaptive bandwidth is computed once, over every episode (two passes).
-            let all: Vec<ChunkSamples> = files.iter().map(|(_, p)| load(p, Some(shape))).collect::<Result<_>>()?;
+            let all: Vec<ChunkSamples> = files
+                .iter()
+                .map(|(_, p)| load(p, Some(shape)))
+                .collect::<Result<_>>()?;
             dataset_bandwidth(rule, all.iter())?
         }
     };
@@ -93,13 +118,26 @@ pub fn run(args: Args) -> Result<()> {
             Some(s) => s,
             None => load(p, Some(shape))?,
         };
-        let entropy = episode_entropy(&s, args.estimator, h).with_context(|| p.display().to_string())?;
-        episodes.push(EpisodeEntropy { episode: *i, entropy });
+        let entropy =
+            episode_entropy(&s, args.estimator, h).with_context(|| p.display().to_string())?;
+        episodes.push(EpisodeEntropy {
+            episode: *i,
+            entropy,
+        });
         pb.inc(1);
     }
     pb.finish_and_clear();
-    let name = serde_json::to_value(args.estimator)?.as_str().unwrap_or_default().to_string();
-    let file = EntropyFile { estimator: name.clone(), bandwidth: h, chunk: shape.1, samples_per_frame: shape.0, episodes };
+    let name = serde_json::to_value(args.estimator)?
+        .as_str()
+        .unwrap_or_default()
+        .to_string();
+    let file = EntropyFile {
+        estimator: name.clone(),
+        bandwidth: h,
+        chunk: shape.1,
+        samples_per_frame: shape.0,
+        episodes,
+    };
     write_json(&args.out.join("entropy.json"), &file)?;
     #[derive(Serialize)]
     struct Config<'a> {
@@ -108,9 +146,29 @@ pub fn run(args: Args) -> Result<()> {
         bandwidth: &'a str,
         resolved_bandwidth: f64,
     }
-    write_config(&args.out, "entropy", &Config { samples: &args.samples, estimator: &name, bandwidth: &args.bandwidth, resolved_bandwidth: h })?;
+    write_config(
+        &args.out,
+        "entropy",
+        &Config {
+            samples: &args.samples,
+            estimator: &name,
+            bandwidth: &args.bandwidth,
+            resolved_bandwidth: h,
+        },
+    )?;
     let frames: usize = file.episodes.iter().map(|e| e.entropy.len()).sum();
-    super::record_metrics(&args.out, "entropy", serde_json::json!({"episodes": file.episodes.len(), "frames": frames, "estimator": name, "bandwidth": h, "N": shape.0, "K": shape.1, "A": shape.2}))?;
-    println!("entropy: {} episodes, {frames} frames (N = {}, K = {}, A = {}, {name}, h = {h:.4}) → {}", file.episodes.len(), shape.0, shape.1, shape.2, args.out.join("entropy.json").display());
+    super::record_metrics(
+        &args.out,
+        "entropy",
+        serde_json::json!({"episodes": file.episodes.len(), "frames": frames, "estimator": name, "bandwidth": h, "N": shape.0, "K": shape.1, "A": shape.2}),
+    )?;
+    println!(
+        "entropy: {} episodes, {frames} frames (N = {}, K = {}, A = {}, {name}, h = {h:.4}) → {}",
+        file.episodes.len(),
+        shape.0,
+        shape.1,
+        shape.2,
+        args.out.join("entropy.json").display()
+    );
     Ok(())
 }

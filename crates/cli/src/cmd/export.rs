@@ -32,9 +32,17 @@ pub fn run(args: Args) -> Result<()> {
         "paper" => Walk::Paper,
         "official-aloha" => Walk::OfficialAloha,
         "official-bigym" => Walk::OfficialBigym,
-        o => bail!("{}: field `walk`: unknown walk `{o}`", args.run.join("plan.json").display()),
+        o => bail!(
+            "{}: field `walk`: unknown walk `{o}`",
+            args.run.join("plan.json").display()
+        ),
     };
-    let config = PlanConfig { r_low: plan.r_low, r_high: plan.r_high, chunk: plan.chunk, walk };
+    let config = PlanConfig {
+        r_low: plan.r_low,
+        r_high: plan.r_high,
+        chunk: plan.chunk,
+        walk,
+    };
     let ds = read_any(&args.dataset)?;
     ds.validate(1)?;
     let phases: Vec<_> = labels.episodes.iter().map(|e| e.labels.clone()).collect();

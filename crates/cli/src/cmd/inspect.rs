@@ -1,5 +1,7 @@
 use std::path::PathBuf;
 
+use std::fmt::Write as _;
+
 use anyhow::Result;
 use demospeedup_data::read_any;
 
@@ -17,8 +19,16 @@ pub fn run(args: Args) -> Result<()> {
     let lengths: Vec<usize> = ds.episodes.iter().map(|e| e.len()).collect();
     let stats = ds.stats();
     let first = &ds.episodes[0];
-    let cameras: Vec<String> = first.cameras.iter().map(|c| format!("{} {}x{}", c.name, c.width, c.height)).collect();
-    let extras: Vec<String> = first.extra.iter().map(|f| format!("{} [{}]", f.name, f.values.cols)).collect();
+    let cameras: Vec<String> = first
+        .cameras
+        .iter()
+        .map(|c| format!("{} {}x{}", c.name, c.width, c.height))
+        .collect();
+    let extras: Vec<String> = first
+        .extra
+        .iter()
+        .map(|f| format!("{} [{}]", f.name, f.values.cols))
+        .collect();
     let report = serde_json::json!({
         "path": ds.root, "format": ds.format, "fps": ds.fps, "robot": ds.robot, "tasks": ds.tasks,
         "episodes": lengths.len(), "total_frames": ds.total_frames(),
@@ -29,24 +39,69 @@ pub fn run(args: Args) -> Result<()> {
         "stats": stats,
     });
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
-        return Ok(());
+        return super::print(&format!("{}\n", serde_json::to_string_pretty(&report)?));
     }
-    println!("dataset   {}", ds.root.display());
-    println!("format    {:?}   fps {}   robot {}", ds.format, ds.fps, ds.robot.as_deref().unwrap_or("-"));
-    println!("episodes  {}   frames {}   length min/mean/max {}/{:.1}/{}", lengths.len(), ds.total_frames(), report["length_min"], report["length_mean"].as_f64().unwrap_or(0.0), report["length_max"]);
-    println!("state     {} dims   action {} dims   phase labels {}", ds.state_dim(), ds.action_dim(), if first.phases.is_some() { "yes" } else { "no" });
-    println!("extras    {}", if extras.is_empty() { "-".into() } else { extras.join(", ") });
-    println!("cameras   {}", if cameras.is_empty() { "-".into() } else { cameras.join(", ") });
+    let mut text = String::new();
+    let _ = writeln!(text, "dataset   {}", ds.root.display());
+    let _ = writeln!(
+        text,
+        "format    {:?}   fps {}   robot {}",
+        ds.format,
+        ds.fps,
+        ds.robot.as_deref().unwrap_or("-")
+    );
+    let _ = writeln!(
+        text,
+        "episodes  {}   frames {}   length min/mean/max {}/{:.1}/{}",
+        lengths.len(),
+        ds.total_frames(),
+        report["length_min"],
+        report["length_mean"].as_f64().unwrap_or(0.0),
+        report["length_max"]
+    );
+    let _ = writeln!(
+        text,
+        "state     {} dims   action {} dims   phase labels {}",
+        ds.state_dim(),
+        ds.action_dim(),
+        if first.phases.is_some() { "yes" } else { "no" }
+    );
+    let _ = writeln!(
+        text,
+        "extras    {}",
+        if extras.is_empty() {
+            "-".into()
+        } else {
+            extras.join(", ")
+        }
+    );
+    let _ = writeln!(
+        text,
+        "cameras   {}",
+        if cameras.is_empty() {
+            "-".into()
+        } else {
+            cameras.join(", ")
+        }
+    );
     if !ds.tasks.is_empty() {
-        println!("tasks     {}", ds.tasks.join(" | "));
+        let _ = writeln!(text, "tasks     {}", ds.tasks.join(" | "));
     }
-    let fmt = |v: &[f64]| v.iter().map(|x| format!("{x:+.3}")).collect::<Vec<_>>().join(" ");
-    println!("action mean  {}", fmt(&stats.action.mean));
-    println!("action std   {}  (clipped to [1e-2, 10])", fmt(&stats.action.std));
-    println!("action min   {}", fmt(&stats.action.min));
-    println!("action max   {}", fmt(&stats.action.max));
-    println!("state mean   {}", fmt(&stats.state.mean));
-    println!("state std    {}", fmt(&stats.state.std));
-    Ok(())
+    let fmt = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x:+.3}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    let _ = writeln!(text, "action mean  {}", fmt(&stats.action.mean));
+    let _ = writeln!(
+        text,
+        "action std   {}  (clipped to [1e-2, 10])",
+        fmt(&stats.action.std)
+    );
+    let _ = writeln!(text, "action min   {}", fmt(&stats.action.min));
+    let _ = writeln!(text, "action max   {}", fmt(&stats.action.max));
+    let _ = writeln!(text, "state mean   {}", fmt(&stats.state.mean));
+    let _ = writeln!(text, "state std    {}", fmt(&stats.state.std));
+    super::print(&text)
 }

@@ -16,7 +16,20 @@ use serde_json::Value;
 /// Merges one stage's metrics into `<run>/metrics.json` (`{stage: {...}}`), atomically.
 pub fn record_metrics(run: &Path, stage: &str, metrics: Value) -> Result<()> {
     let path = run.join("metrics.json");
-    let mut all: serde_json::Map<String, Value> = if path.is_file() { crate::run::read_json(&path)? } else { serde_json::Map::new() };
+    let mut all: serde_json::Map<String, Value> = if path.is_file() {
+        crate::run::read_json(&path)?
+    } else {
+        serde_json::Map::new()
+    };
     all.insert(stage.to_string(), metrics);
     crate::run::write_json(&path, &all)
+}
+
+/// Writes to stdout; a closed pipe (`| head`) is not an error.
+pub fn print(text: &str) -> Result<()> {
+    use std::io::Write;
+    match std::io::stdout().lock().write_all(text.as_bytes()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        other => Ok(other?),
+    }
 }

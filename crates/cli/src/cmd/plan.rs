@@ -4,7 +4,10 @@ use anyhow::Result;
 use demospeedup_core::{PlanConfig, Walk};
 use serde::Serialize;
 
-use crate::run::{read_json, require, write_config, write_json, EntropyFile, EpisodePlanJson, LabelsFile, PlanFile, PlanTotals};
+use crate::run::{
+    read_json, require, write_config, write_json, EntropyFile, EpisodePlanJson, LabelsFile,
+    PlanFile, PlanTotals,
+};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -33,7 +36,9 @@ fn parse_walk(s: &str) -> Result<Walk, String> {
         "paper" => Ok(Walk::Paper),
         "official-aloha" => Ok(Walk::OfficialAloha),
         "official-bigym" => Ok(Walk::OfficialBigym),
-        o => Err(format!("unknown walk `{o}`: expected paper, official-aloha or official-bigym")),
+        o => Err(format!(
+            "unknown walk `{o}`: expected paper, official-aloha or official-bigym"
+        )),
     }
 }
 
@@ -44,16 +49,39 @@ pub fn run(args: Args) -> Result<()> {
         None => read_json::<EntropyFile>(&require(&args.run, "entropy.json", "entropy")?)?.chunk,
     };
     let phases: Vec<Vec<_>> = labels.episodes.iter().map(|e| e.labels.clone()).collect();
-    let probe = PlanConfig { r_low: args.r_low, r_high: args.r_high, chunk: 3, walk: args.walk };
+    let probe = PlanConfig {
+        r_low: args.r_low,
+        r_high: args.r_high,
+        chunk: 3,
+        walk: args.walk,
+    };
     let suggested = crate::stages::fast_chunk(&phases, &probe, proxy_chunk);
-    let config = PlanConfig { chunk: args.chunk.unwrap_or(suggested), ..probe };
+    let config = PlanConfig {
+        chunk: args.chunk.unwrap_or(suggested),
+        ..probe
+    };
     let plans = crate::stages::plan_all(&phases, &config)?;
     let frames: usize = plans.iter().map(|(_, s)| s.frames).sum();
     let steps: usize = plans.iter().map(|(_, s)| s.steps).sum();
-    let stride_w: f64 = plans.iter().map(|(_, s)| s.mean_stride * s.frames as f64).sum();
-    let prec_w: f64 = plans.iter().map(|(_, s)| s.precision_share * s.frames as f64).sum();
-    let totals = PlanTotals { frames, steps, speedup: frames as f64 / steps.max(1) as f64, mean_stride: stride_w / frames.max(1) as f64, precision_share: prec_w / frames.max(1) as f64 };
-    let walk = serde_json::to_value(args.walk)?.as_str().unwrap_or_default().to_string();
+    let stride_w: f64 = plans
+        .iter()
+        .map(|(_, s)| s.mean_stride * s.frames as f64)
+        .sum();
+    let prec_w: f64 = plans
+        .iter()
+        .map(|(_, s)| s.precision_share * s.frames as f64)
+        .sum();
+    let totals = PlanTotals {
+        frames,
+        steps,
+        speedup: frames as f64 / steps.max(1) as f64,
+        mean_stride: stride_w / frames.max(1) as f64,
+        precision_share: prec_w / frames.max(1) as f64,
+    };
+    let walk = serde_json::to_value(args.walk)?
+        .as_str()
+        .unwrap_or_default()
+        .to_string();
     let file = PlanFile {
         r_low: args.r_low,
         r_high: args.r_high,
@@ -61,7 +89,12 @@ pub fn run(args: Args) -> Result<()> {
         proxy_chunk,
         suggested_chunk: suggested,
         walk: walk.clone(),
-        episodes: labels.episodes.iter().zip(&plans).map(|(e, (p, s))| EpisodePlanJson::new(e.episode, p, *s)).collect(),
+        episodes: labels
+            .episodes
+            .iter()
+            .zip(&plans)
+            .map(|(e, (p, s))| EpisodePlanJson::new(e.episode, p, *s))
+            .collect(),
         summary: totals,
     };
     write_json(&args.run.join("plan.json"), &file)?;
@@ -73,9 +106,23 @@ pub fn run(args: Args) -> Result<()> {
         proxy_chunk: usize,
         walk: &'a str,
     }
-    write_config(&args.run, "plan", &Config { r_low: args.r_low, r_high: args.r_high, chunk: config.chunk, proxy_chunk, walk: &walk })?;
+    write_config(
+        &args.run,
+        "plan",
+        &Config {
+            r_low: args.r_low,
+            r_high: args.r_high,
+            chunk: config.chunk,
+            proxy_chunk,
+            walk: &walk,
+        },
+    )?;
     let t = &file.summary;
-    super::record_metrics(&args.run, "plan", serde_json::json!({"speedup": t.speedup, "mean_stride": t.mean_stride, "precision_share": t.precision_share, "chunk": config.chunk, "suggested_chunk": suggested, "proxy_chunk": proxy_chunk, "frames": t.frames, "steps": t.steps}))?;
+    super::record_metrics(
+        &args.run,
+        "plan",
+        serde_json::json!({"speedup": t.speedup, "mean_stride": t.mean_stride, "precision_share": t.precision_share, "chunk": config.chunk, "suggested_chunk": suggested, "proxy_chunk": proxy_chunk, "frames": t.frames, "steps": t.steps}),
+    )?;
     println!(
         "plan: speed-up {:.2}× ({} source frames in {} steps), mean stride {:.2}, precision {:.1} %, K = {} (suggested {suggested} from K_proxy {proxy_chunk}) → {}",
         t.speedup,

@@ -5,7 +5,9 @@ use demospeedup_core::{HdbscanConfig, IsolationForestConfig, PrecisionRule, Segm
 use demospeedup_data::read_any;
 use serde::Serialize;
 
-use crate::run::{read_json, require, write_config, write_json, EntropyFile, EpisodeLabels, LabelsFile};
+use crate::run::{
+    read_json, require, write_config, write_json, EntropyFile, EpisodeLabels, LabelsFile,
+};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -45,7 +47,9 @@ fn parse_rule(s: &str) -> Result<PrecisionRule, String> {
         "paper" => Ok(PrecisionRule::Paper),
         "official-aloha" => Ok(PrecisionRule::OfficialAloha),
         "official-bigym" => Ok(PrecisionRule::OfficialBigym),
-        o => Err(format!("unknown rule `{o}`: expected paper, official-aloha or official-bigym")),
+        o => Err(format!(
+            "unknown rule `{o}`: expected paper, official-aloha or official-bigym"
+        )),
     }
 }
 
@@ -58,23 +62,44 @@ pub fn run(args: Args) -> Result<()> {
         o => bail!("--outliers: expected auto, isolation-forest or none, found `{o}`"),
     };
     let config = SegmentConfig {
-        outliers: use_if.then_some(IsolationForestConfig { n_trees: args.trees, contamination: args.contamination, seed: args.seed, ..Default::default() }),
-        hdbscan: HdbscanConfig { min_cluster_size: args.min_cluster_size, min_samples: args.min_samples },
+        outliers: use_if.then_some(IsolationForestConfig {
+            n_trees: args.trees,
+            contamination: args.contamination,
+            seed: args.seed,
+            ..Default::default()
+        }),
+        hdbscan: HdbscanConfig {
+            min_cluster_size: args.min_cluster_size,
+            min_samples: args.min_samples,
+        },
         rule: args.rule,
     };
     let truth = match &args.truth {
         Some(p) => {
             let ds = read_any(p)?;
             if ds.episodes.len() != entropy.episodes.len() {
-                bail!("{}: {} episodes, but entropy.json has {}", p.display(), ds.episodes.len(), entropy.episodes.len());
+                bail!(
+                    "{}: {} episodes, but entropy.json has {}",
+                    p.display(),
+                    ds.episodes.len(),
+                    entropy.episodes.len()
+                );
             }
-            Some(ds.episodes.into_iter().map(|e| e.phases).collect::<Vec<_>>())
+            Some(
+                ds.episodes
+                    .into_iter()
+                    .map(|e| e.phases)
+                    .collect::<Vec<_>>(),
+            )
         }
         None => None,
     };
     let curves: Vec<Vec<f64>> = entropy.episodes.iter().map(|e| e.entropy.clone()).collect();
     let segs = crate::stages::segment_all(&curves, &config)?;
-    let rule = serde_json::to_value(args.rule)?.as_str().unwrap_or_default().to_string();
+    let rule = serde_json::to_value(args.rule)?
+        .as_str()
+        .unwrap_or_default()
+        .to_string();
     std::fs::create_dir_all(args.run.join("plots"))?;
     let pb = crate::progress::bar(segs.len() as u64, "plots");
     let mut f1s = Vec::new();
@@ -85,8 +110,20 @@ pub fn run(args: Args) -> Result<()> {
                 f1s.push(crate::stages::precision_f1(&s.labels, t));
             }
         }
-        let title = format!("episode {} — entropy ({}), precision (green) / casual (red){}", e.episode, entropy.estimator, if tr.is_some() { ", truth below" } else { "" });
-        crate::plot::entropy_plot(&args.run.join(format!("plots/episode_{}.png", e.episode)), &title, &s.z_entropy, &s.labels, &s.outliers, tr)?;
+        let title = format!(
+            "episode {} — entropy ({}), precision (green) / casual (red){}",
+            e.episode,
+            entropy.estimator,
+            if tr.is_some() { ", truth below" } else { "" }
+        );
+        crate::plot::entropy_plot(
+            &args.run.join(format!("plots/episode_{}.png", e.episode)),
+            &title,
+            &s.z_entropy,
+            &s.labels,
+            &s.outliers,
+            tr,
+        )?;
         pb.inc(1);
     }
     pb.finish_and_clear();
@@ -97,7 +134,12 @@ pub fn run(args: Args) -> Result<()> {
             .episodes
             .iter()
             .zip(&segs)
-            .map(|(e, s)| EpisodeLabels { episode: e.episode, labels: s.labels.clone(), outliers: (0..s.outliers.len()).filter(|&i| s.outliers[i]).collect(), clusters: s.clusters.clone() })
+            .map(|(e, s)| EpisodeLabels {
+                episode: e.episode,
+                labels: s.labels.clone(),
+                outliers: (0..s.outliers.len()).filter(|&i| s.outliers[i]).collect(),
+                clusters: s.clusters.clone(),
+            })
             .collect(),
     };
     write_json(&args.run.join("labels.json"), &file)?;
@@ -111,12 +153,41 @@ pub fn run(args: Args) -> Result<()> {
         min_samples: usize,
         seed: u64,
     }
-    write_config(&args.run, "segment", &Config { rule: &rule, outliers: use_if, contamination: args.contamination, trees: args.trees, min_cluster_size: args.min_cluster_size, min_samples: args.min_samples, seed: args.seed })?;
+    write_config(
+        &args.run,
+        "segment",
+        &Config {
+            rule: &rule,
+            outliers: use_if,
+            contamination: args.contamination,
+            trees: args.trees,
+            min_cluster_size: args.min_cluster_size,
+            min_samples: args.min_samples,
+            seed: args.seed,
+        },
+    )?;
     let frames: usize = segs.iter().map(|s| s.labels.len()).sum();
-    let precision: usize = segs.iter().map(|s| s.labels.iter().filter(|&&p| p == demospeedup_core::Phase::Precision).count()).sum();
+    let precision: usize = segs
+        .iter()
+        .map(|s| {
+            s.labels
+                .iter()
+                .filter(|&&p| p == demospeedup_core::Phase::Precision)
+                .count()
+        })
+        .sum();
     let mean_f1 = (!f1s.is_empty()).then(|| f1s.iter().sum::<f64>() / f1s.len() as f64);
-    super::record_metrics(&args.run, "segment", serde_json::json!({"rule": rule, "frames": frames, "precision_share": precision as f64 / frames.max(1) as f64, "precision_f1_vs_truth": mean_f1, "per_episode_f1": f1s}))?;
-    print!("segment: {} episodes, precision share {:.1} % ({rule}{})", segs.len(), 100.0 * precision as f64 / frames.max(1) as f64, if use_if { ", isolation forest" } else { "" });
+    super::record_metrics(
+        &args.run,
+        "segment",
+        serde_json::json!({"rule": rule, "frames": frames, "precision_share": precision as f64 / frames.max(1) as f64, "precision_f1_vs_truth": mean_f1, "per_episode_f1": f1s}),
+    )?;
+    print!(
+        "segment: {} episodes, precision share {:.1} % ({rule}{})",
+        segs.len(),
+        100.0 * precision as f64 / frames.max(1) as f64,
+        if use_if { ", isolation forest" } else { "" }
+    );
     if let Some(f) = mean_f1 {
         print!(", precision F1 vs truth {f:.3}");
     }
