@@ -19,14 +19,12 @@ pub fn phases(frames: usize, rng: &mut ChaCha8Rng) -> Vec<Phase> {
             rng.gen_range(frames / 12..frames / 6 + 2)
         }
         .max(8);
-        out.extend(
-            std::iter::repeat(if casual {
-                Phase::Casual
-            } else {
-                Phase::Precision
-            })
-            .take(len),
-        );
+        let phase = if casual {
+            Phase::Casual
+        } else {
+            Phase::Precision
+        };
+        out.extend(std::iter::repeat_n(phase, len));
         casual = !casual;
     }
     out.truncate(frames);
@@ -36,7 +34,9 @@ pub fn phases(frames: usize, rng: &mut ChaCha8Rng) -> Vec<Phase> {
 /// A smooth 14-D joint trajectory: slow in precision phases, fast in casual ones.
 fn trajectory(phases: &[Phase], dims: usize, rng: &mut ChaCha8Rng) -> Matrix {
     let freq: Vec<f64> = (0..dims).map(|_| rng.gen_range(0.5..1.5)).collect();
-    let phase0: Vec<f64> = (0..dims).map(|_| rng.gen_range(0.0..6.28)).collect();
+    let phase0: Vec<f64> = (0..dims)
+        .map(|_| rng.gen_range(0.0..std::f64::consts::TAU))
+        .collect();
     let mut s = 0.0;
     let mut data = Vec::with_capacity(phases.len() * dims);
     for p in phases {

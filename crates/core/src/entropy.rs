@@ -249,7 +249,7 @@ pub fn pool_entropy(
     estimator: Estimator,
     bandwidth: f64,
 ) -> Result<f64, CoreError> {
-    if m == 0 || points.len() % m != 0 {
+    if m == 0 || !points.len().is_multiple_of(m) {
         return Err(CoreError::Shape(format!(
             "{} values are not M = {m} points",
             points.len()
@@ -555,7 +555,7 @@ mod tests {
     fn identical_samples_give_the_minimum() {
         let (m, a) = (40, 3);
         let same: Vec<f32> = (0..a)
-            .flat_map(|d| std::iter::repeat(d as f32 * 0.3).take(m))
+            .flat_map(|d| std::iter::repeat_n(d as f32 * 0.3, m))
             .collect();
         let h = 0.7f64;
         let min_paper = 0.5 * a as f64 * (2.0 * std::f64::consts::PI * h * h).ln();

@@ -53,7 +53,7 @@ pub fn hdbscan(points: &[f64], dim: usize, config: &HdbscanConfig) -> Result<Vec
             config.min_cluster_size, config.min_samples
         )));
     }
-    if dim == 0 || points.len() % dim != 0 {
+    if dim == 0 || !points.len().is_multiple_of(dim) {
         return Err(CoreError::Shape(format!(
             "{} values are not rows of {dim} coordinates",
             points.len()

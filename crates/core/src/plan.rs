@@ -370,7 +370,7 @@ mod tests {
         // official-code.md §5.1 example: 20 C, 10 P, 15 C, 15 P (T = 60).
         [(C, 20), (P, 10), (C, 15), (P, 15)]
             .iter()
-            .flat_map(|&(p, n)| std::iter::repeat(p).take(n))
+            .flat_map(|&(p, n)| std::iter::repeat_n(p, n))
             .collect()
     }
 
@@ -399,7 +399,7 @@ mod tests {
         assert_eq!(walk_from(&all_c, 0, &c, 4), vec![3, 7, 11, 15]);
         let rel: Vec<usize> = walk_from(&all_c, 3, &c, 4).iter().map(|i| i - 3).collect();
         assert_eq!(rel, vec![1, 5, 9, 13]);
-        assert_eq!(walk_from(&vec![P; 60], 0, &c, 4), vec![1, 3, 5, 7]);
+        assert_eq!(walk_from(&[P; 60], 0, &c, 4), vec![1, 3, 5, 7]);
     }
 
     #[test]
@@ -416,7 +416,7 @@ mod tests {
         let w: Vec<usize> = walk_from(&all_c, 0, &c, 12);
         assert_eq!(w, vec![2, 6, 10, 14, 18, 22, 26, 30, 34, 38, 40, 41]);
         assert_eq!(
-            walk_from(&vec![P; 60], 0, &c, 12),
+            walk_from(&[P; 60], 0, &c, 12),
             vec![2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 23]
         );
     }
@@ -497,7 +497,7 @@ mod tests {
             while labels.len() < t {
                 let p = if rng.gen_bool(0.5) { P } else { C };
                 let n = rng.gen_range(1..=run);
-                labels.extend(std::iter::repeat(p).take(n));
+                labels.extend(std::iter::repeat_n(p, n));
             }
             labels.truncate(t);
             let (r_low, r_high) = [(2, 4), (1, 3), (2, 3), (1, 1), (3, 5)][trial % 5];

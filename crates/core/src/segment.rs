@@ -206,11 +206,10 @@ mod tests {
         use Phase::*;
         assert_eq!(labels, vec![Precision, Precision, Casual, Casual, Casual]);
         // Official ALOHA: any point < 0 → both clusters precision (no frame ≥ 50 here is forced).
-        let mut c2: Vec<i32> = std::iter::repeat(NOISE)
-            .take(50)
+        let mut c2: Vec<i32> = std::iter::repeat_n(NOISE, 50)
             .chain([0, 0, 1, 1, NOISE])
             .collect();
-        let z2: Vec<f64> = std::iter::repeat(-5.0).take(50).chain(z).collect();
+        let z2: Vec<f64> = std::iter::repeat_n(-5.0, 50).chain(z).collect();
         let l2 = apply_rule(&mut c2, &z2, PrecisionRule::OfficialAloha);
         assert_eq!(
             &l2[50..],

@@ -804,7 +804,7 @@ pub fn write_v30(ds: &Dataset, out: &Path, drop_cameras: bool) -> Result<PathBuf
         let mut sa = Vec::new();
         for e in &ds.episodes {
             if let Some(p) = &e.provenance {
-                se.extend(std::iter::repeat(p.episode as i64).take(e.len()));
+                se.extend(std::iter::repeat_n(p.episode as i64, e.len()));
                 so.extend(p.observation.iter().map(|&v| v as i64));
                 sa.extend(p.action.iter().map(|&v| v as i64));
             }

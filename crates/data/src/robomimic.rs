@@ -76,8 +76,8 @@ pub fn read(path: &Path) -> Result<Dataset, DataError> {
                 .dataset(key)
                 .map_err(|e| DataError::corrupt(path, field(&format!("obs/{key}")), e))?;
             let shape = ds.shape();
-            match shape.as_slice() {
-                &[t, h, w, 3] => cameras.push(CameraStream {
+            match *shape.as_slice() {
+                [t, h, w, 3] => cameras.push(CameraStream {
                     name: key.clone(),
                     height: h,
                     width: w,
@@ -88,13 +88,13 @@ pub fn read(path: &Path) -> Result<Dataset, DataError> {
                     },
                     frame_map: None,
                 }),
-                &[_, _] => {
+                [_, _] => {
                     let m = read_matrix(&obs, key, path)
                         .map_err(|e| prefix(e, &field(&format!("obs/{key}"))))?;
                     cols += m.cols;
                     parts.push(m);
                 }
-                &[t] => {
+                [t] => {
                     let m = read_matrix_1d(&obs, key, t, path, &field(&format!("obs/{key}")))?;
                     cols += 1;
                     parts.push(m);

@@ -404,7 +404,7 @@ fn accelerated_export_reproduces_each_frames_plan() {
     act_hdf5::write(&fast, &out).unwrap();
     let back = act_hdf5::read(&out).unwrap();
     assert_eq!(back.episodes.len(), summary.episodes);
-    let mut shown = vec![vec![false; 12], vec![false; 15]];
+    let mut shown = [vec![false; 12], vec![false; 15]];
     for (ep, prov) in back
         .episodes
         .iter()

@@ -1,0 +1,177 @@
+//! The binary end to end: the run directory, determinism, and error messages.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_demospeedup"))
+}
+
+fn fixtures() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures")
+}
+
+fn demo(out: &Path) -> std::process::Output {
+    bin()
+        .args([
+            "demo",
+            "--episodes",
+            "3",
+            "--frames",
+            "160",
+            "--samples",
+            "4",
+            "--chunk",
+            "12",
+            "--seed",
+            "5",
+            "--out",
+        ])
+        .arg(out)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn demo_writes_the_run_directory_and_is_deterministic() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    for d in [&a, &b] {
+        let o = demo(d);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    for f in [
+        "entropy.json",
+        "labels.json",
+        "plan.json",
+        "config.toml",
+        "metrics.json",
+        "plots/episode_0.png",
+        "accelerated/episode_0.hdf5",
+    ] {
+        assert!(a.join(f).is_file(), "{f} missing");
+    }
+    for f in ["entropy.json", "labels.json", "plan.json"] {
+        assert_eq!(
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(b.join(f)).unwrap(),
+            "{f} differs between runs with the same seed"
+        );
+    }
+    let metrics: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("metrics.json")).unwrap()).unwrap();
+    let f1 = metrics["segment"]["precision_f1_vs_truth"]
+        .as_f64()
+        .unwrap();
+    assert!(f1 > 0.9, "precision F1 {f1}");
+    let speedup = metrics["plan"]["speedup"].as_f64().unwrap();
+    assert!((2.0..=4.0).contains(&speedup), "speed-up {speedup}");
+    let plan: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("plan.json")).unwrap()).unwrap();
+    assert_eq!(
+        plan["episodes"][0]["indices"].as_array().unwrap().len(),
+        160
+    );
+    assert_eq!(plan["chunk"], plan["suggested_chunk"]);
+
+    // The official walk's plan cannot be materialised: a clear error, nothing written.
+    let o = bin()
+        .args(["plan", "--walk", "official-aloha", "--chunk", "5", "--run"])
+        .arg(&a)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = tmp.path().join("fast");
+    let o = bin()
+        .args(["export", "--format", "lerobot", "--run"])
+        .arg(&a)
+        .arg("--dataset")
+        .arg(a.join("dataset"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("needs the paper walk"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(!out.exists());
+
+    // The paper walk exports to LeRobot, which reads back with every source frame shown.
+    let o = bin().args(["plan", "--run"]).arg(&a).output().unwrap();
+    assert!(o.status.success());
+    let o = bin()
+        .args(["export", "--format", "lerobot", "--run"])
+        .arg(&a)
+        .arg("--dataset")
+        .arg(a.join("dataset"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = bin()
+        .arg("inspect")
+        .arg(&out)
+        .arg("--json")
+        .output()
+        .unwrap();
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(report["format"], "lerobot-v30");
+    assert!(report["total_frames"].as_u64().unwrap() >= 480);
+}
+
+#[test]
+fn bad_samples_fail_with_file_and_field() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("samples");
+    std::fs::create_dir(&dir).unwrap();
+    demospeedup_data::npy::write_npy(&dir.join("episode_0.npy"), &[4, 2, 3], &[0.0; 24]).unwrap();
+    let o = bin()
+        .args(["entropy", "--samples"])
+        .arg(&dir)
+        .arg("--out")
+        .arg(tmp.path().join("run"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("episode_0.npy") && err.contains("`shape`") && err.contains("[T, N, K, A]"),
+        "{err}"
+    );
+    assert!(!tmp.path().join("run/entropy.json").exists());
+    let o = bin()
+        .args(["segment", "--run"])
+        .arg(tmp.path().join("nothing"))
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&o.stderr).contains("run `demospeedup entropy`"));
+}
+
+#[test]
+fn inspect_reads_every_fixture_format() {
+    for (dir, format) in [
+        ("act_hdf5", "act-hdf5"),
+        ("act_hdf5_compressed", "act-hdf5"),
+        ("lerobot_v30", "lerobot-v30"),
+        ("lerobot_v21", "lerobot-v21"),
+        ("robomimic.hdf5", "robomimic"),
+    ] {
+        let o = bin()
+            .arg("inspect")
+            .arg(fixtures().join(dir))
+            .arg("--json")
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{dir}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(report["format"], format, "{dir}");
+    }
+}
