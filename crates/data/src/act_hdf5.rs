@@ -149,8 +149,7 @@ fn read_episode(file: &File, index: usize, path: &Path) -> Result<Episode, DataE
     let obs = file
         .group("observations")
         .map_err(|_| DataError::invalid(path, "observations", "a group", "missing"))?;
-    let state =
-        read_matrix(&obs, "qpos", path).map_err(|e| rename_field(e, "observations/qpos"))?;
+    let state = read_matrix(&obs, "qpos", path).map_err(|e| e.with_field("observations/qpos"))?;
     let action = read_matrix(file, "action", path)?;
     let mut extra = Vec::new();
     let mut names = obs
@@ -288,23 +287,6 @@ fn read_episode(file: &File, index: usize, path: &Path) -> Result<Episode, DataE
         source: path.to_path_buf(),
         provenance: None,
     })
-}
-
-fn rename_field(e: DataError, field: &str) -> DataError {
-    match e {
-        DataError::Invalid {
-            file,
-            expected,
-            found,
-            ..
-        } => DataError::Invalid {
-            file,
-            field: field.into(),
-            expected,
-            found,
-        },
-        other => other,
-    }
 }
 
 fn h5err<'a>(path: &'a Path, what: &str) -> impl Fn(hdf5::Error) -> DataError + 'a {

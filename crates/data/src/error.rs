@@ -81,6 +81,23 @@ impl DataError {
             detail: detail.to_string(),
         }
     }
+    /// The same content error reported under another field name (e.g. its full HDF5 path).
+    pub(crate) fn with_field(self, field: &str) -> Self {
+        match self {
+            DataError::Invalid {
+                file,
+                expected,
+                found,
+                ..
+            } => DataError::Invalid {
+                file,
+                field: field.into(),
+                expected,
+                found,
+            },
+            other => other,
+        }
+    }
     /// Not supported yet.
     pub fn unsupported(file: &Path, what: impl Into<String>, detail: impl Into<String>) -> Self {
         DataError::Unsupported {

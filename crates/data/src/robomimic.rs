@@ -62,7 +62,8 @@ pub fn read(path: &Path) -> Result<Dataset, DataError> {
             .group(&name)
             .map_err(|e| DataError::corrupt(path, format!("data/{name}"), e))?;
         let field = |f: &str| format!("data/{name}/{f}");
-        let action = read_matrix(&g, "actions", path).map_err(|e| prefix(e, &field("actions")))?;
+        let action =
+            read_matrix(&g, "actions", path).map_err(|e| e.with_field(&field("actions")))?;
         let obs = g
             .group("obs")
             .map_err(|_| DataError::invalid(path, field("obs"), "a group", "missing"))?;
@@ -90,7 +91,7 @@ pub fn read(path: &Path) -> Result<Dataset, DataError> {
                 }),
                 [_, _] => {
                     let m = read_matrix(&obs, key, path)
-                        .map_err(|e| prefix(e, &field(&format!("obs/{key}"))))?;
+                        .map_err(|e| e.with_field(&field(&format!("obs/{key}"))))?;
                     cols += m.cols;
                     parts.push(m);
                 }
@@ -121,7 +122,8 @@ pub fn read(path: &Path) -> Result<Dataset, DataError> {
         if g.link_exists("states") {
             extra.push(Feature {
                 name: "states".into(),
-                values: read_matrix(&g, "states", path).map_err(|e| prefix(e, &field("states")))?,
+                values: read_matrix(&g, "states", path)
+                    .map_err(|e| e.with_field(&field("states")))?,
             });
         }
         let phases = read_phases(&g, "phase", path)?;
@@ -162,21 +164,4 @@ fn read_matrix_1d(
         .read_raw::<f32>()
         .map_err(|e| DataError::corrupt(path, field, e))?;
     Ok(Matrix::new(t, 1, data))
-}
-
-fn prefix(e: DataError, field: &str) -> DataError {
-    match e {
-        DataError::Invalid {
-            file,
-            expected,
-            found,
-            ..
-        } => DataError::Invalid {
-            file,
-            field: field.into(),
-            expected,
-            found,
-        },
-        other => other,
-    }
 }

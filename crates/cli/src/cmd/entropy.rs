@@ -18,22 +18,11 @@ pub struct Args {
     pub out: PathBuf,
     /// `paper` (normalised KDE, resubstitution entropy), `official` (the released code), or
     /// `paper-literal` (Eq. 2 as printed; inverted, for experiments).
-    #[arg(long, default_value = "paper", value_parser = parse_estimator)]
+    #[arg(long, default_value = "paper", value_parser = super::parse_kebab::<Estimator>)]
     pub estimator: Estimator,
     /// Kernel bandwidth h: a number, or `scott` / `silverman` (computed once for the dataset).
     #[arg(long, default_value = "1.0")]
     pub bandwidth: String,
-}
-
-fn parse_estimator(s: &str) -> Result<Estimator, String> {
-    match s {
-        "paper" => Ok(Estimator::Paper),
-        "official" => Ok(Estimator::Official),
-        "paper-literal" => Ok(Estimator::PaperLiteral),
-        o => Err(format!(
-            "unknown estimator `{o}`: expected paper, official or paper-literal"
-        )),
-    }
 }
 
 fn parse_bandwidth(s: &str) -> Result<Bandwidth> {

@@ -28,15 +28,12 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     let labels: LabelsFile = read_json(&require(&args.run, "labels.json", "segment")?)?;
     let plan: PlanFile = read_json(&require(&args.run, "plan.json", "plan")?)?;
-    let walk = match plan.walk.as_str() {
-        "paper" => Walk::Paper,
-        "official-aloha" => Walk::OfficialAloha,
-        "official-bigym" => Walk::OfficialBigym,
-        o => bail!(
-            "{}: field `walk`: unknown walk `{o}`",
+    let walk: Walk = super::parse_kebab(&plan.walk).map_err(|e| {
+        anyhow::anyhow!(
+            "{}: field `walk`: {e}",
             args.run.join("plan.json").display()
-        ),
-    };
+        )
+    })?;
     let config = PlanConfig {
         r_low: plan.r_low,
         r_high: plan.r_high,

@@ -13,6 +13,12 @@ use std::path::Path;
 use anyhow::Result;
 use serde_json::Value;
 
+/// Parses a kebab-case enum name (`paper`, `official-aloha`, …) through its serde names, so the
+/// CLI and the run-directory files spell every option the same way.
+pub fn parse_kebab<T: serde::de::DeserializeOwned>(s: &str) -> Result<T, String> {
+    serde_json::from_value(Value::String(s.to_string())).map_err(|_| format!("unknown value `{s}`"))
+}
+
 /// Merges one stage's metrics into `<run>/metrics.json` (`{stage: {...}}`), atomically.
 pub fn record_metrics(run: &Path, stage: &str, metrics: Value) -> Result<()> {
     let path = run.join("metrics.json");

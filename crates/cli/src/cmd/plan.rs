@@ -27,19 +27,8 @@ pub struct Args {
     #[arg(long)]
     pub proxy_chunk: Option<usize>,
     /// `paper` (Algorithm 1), `official-aloha` or `official-bigym` index walks.
-    #[arg(long, default_value = "paper", value_parser = parse_walk)]
+    #[arg(long, default_value = "paper", value_parser = super::parse_kebab::<Walk>)]
     pub walk: Walk,
-}
-
-fn parse_walk(s: &str) -> Result<Walk, String> {
-    match s {
-        "paper" => Ok(Walk::Paper),
-        "official-aloha" => Ok(Walk::OfficialAloha),
-        "official-bigym" => Ok(Walk::OfficialBigym),
-        o => Err(format!(
-            "unknown walk `{o}`: expected paper, official-aloha or official-bigym"
-        )),
-    }
 }
 
 pub fn run(args: Args) -> Result<()> {

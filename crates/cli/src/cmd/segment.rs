@@ -16,7 +16,7 @@ pub struct Args {
     pub run: PathBuf,
     /// `paper` (mean z-entropy < 0), `official-aloha` (any < 0, first 50 frames casual),
     /// `official-bigym` (≤ 25-frame pieces, any < 1).
-    #[arg(long, default_value = "paper", value_parser = parse_rule)]
+    #[arg(long, default_value = "paper", value_parser = super::parse_kebab::<PrecisionRule>)]
     pub rule: PrecisionRule,
     /// Outlier cleaning: `auto` (what the rule's code does: ALOHA none, else Isolation Forest),
     /// `isolation-forest`, or `none`.
@@ -40,17 +40,6 @@ pub struct Args {
     /// A dataset with ground-truth phases, to score the labels and draw the truth in the plots.
     #[arg(long)]
     pub truth: Option<PathBuf>,
-}
-
-fn parse_rule(s: &str) -> Result<PrecisionRule, String> {
-    match s {
-        "paper" => Ok(PrecisionRule::Paper),
-        "official-aloha" => Ok(PrecisionRule::OfficialAloha),
-        "official-bigym" => Ok(PrecisionRule::OfficialBigym),
-        o => Err(format!(
-            "unknown rule `{o}`: expected paper, official-aloha or official-bigym"
-        )),
-    }
 }
 
 pub fn run(args: Args) -> Result<()> {
