@@ -493,16 +493,25 @@ fn concat(parts: Vec<Matrix>, cols: usize) -> Matrix {
     Matrix::new(rows, cols, data)
 }
 
+/// info.json's `data_path` (required) and `video_path` (absent without videos) templates.
+fn path_templates<'a>(root: &Path, info: &'a Value) -> Result<(&'a str, &'a str), DataError> {
+    let data_tpl = info["data_path"].as_str().ok_or_else(|| {
+        DataError::invalid(
+            &root.join("meta/info.json"),
+            "data_path",
+            "a path template",
+            "missing",
+        )
+    })?;
+    Ok((data_tpl, info["video_path"].as_str().unwrap_or("")))
+}
+
 fn episodes_v30(
     root: &Path,
     info: &Value,
     videos: &[&FeatureInfo],
 ) -> Result<Vec<EpisodeMeta>, DataError> {
-    let info_path = root.join("meta/info.json");
-    let data_tpl = info["data_path"]
-        .as_str()
-        .ok_or_else(|| DataError::invalid(&info_path, "data_path", "a path template", "missing"))?;
-    let video_tpl = info["video_path"].as_str().unwrap_or("");
+    let (data_tpl, video_tpl) = path_templates(root, info)?;
     let dir = root.join("meta/episodes");
     let mut files = Vec::new();
     collect_parquet(&dir, &mut files)?;
@@ -590,11 +599,7 @@ fn episodes_v21(
     info: &Value,
     videos: &[&FeatureInfo],
 ) -> Result<Vec<EpisodeMeta>, DataError> {
-    let info_path = root.join("meta/info.json");
-    let data_tpl = info["data_path"]
-        .as_str()
-        .ok_or_else(|| DataError::invalid(&info_path, "data_path", "a path template", "missing"))?;
-    let video_tpl = info["video_path"].as_str().unwrap_or("");
+    let (data_tpl, video_tpl) = path_templates(root, info)?;
     let chunks_size = info["chunks_size"].as_u64().unwrap_or(1000).max(1) as usize;
     let path = root.join("meta/episodes.jsonl");
     let text = std::fs::read_to_string(&path).map_err(|e| DataError::io(&path, e))?;
