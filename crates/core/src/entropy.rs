@@ -550,6 +550,26 @@ mod tests {
         }
     }
 
+    /// For spreads ≪ h the official estimator is ≈ (1/(2M²)) Σ_ij ‖x_i − x_j‖² = trace of the
+    /// sample covariance (official-code.md §2.1), so scaling all samples by c scales it by c².
+    #[test]
+    fn official_estimator_small_spread_limit() {
+        let (m, a) = (80, 14);
+        let pts = lcg_points(m, a, 0.02, 5);
+        let trace: f64 = (0..a)
+            .map(|d| {
+                let col: Vec<f64> = pts[d * m..(d + 1) * m].iter().map(|&v| v as f64).collect();
+                let mean = col.iter().sum::<f64>() / m as f64;
+                col.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / m as f64
+            })
+            .sum();
+        let h = pool_entropy(&pts, m, Estimator::Official, 1.0).unwrap();
+        assert!((h - trace).abs() < 0.01 * trace, "{h} vs trace {trace}");
+        let scaled: Vec<f32> = pts.iter().map(|v| v * 3.0).collect();
+        let h3 = pool_entropy(&scaled, m, Estimator::Official, 1.0).unwrap();
+        assert!((h3 / h - 9.0).abs() < 0.1, "ratio {}", h3 / h);
+    }
+
     /// Identical samples give the minimum: Paper = (A/2) ln(2πh²), Official = −ln(1 + 1e−8).
     #[test]
     fn identical_samples_give_the_minimum() {

@@ -18,7 +18,7 @@ pub struct Args {
     pub out: PathBuf,
     /// `paper` (normalised KDE, resubstitution entropy), `official` (the released code), or
     /// `paper-literal` (Eq. 2 as printed; inverted, for experiments).
-    #[arg(long, default_value = "paper", value_parser = super::parse_kebab::<Estimator>)]
+    #[arg(long, default_value = "paper", value_parser = |s: &str| super::parse_kebab::<Estimator>(s, &super::ESTIMATORS))]
     pub estimator: Estimator,
     /// Kernel bandwidth h: a number, or `scott` / `silverman` (computed once for the dataset).
     #[arg(long, default_value = "1.0")]

@@ -28,7 +28,7 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     let labels: LabelsFile = read_json(&require(&args.run, "labels.json", "segment")?)?;
     let plan: PlanFile = read_json(&require(&args.run, "plan.json", "plan")?)?;
-    let walk: Walk = super::parse_kebab(&plan.walk).map_err(|e| {
+    let walk: Walk = super::parse_kebab(&plan.walk, &super::WALKS).map_err(|e| {
         anyhow::anyhow!(
             "{}: field `walk`: {e}",
             args.run.join("plan.json").display()

@@ -15,9 +15,21 @@ use serde_json::Value;
 
 /// Parses a kebab-case enum name (`paper`, `official-aloha`, …) through its serde names, so the
 /// CLI and the run-directory files spell every option the same way.
-pub fn parse_kebab<T: serde::de::DeserializeOwned>(s: &str) -> Result<T, String> {
-    serde_json::from_value(Value::String(s.to_string())).map_err(|_| format!("unknown value `{s}`"))
+pub fn parse_kebab<T: serde::de::DeserializeOwned>(s: &str, choices: &[&str]) -> Result<T, String> {
+    serde_json::from_value(Value::String(s.to_string())).map_err(|_| {
+        format!(
+            "unknown value `{s}`, expected one of: {}",
+            choices.join(", ")
+        )
+    })
 }
+
+/// `--estimator` values.
+pub const ESTIMATORS: [&str; 3] = ["paper", "official", "paper-literal"];
+/// `--rule` values.
+pub const RULES: [&str; 3] = ["paper", "official-aloha", "official-bigym"];
+/// `--walk` values.
+pub const WALKS: [&str; 3] = ["paper", "official-aloha", "official-bigym"];
 
 /// Merges one stage's metrics into `<run>/metrics.json` (`{stage: {...}}`), atomically.
 pub fn record_metrics(run: &Path, stage: &str, metrics: Value) -> Result<()> {

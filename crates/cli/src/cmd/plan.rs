@@ -27,7 +27,7 @@ pub struct Args {
     #[arg(long)]
     pub proxy_chunk: Option<usize>,
     /// `paper` (Algorithm 1), `official-aloha` or `official-bigym` index walks.
-    #[arg(long, default_value = "paper", value_parser = super::parse_kebab::<Walk>)]
+    #[arg(long, default_value = "paper", value_parser = |s: &str| super::parse_kebab::<Walk>(s, &super::WALKS))]
     pub walk: Walk,
 }
 

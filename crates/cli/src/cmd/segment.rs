@@ -16,7 +16,7 @@ pub struct Args {
     pub run: PathBuf,
     /// `paper` (mean z-entropy < 0), `official-aloha` (any < 0, first 50 frames casual),
     /// `official-bigym` (≤ 25-frame pieces, any < 1).
-    #[arg(long, default_value = "paper", value_parser = super::parse_kebab::<PrecisionRule>)]
+    #[arg(long, default_value = "paper", value_parser = |s: &str| super::parse_kebab::<PrecisionRule>(s, &super::RULES))]
     pub rule: PrecisionRule,
     /// Outlier cleaning: `auto` (what the rule's code does: ALOHA none, else Isolation Forest),
     /// `isolation-forest`, or `none`.
