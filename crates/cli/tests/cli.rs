@@ -74,6 +74,25 @@ fn demo_writes_the_run_directory_and_is_deterministic() {
     );
     assert_eq!(plan["chunk"], plan["suggested_chunk"]);
 
+    // A data-adaptive bandwidth is resolved once for the dataset and recorded for re-runs.
+    let scott = tmp.path().join("scott");
+    let o = bin()
+        .args(["entropy", "--bandwidth", "scott", "--samples"])
+        .arg(a.join("samples"))
+        .arg("--out")
+        .arg(&scott)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let e: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(scott.join("entropy.json")).unwrap())
+            .unwrap();
+    let h = e["bandwidth"].as_f64().unwrap();
+    assert!(h > 0.0 && h < 1.0, "scott bandwidth {h}");
+    assert!(std::fs::read_to_string(scott.join("config.toml"))
+        .unwrap()
+        .contains("resolved_bandwidth"));
+
     // The official walk's plan cannot be materialised: a clear error, nothing written.
     let o = bin()
         .args(["plan", "--walk", "official-aloha", "--chunk", "5", "--run"])

@@ -156,9 +156,10 @@ pub enum Bandwidth {
 /// constant (`shared/reference/entropy.md`), so the rule is applied to the dataset instead:
 /// σ = √(mean over dims of the variance of all sample values), n = N·K (a full pool), d = A;
 /// Scott h = σ·n^(−1/(d+4)), Silverman h = σ·(n(d+2)/4)^(−1/(d+4)).
-pub fn dataset_bandwidth<'a>(
+/// Episodes are visited once, as they come, so a caller can stream them from disk.
+pub fn dataset_bandwidth<S: std::borrow::Borrow<ChunkSamples>>(
     rule: Bandwidth,
-    episodes: impl IntoIterator<Item = &'a ChunkSamples>,
+    episodes: impl IntoIterator<Item = S>,
 ) -> Result<f64, CoreError> {
     if let Bandwidth::Fixed(h) = rule {
         return check_bandwidth(h);
@@ -167,6 +168,7 @@ pub fn dataset_bandwidth<'a>(
     let mut sum: Vec<f64> = Vec::new();
     let mut sum_sq: Vec<f64> = Vec::new();
     for ep in episodes {
+        let ep = ep.borrow();
         if dims == 0 {
             dims = ep.action_dim;
             pool = ep.samples * ep.chunk;

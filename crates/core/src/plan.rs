@@ -267,11 +267,20 @@ pub struct PlanSummary {
     pub precision_share: f64,
 }
 
+/// Target steps a policy executes from frame 0 to the end of the episode (at least 1); T / steps
+/// is the realised speed-up. Independent of K, so it can choose K.
+pub fn walk_steps(labels: &[Phase], config: &PlanConfig) -> usize {
+    walk_from(labels, 0, config, usize::MAX)
+        .iter()
+        .filter(|&&i| i < labels.len())
+        .count()
+        .max(1)
+}
+
 /// Summarises a plan against its labels.
 pub fn summarize(labels: &[Phase], plan: &EpisodePlan, config: &PlanConfig) -> PlanSummary {
     let t = labels.len();
-    let walk = walk_from(labels, 0, config, usize::MAX);
-    let steps = walk.iter().filter(|&&i| i < t).count().max(1);
+    let steps = walk_steps(labels, config);
     let (mut stride_sum, mut strides) = (0usize, 0usize);
     for f in 0..plan.frames() {
         let (idx, pad) = plan.chunk_of(f);

@@ -91,12 +91,21 @@ pub fn run(args: Args) -> Result<()> {
     let h = match rule {
         Bandwidth::Fixed(h) => h,
         _ => {
-            // A data-adaptive bandwidth is computed once, over every episode (two passes).
-            let all: Vec<ChunkSamples> = files
-                .iter()
-                .map(|(_, p)| load(p, Some(shape)))
-                .collect::<Result<_>>()?;
-            dataset_bandwidth(rule, all.iter())?
+            // A data-adaptive bandwidth is computed once over every episode: a first pass that
+            // streams the files one at a time.
+            let mut failure = None;
+            let stream = files.iter().map_while(|(_, p)| match load(p, Some(shape)) {
+                Ok(s) => Some(s),
+                Err(e) => {
+                    failure = Some(e);
+                    None
+                }
+            });
+            let h = dataset_bandwidth(rule, stream);
+            if let Some(e) = failure {
+                return Err(e);
+            }
+            h?
         }
     };
     let pb = crate::progress::bar(files.len() as u64, "entropy");
