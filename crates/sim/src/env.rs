@@ -1,0 +1,290 @@
+//! One ALOHA environment: a shared, read-only model and per-rollout `MjData`.
+
+use std::path::{Path, PathBuf};
+
+use mujoco_rs::prelude::*;
+
+use crate::error::SimError;
+use crate::task::{reward, RewardGeoms, Task};
+
+/// Control period (50 Hz).
+pub const CONTROL_DT: f64 = 0.02;
+/// Physics steps per control step (MuJoCo's default 0.002 s timestep).
+pub const SUBSTEPS: usize = 10;
+
+/// ACT's `START_ARM_POSE`, per arm: 6 joints, left finger, right finger.
+const START_ARM_POSE: [f64; 8] = [0.0, -0.96, 1.16, 0.0, -0.3, 0.0, 0.02239, -0.02239];
+/// Finger joint positions of a closed / open gripper (ACT's puppet constants).
+const GRIPPER_CLOSE: f64 = 0.01844;
+const GRIPPER_OPEN: f64 = 0.05800;
+
+/// Which task and variant to load.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct EnvConfig {
+    /// The task.
+    pub task: Task,
+    /// Finger kp 400 instead of 200 (the paper's setting for accelerated policies).
+    pub high_gain_gripper: bool,
+}
+
+/// A loaded task model, shareable across threads (one [`AlohaEnv`] per thread).
+pub struct AlohaModel {
+    model: MjModel,
+    config: EnvConfig,
+    geoms: RewardGeoms,
+    path: PathBuf,
+}
+
+// SAFETY: MjModel is read-only after loading here; MuJoCo allows concurrent reads of one mjModel
+// from several threads, each with its own mjData (its documented multi-threading pattern).
+unsafe impl Sync for AlohaModel {}
+// SAFETY: the model owns its memory and has no thread affinity.
+unsafe impl Send for AlohaModel {}
+
+impl AlohaModel {
+    /// Loads the task XML from `assets` (third_party/aloha-assets after scripts/fetch-mujoco.sh).
+    pub fn load(assets: &Path, config: EnvConfig) -> Result<Self, SimError> {
+        let path = assets.join(config.task.xml(config.high_gain_gripper));
+        let model = MjModel::from_xml(&path).map_err(|e| SimError::Model {
+            path: path.clone(),
+            detail: e.to_string(),
+        })?;
+        let geom = |name: &str| {
+            model
+                .name_to_id(MjtObjBase::mjOBJ_GEOM, name)
+                .ok_or_else(|| SimError::Missing {
+                    path: path.clone(),
+                    kind: "geom",
+                    name: name.to_string(),
+                })
+        };
+        let geoms = match config.task {
+            Task::TransferCube => RewardGeoms {
+                left_finger: geom("vx300s_left/10_left_gripper_finger")?,
+                right_finger: geom("vx300s_right/10_right_gripper_finger")?,
+                table: geom("table")?,
+                object: geom("red_box")?,
+                sockets: Vec::new(),
+                pin: None,
+            },
+            Task::Insertion => RewardGeoms {
+                left_finger: geom("vx300s_left/10_left_gripper_finger")?,
+                right_finger: geom("vx300s_right/10_right_gripper_finger")?,
+                table: geom("table")?,
+                object: geom("red_peg")?,
+                sockets: (1..=4)
+                    .map(|i| geom(&format!("socket-{i}")))
+                    .collect::<Result<_, _>>()?,
+                pin: Some(geom("pin")?),
+            },
+        };
+        let nq = model.ffi().nq as usize;
+        let want = 16 + config.task.env_state_dim();
+        if nq != want || model.ffi().nu != 16 {
+            return Err(SimError::Model {
+                path,
+                detail: format!(
+                    "expected nq = {want} and 16 actuators, found nq = {nq} and {}",
+                    model.ffi().nu
+                ),
+            });
+        }
+        Ok(Self {
+            model,
+            config,
+            geoms,
+            path,
+        })
+    }
+
+    /// The configuration this model was loaded with.
+    pub fn config(&self) -> EnvConfig {
+        self.config
+    }
+    /// The XML it came from.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+    /// The underlying MuJoCo model.
+    pub fn mj_model(&self) -> &MjModel {
+        &self.model
+    }
+    /// Finger actuator gains (kp) of the loaded model, for checks.
+    pub fn finger_kp(&self) -> Vec<f64> {
+        [6, 7, 14, 15]
+            .iter()
+            .map(|&a| self.model.actuator_gainprm()[a][0])
+            .collect()
+    }
+
+    /// A fresh environment on this model.
+    pub fn env(&self) -> AlohaEnv<'_> {
+        AlohaEnv {
+            model: self,
+            data: self.model.make_data(),
+            steps: 0,
+        }
+    }
+}
+
+/// What a policy sees after each step (ACT's observation, state part).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observation {
+    /// 14: per arm 6 joint angles and the normalised gripper opening.
+    pub qpos: [f64; 14],
+    /// 14: joint velocities, gripper velocity normalised by the same range.
+    pub qvel: [f64; 14],
+    /// The objects' free-joint qpos (7 per object).
+    pub env_state: Vec<f64>,
+}
+
+/// One control step's outcome.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step {
+    /// Observation after the step.
+    pub observation: Observation,
+    /// Contact reward 0–4.
+    pub reward: u8,
+}
+
+/// A running episode.
+pub struct AlohaEnv<'m> {
+    model: &'m AlohaModel,
+    data: MjData<&'m MjModel>,
+    steps: usize,
+}
+
+fn normalize_gripper(q: f64) -> f64 {
+    (q - GRIPPER_CLOSE) / (GRIPPER_OPEN - GRIPPER_CLOSE)
+}
+
+/// Finger position for a normalised gripper command.
+pub fn unnormalize_gripper(g: f64) -> f64 {
+    g * (GRIPPER_OPEN - GRIPPER_CLOSE) + GRIPPER_CLOSE
+}
+
+impl AlohaEnv<'_> {
+    /// Resets arms and controls to the start pose and the objects to `object_pose`
+    /// (7 values per object: position, quaternion), then `mj_forward`.
+    pub fn reset(&mut self, object_pose: &[f64]) -> Result<Observation, SimError> {
+        let dim = self.model.config.task.env_state_dim();
+        if object_pose.len() != dim || object_pose.iter().any(|v| !v.is_finite()) {
+            return Err(SimError::Input(format!(
+                "object pose: expected {dim} finite values, found {:?}",
+                object_pose
+            )));
+        }
+        self.data.reset();
+        let start: Vec<f64> = START_ARM_POSE
+            .iter()
+            .chain(START_ARM_POSE.iter())
+            .copied()
+            .collect();
+        self.data.qpos_mut()[..16].copy_from_slice(&start);
+        self.data.qpos_mut()[16..].copy_from_slice(object_pose);
+        self.data.ctrl_mut().copy_from_slice(&start);
+        self.data.forward();
+        self.steps = 0;
+        Ok(self.observation())
+    }
+
+    /// One 50 Hz control step: 14-D joint-position action (per arm 6 joints + normalised
+    /// gripper), 10 physics steps in dm_control's order (`mj_step2`, `mj_step` × 9, `mj_step1`).
+    pub fn step(&mut self, action: &[f64]) -> Result<Step, SimError> {
+        if action.len() != 14 || action.iter().any(|v| !v.is_finite()) {
+            return Err(SimError::Input(format!(
+                "action: expected 14 finite values, found {} values",
+                action.len()
+            )));
+        }
+        let ctrl = self.data.ctrl_mut();
+        for arm in 0..2 {
+            let (a, c) = (
+                &action[7 * arm..7 * arm + 7],
+                &mut ctrl[8 * arm..8 * arm + 8],
+            );
+            c[..6].copy_from_slice(&a[..6]);
+            let f = unnormalize_gripper(a[6]);
+            c[6] = f;
+            c[7] = -f;
+        }
+        self.data.step2();
+        for _ in 1..SUBSTEPS {
+            self.data.step();
+        }
+        self.data.step1();
+        self.steps += 1;
+        Ok(Step {
+            observation: self.observation(),
+            reward: self.reward(),
+        })
+    }
+
+    /// Control steps since the reset.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// The current observation.
+    pub fn observation(&self) -> Observation {
+        let (q, v) = (self.data.qpos(), self.data.qvel());
+        let mut qpos = [0.0; 14];
+        let mut qvel = [0.0; 14];
+        for arm in 0..2 {
+            qpos[7 * arm..7 * arm + 6].copy_from_slice(&q[8 * arm..8 * arm + 6]);
+            qpos[7 * arm + 6] = normalize_gripper(q[8 * arm + 6]);
+            qvel[7 * arm..7 * arm + 6].copy_from_slice(&v[8 * arm..8 * arm + 6]);
+            qvel[7 * arm + 6] = v[8 * arm + 6] / (GRIPPER_OPEN - GRIPPER_CLOSE);
+        }
+        Observation {
+            qpos,
+            qvel,
+            env_state: q[16..].to_vec(),
+        }
+    }
+
+    /// The contact reward of the current state.
+    pub fn reward(&self) -> u8 {
+        let contacts: Vec<(usize, usize)> = self
+            .data
+            .contact()
+            .iter()
+            .map(|c| (c.geom[0] as usize, c.geom[1] as usize))
+            .collect();
+        reward(self.model.config.task, &self.model.geoms, |a, b| {
+            contacts
+                .iter()
+                .any(|&(x, y)| (x == a && y == b) || (x == b && y == a))
+        })
+    }
+
+    /// World position of a geom (for placing objects in tests and scripted demonstrations).
+    pub fn geom_position(&self, name: &str) -> Option<[f64; 3]> {
+        let id = self.model.model.name_to_id(MjtObjBase::mjOBJ_GEOM, name)?;
+        Some(self.data.geom_xpos()[id])
+    }
+
+    /// Sets the objects' free-joint qpos directly and recomputes contacts (`mj_forward`); for
+    /// hand-placed configurations.
+    pub fn place_objects(&mut self, object_pose: &[f64]) -> Result<(), SimError> {
+        let dim = self.model.config.task.env_state_dim();
+        if object_pose.len() != dim {
+            return Err(SimError::Input(format!(
+                "object pose: expected {dim} values, found {}",
+                object_pose.len()
+            )));
+        }
+        self.data.qpos_mut()[16..].copy_from_slice(object_pose);
+        self.data.forward();
+        Ok(())
+    }
+
+    /// Full physics state (qpos, qvel, time) for determinism checks.
+    pub fn physics_state(&self) -> (Vec<f64>, Vec<f64>, f64) {
+        (
+            self.data.qpos().to_vec(),
+            self.data.qvel().to_vec(),
+            self.data.time(),
+        )
+    }
+}

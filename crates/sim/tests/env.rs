@@ -1,0 +1,154 @@
+//! The ALOHA environments on the real MuJoCo models (assets from scripts/fetch-mujoco.sh).
+
+use std::path::PathBuf;
+
+use demospeedup_sim::{sample_object_pose, AlohaModel, EnvConfig, Task};
+use rand::SeedableRng;
+
+fn assets() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../third_party/aloha-assets")
+}
+
+fn load(task: Task, high_gain_gripper: bool) -> AlohaModel {
+    AlohaModel::load(
+        &assets(),
+        EnvConfig {
+            task,
+            high_gain_gripper,
+        },
+    )
+    .unwrap()
+}
+
+const START: [f64; 14] = [
+    0.0, -0.96, 1.16, 0.0, -0.3, 0.0, 0.0998483, 0.0, -0.96, 1.16, 0.0, -0.3, 0.0, 0.0998483,
+];
+
+#[test]
+fn both_tasks_load_with_both_gains() {
+    for task in [Task::TransferCube, Task::Insertion] {
+        assert_eq!(load(task, false).finger_kp(), vec![200.0; 4]);
+        assert_eq!(load(task, true).finger_kp(), vec![400.0; 4]);
+    }
+    let err = AlohaModel::load(
+        &PathBuf::from("/nonexistent"),
+        EnvConfig {
+            task: Task::TransferCube,
+            high_gain_gripper: false,
+        },
+    )
+    .err()
+    .unwrap();
+    assert!(
+        err.to_string()
+            .contains("/nonexistent/bimanual_viperx_transfer_cube.xml"),
+        "{err}"
+    );
+}
+
+#[test]
+fn reset_gives_the_start_pose_and_object_pose() {
+    let model = load(Task::Insertion, false);
+    let mut env = model.env();
+    let pose = sample_object_pose(
+        Task::Insertion,
+        &mut rand_chacha::ChaCha8Rng::seed_from_u64(3),
+    );
+    let obs = env.reset(&pose).unwrap();
+    for (g, w) in obs.qpos.iter().zip(START) {
+        assert!((g - w).abs() < 1e-6, "{:?}", obs.qpos);
+    }
+    assert_eq!(obs.env_state, pose);
+    assert!(obs.qvel.iter().all(|&v| v == 0.0));
+    assert_eq!(env.reward(), 0);
+    assert!(env.reset(&pose[..7]).is_err());
+    assert!(env.step(&[0.0; 13]).is_err());
+}
+
+#[test]
+fn stepping_is_bit_deterministic_and_holds_the_pose() {
+    let model = load(Task::TransferCube, false);
+    let pose = sample_object_pose(
+        Task::TransferCube,
+        &mut rand_chacha::ChaCha8Rng::seed_from_u64(11),
+    );
+    let run = || {
+        let mut env = model.env();
+        env.reset(&pose).unwrap();
+        let mut action = START;
+        for t in 0..60 {
+            action[0] = 0.2 * (t as f64 * 0.1).sin();
+            action[6] = if t < 30 { 1.0 } else { 0.0 };
+            env.step(&action).unwrap();
+        }
+        env.physics_state()
+    };
+    let a = run();
+    let b = std::thread::scope(|s| s.spawn(run).join().unwrap());
+    assert_eq!(a, b, "two runs with the same inputs differ");
+    assert!((a.2 - 60.0 * 0.02).abs() < 1e-9, "simulated time {}", a.2);
+    // Holding the start pose: the cube stays where it was put (on the table).
+    let mut env = model.env();
+    env.reset(&pose).unwrap();
+    for _ in 0..25 {
+        env.step(&START).unwrap();
+    }
+    let obs = env.observation();
+    assert!((obs.env_state[0] - pose[0]).abs() < 1e-3 && (obs.env_state[1] - pose[1]).abs() < 1e-3);
+    assert!(
+        (obs.qpos[1] - START[1]).abs() < 0.05,
+        "shoulder drifted to {}",
+        obs.qpos[1]
+    );
+}
+
+#[test]
+fn rewards_fire_on_hand_placed_contacts() {
+    // Transfer cube: cube in the air against the right arm's right finger → 2; against the left
+    // arm's left finger → 4. (A geom's frame is its mesh's centre; 2 cm along +y the cube overlaps
+    // that finger's pad and not its twin.)
+    let model = load(Task::TransferCube, false);
+    let mut env = model.env();
+    env.reset(&[0.1, 0.5, 0.05, 1.0, 0.0, 0.0, 0.0]).unwrap();
+    assert_eq!(env.reward(), 0, "cube resting on the table");
+    let right = env
+        .geom_position("vx300s_right/10_right_gripper_finger")
+        .unwrap();
+    env.place_objects(&[right[0], right[1] + 0.02, right[2], 1.0, 0.0, 0.0, 0.0])
+        .unwrap();
+    assert_eq!(env.reward(), 2, "cube touching the right finger in the air");
+    let left = env
+        .geom_position("vx300s_left/10_left_gripper_finger")
+        .unwrap();
+    env.place_objects(&[left[0], left[1] + 0.02, left[2], 1.0, 0.0, 0.0, 0.0])
+        .unwrap();
+    assert_eq!(env.reward(), 4, "cube touching the left finger in the air");
+
+    // Insertion: the peg on the pin → 4; peg inside the socket, both in the air → 3.
+    let model = load(Task::Insertion, false);
+    let mut env = model.env();
+    let rest = [
+        0.15, 0.5, 0.05, 1.0, 0.0, 0.0, 0.0, -0.15, 0.5, 0.05, 1.0, 0.0, 0.0, 0.0,
+    ];
+    env.reset(&rest).unwrap();
+    assert_eq!(env.reward(), 0);
+    let air_socket = [0.0, 0.5, 0.3, 1.0, 0.0, 0.0, 0.0];
+    let mut pose: Vec<f64> = [0.0, 0.5, 0.6, 1.0, 0.0, 0.0, 0.0]
+        .iter()
+        .chain(&air_socket)
+        .copied()
+        .collect();
+    env.place_objects(&pose).unwrap();
+    let pin = env.geom_position("pin").unwrap();
+    pose[..3].copy_from_slice(&pin);
+    env.place_objects(&pose).unwrap();
+    assert_eq!(env.reward(), 4, "peg overlapping the pin");
+    // Shifted along the socket past the pin's end and up into the top wall (socket-2).
+    pose[..3].copy_from_slice(&[pin[0] + 0.105, pin[1], pin[2] + 0.012]);
+    env.place_objects(&pose).unwrap();
+    assert_eq!(
+        env.reward(),
+        3,
+        "peg touching the socket wall, both in the air"
+    );
+}
