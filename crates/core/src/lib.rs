@@ -13,6 +13,8 @@
 //! 5. [`plan`]: each frame's accelerated target chunk (Algorithm 1 and the official walks),
 //!    geometric chunk sizing, and replicate-before-downsample.
 //!
+//! [`policy`] holds the interface the evaluation runner drives, shared by simulator and policies.
+//!
 //! Each stage takes plain data and returns plain data; the `demospeedup` binary writes them to
 //! a run directory between stages.
 #![deny(missing_docs)]
@@ -22,6 +24,7 @@ mod error;
 pub mod hdbscan;
 pub mod outliers;
 pub mod plan;
+pub mod policy;
 pub mod segment;
 pub mod stats;
 

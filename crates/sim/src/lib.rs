@@ -10,8 +10,12 @@
 
 mod env;
 mod error;
+pub mod rollout;
 mod task;
 
-pub use env::{AlohaEnv, AlohaModel, EnvConfig, Observation, Step, CONTROL_DT, SUBSTEPS};
+pub use env::{
+    unnormalize_gripper, AlohaEnv, AlohaModel, EnvConfig, Observation, Step, CONTROL_DT, SUBSTEPS,
+};
 pub use error::SimError;
+pub use rollout::{evaluate, metrics, object_poses, EpisodeResult, EvalMetrics, ReplayPolicy};
 pub use task::{sample_object_pose, Task};

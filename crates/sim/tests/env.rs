@@ -152,3 +152,41 @@ fn rewards_fire_on_hand_placed_contacts() {
         "peg touching the socket wall, both in the air"
     );
 }
+
+/// A test double: holds the start pose forever.
+struct Hold;
+
+impl demospeedup_core::policy::Policy for Hold {
+    fn name(&self) -> String {
+        "hold".into()
+    }
+    fn reset(&mut self, _episode: usize) -> Result<(), String> {
+        Ok(())
+    }
+    fn act(&mut self, _o: &demospeedup_core::policy::Observation) -> Result<Vec<f64>, String> {
+        Ok(START.to_vec())
+    }
+}
+
+#[test]
+fn runner_is_parallel_deterministic_and_reports_failures() {
+    use demospeedup_sim::rollout::rollout;
+    let model = load(Task::TransferCube, true);
+    let poses = demospeedup_sim::object_poses(Task::TransferCube, 4, 7);
+    let make = |_: usize| -> Result<Box<dyn demospeedup_core::policy::Policy>, String> {
+        Ok(Box::new(Hold))
+    };
+    let results = demospeedup_sim::evaluate(&model, &make, &poses, 40).unwrap();
+    let sequential: Vec<_> = poses
+        .iter()
+        .enumerate()
+        .map(|(i, p)| rollout(&model, &mut Hold, i, p, 40).unwrap())
+        .collect();
+    assert_eq!(results, sequential);
+    assert!(results
+        .iter()
+        .all(|r| !r.success && r.max_reward == 0 && r.steps_to_success.is_none()));
+    let m = demospeedup_sim::metrics(Task::TransferCube, "hold", results);
+    assert_eq!((m.success_rate, m.mean_success_len), (0.0, None));
+    assert!(m.success_ci95[1] > 0.0 && m.success_ci95[0] == 0.0);
+}

@@ -1,0 +1,273 @@
+//! The evaluation runner: M seeded rollouts in parallel (one `MjData` per rollout, one shared
+//! model), the official metrics, and the `replay` policy that proves the runner.
+
+use demospeedup_core::policy::{Observation as PolicyObservation, Policy};
+use demospeedup_data::Episode;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::env::{AlohaModel, Observation};
+use crate::error::SimError;
+use crate::task::{sample_object_pose, Task};
+
+/// One rollout's outcome.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EpisodeResult {
+    /// Rollout index.
+    pub episode: usize,
+    /// The object pose it started from.
+    pub object_pose: Vec<f64>,
+    /// Reached reward 4.
+    pub success: bool,
+    /// Control steps executed until success (ours; `None` without success).
+    pub steps_to_success: Option<usize>,
+    /// The official code's length: the 0-based loop index at the break (= steps − 1).
+    pub official_len: Option<usize>,
+    /// Highest reward seen.
+    pub max_reward: u8,
+}
+
+/// `metrics.json` of an evaluation.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EvalMetrics {
+    /// Task name.
+    pub task: String,
+    /// Policy name.
+    pub policy: String,
+    /// Rollouts.
+    pub episodes: usize,
+    /// Share of successful rollouts.
+    pub success_rate: f64,
+    /// Wilson score 95 % interval of the success rate.
+    pub success_ci95: [f64; 2],
+    /// Mean executed steps of successful rollouts (`None` without any).
+    pub mean_success_len: Option<f64>,
+    /// Median executed steps of successful rollouts.
+    pub median_success_len: Option<f64>,
+    /// Mean of the official 0-based break index over successes.
+    pub mean_success_len_official: Option<f64>,
+    /// Every rollout.
+    pub per_episode: Vec<EpisodeResult>,
+}
+
+/// Object poses of M rollouts: drawn in order from one generator seeded with `seed`, so they do
+/// not depend on how rollouts are spread over threads.
+pub fn object_poses(task: Task, episodes: usize, seed: u64) -> Vec<Vec<f64>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..episodes)
+        .map(|_| sample_object_pose(task, &mut rng))
+        .collect()
+}
+
+fn to_policy_observation(o: &Observation, step: usize) -> PolicyObservation {
+    PolicyObservation {
+        step,
+        qpos: o.qpos.to_vec(),
+        qvel: o.qvel.to_vec(),
+        env_state: o.env_state.clone(),
+    }
+}
+
+/// Rolls out one episode: reset to `pose`, act until reward 4 (stop early, as the official
+/// evaluation) or `max_steps`.
+pub fn rollout(
+    model: &AlohaModel,
+    policy: &mut dyn Policy,
+    episode: usize,
+    pose: &[f64],
+    max_steps: usize,
+) -> Result<EpisodeResult, SimError> {
+    let mut env = model.env();
+    let mut obs = env.reset(pose)?;
+    policy
+        .reset(episode)
+        .map_err(|e| SimError::Input(format!("policy {}: reset: {e}", policy.name())))?;
+    let mut max_reward = 0;
+    for t in 0..max_steps {
+        let action = policy
+            .act(&to_policy_observation(&obs, t))
+            .map_err(|e| SimError::Input(format!("policy {} at step {t}: {e}", policy.name())))?;
+        let step = env.step(&action)?;
+        max_reward = max_reward.max(step.reward);
+        obs = step.observation;
+        if step.reward == 4 {
+            return Ok(EpisodeResult {
+                episode,
+                object_pose: pose.to_vec(),
+                success: true,
+                steps_to_success: Some(t + 1),
+                official_len: Some(t),
+                max_reward,
+            });
+        }
+    }
+    Ok(EpisodeResult {
+        episode,
+        object_pose: pose.to_vec(),
+        success: false,
+        steps_to_success: None,
+        official_len: None,
+        max_reward,
+    })
+}
+
+/// Evaluates a policy on the given poses, rollouts in parallel; `make_policy` builds one policy
+/// per rollout (policies carry per-episode state).
+pub fn evaluate(
+    model: &AlohaModel,
+    make_policy: &(dyn Fn(usize) -> Result<Box<dyn Policy>, String> + Sync),
+    poses: &[Vec<f64>],
+    max_steps: usize,
+) -> Result<Vec<EpisodeResult>, SimError> {
+    poses
+        .par_iter()
+        .enumerate()
+        .map(|(i, pose)| {
+            let mut policy = make_policy(i).map_err(SimError::Input)?;
+            rollout(model, policy.as_mut(), i, pose, max_steps)
+        })
+        .collect()
+}
+
+/// Wilson score interval (z = 1.96) for `k` successes in `n` trials.
+pub fn wilson_ci95(k: usize, n: usize) -> [f64; 2] {
+    if n == 0 {
+        return [0.0, 1.0];
+    }
+    let (n_f, p) = (n as f64, k as f64 / n as f64);
+    let z = 1.959_963_984_540_054_f64;
+    let denom = 1.0 + z * z / n_f;
+    let centre = (p + z * z / (2.0 * n_f)) / denom;
+    let half = z * (p * (1.0 - p) / n_f + z * z / (4.0 * n_f * n_f)).sqrt() / denom;
+    [(centre - half).max(0.0), (centre + half).min(1.0)]
+}
+
+/// Aggregates rollouts into the metrics file.
+pub fn metrics(task: Task, policy: &str, results: Vec<EpisodeResult>) -> EvalMetrics {
+    let n = results.len();
+    let mut lens: Vec<f64> = results
+        .iter()
+        .filter_map(|r| r.steps_to_success)
+        .map(|v| v as f64)
+        .collect();
+    lens.sort_by(f64::total_cmp);
+    let k = lens.len();
+    let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+    let median = (k > 0).then(|| {
+        if k % 2 == 1 {
+            lens[k / 2]
+        } else {
+            (lens[k / 2 - 1] + lens[k / 2]) / 2.0
+        }
+    });
+    let official: Vec<f64> = results
+        .iter()
+        .filter_map(|r| r.official_len)
+        .map(|v| v as f64)
+        .collect();
+    EvalMetrics {
+        task: task.name().to_string(),
+        policy: policy.to_string(),
+        episodes: n,
+        success_rate: if n == 0 { 0.0 } else { k as f64 / n as f64 },
+        success_ci95: wilson_ci95(k, n),
+        mean_success_len: mean(&lens),
+        median_success_len: median,
+        mean_success_len_official: mean(&official),
+        per_episode: results,
+    }
+}
+
+/// Replays an episode's recorded actions (after the last one, it holds it). With the recorded
+/// initial object pose (`env_state` of frame 0) a demonstration recorded in this simulator must
+/// succeed again: stepping is deterministic.
+pub struct ReplayPolicy {
+    actions: Vec<Vec<f64>>,
+}
+
+impl ReplayPolicy {
+    /// From an episode's action matrix.
+    pub fn new(episode: &Episode) -> Self {
+        Self {
+            actions: (0..episode.len())
+                .map(|t| episode.action.row(t).iter().map(|&v| v as f64).collect())
+                .collect(),
+        }
+    }
+
+    /// The recorded initial object pose: the `env_state` feature at frame 0.
+    pub fn initial_pose(episode: &Episode) -> Option<Vec<f64>> {
+        let f = episode.extra.iter().find(|f| f.name == "env_state")?;
+        (f.values.rows > 0).then(|| f.values.row(0).iter().map(|&v| v as f64).collect())
+    }
+}
+
+impl Policy for ReplayPolicy {
+    fn name(&self) -> String {
+        "replay".into()
+    }
+    fn reset(&mut self, _episode: usize) -> Result<(), String> {
+        Ok(())
+    }
+    fn act(&mut self, observation: &PolicyObservation) -> Result<Vec<f64>, String> {
+        let last = self
+            .actions
+            .len()
+            .checked_sub(1)
+            .ok_or("the episode has no actions")?;
+        Ok(self.actions[observation.step.min(last)].clone())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wilson_by_hand() {
+        // statsmodels proportion_confint(8, 10, method="wilson") = (0.4902, 0.9433)
+        let [lo, hi] = wilson_ci95(8, 10);
+        assert!(
+            (lo - 0.4902).abs() < 1e-4 && (hi - 0.9433).abs() < 1e-4,
+            "{lo} {hi}"
+        );
+        assert_eq!(wilson_ci95(0, 0), [0.0, 1.0]);
+        let [lo, hi] = wilson_ci95(50, 50);
+        assert!(
+            (hi - 1.0).abs() < 1e-12 && (lo - 0.9287).abs() < 1e-4,
+            "{lo}"
+        );
+    }
+
+    #[test]
+    fn metrics_by_hand() {
+        let r = |episode, steps: Option<usize>| EpisodeResult {
+            episode,
+            object_pose: vec![],
+            success: steps.is_some(),
+            steps_to_success: steps,
+            official_len: steps.map(|s| s - 1),
+            max_reward: if steps.is_some() { 4 } else { 2 },
+        };
+        let m = metrics(
+            Task::TransferCube,
+            "p",
+            vec![
+                r(0, Some(100)),
+                r(1, None),
+                r(2, Some(300)),
+                r(3, Some(200)),
+            ],
+        );
+        assert_eq!(m.success_rate, 0.75);
+        assert_eq!(m.mean_success_len, Some(200.0));
+        assert_eq!(m.median_success_len, Some(200.0));
+        assert_eq!(m.mean_success_len_official, Some(199.0));
+        assert_eq!(
+            object_poses(Task::Insertion, 3, 5),
+            object_poses(Task::Insertion, 3, 5)
+        );
+    }
+}
