@@ -10,6 +10,7 @@
 
 mod env;
 mod error;
+pub mod ik;
 pub mod rollout;
 mod task;
 

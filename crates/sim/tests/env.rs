@@ -190,3 +190,36 @@ fn runner_is_parallel_deterministic_and_reports_failures() {
     assert_eq!((m.success_rate, m.mean_success_len), (0.0, None));
     assert!(m.success_ci95[1] > 0.0 && m.success_ci95[0] == 0.0);
 }
+
+/// The end-effector point sits between the finger pads, mirrored between the arms, and IK reaches
+/// poses the arm can take.
+#[test]
+fn ik_end_effector_is_symmetric_and_converges() {
+    use demospeedup_sim::ik::{mat_to_quat, Arm, ArmIk, EePose};
+    let model = load(Task::TransferCube, false);
+    let start = [0.0, -0.96, 1.16, 0.0, -0.3, 0.0];
+    let left = ArmIk::new(&model, Arm::Left).unwrap().forward(&start).0;
+    let right = ArmIk::new(&model, Arm::Right).unwrap().forward(&start).0;
+    assert!(
+        (left[0] + right[0]).abs() < 1e-5
+            && (left[1] - right[1]).abs() < 1e-5
+            && (left[2] - right[2]).abs() < 1e-5,
+        "{left:?} vs {right:?}"
+    );
+    // 13.5 cm ahead of gripper_link: at the start pose the point is ~0.18 m from the centre line.
+    assert!(
+        (left[0] + 0.183).abs() < 0.01 && (left[2] - 0.307).abs() < 0.01,
+        "{left:?}"
+    );
+    for arm in [Arm::Left, Arm::Right] {
+        let mut ik = ArmIk::new(&model, arm).unwrap();
+        // Reach a pose 5 cm away from a perturbed start.
+        let target_q = [0.1, -0.7, 0.9, 0.05, -0.2, 0.1];
+        let (tp, tr) = ik.forward(&target_q);
+        let quat = mat_to_quat(&tr);
+        let (q, err) = ik.solve(&EePose { pos: tp, quat }, start);
+        assert!(err < 1e-3, "{arm:?}: position error {err}");
+        let (p2, _) = ik.forward(&q);
+        assert!((0..3).all(|i| (p2[i] - tp[i]).abs() < 1e-3));
+    }
+}
