@@ -8,12 +8,15 @@
 //! accelerated policies with. Only this crate (and the binary) link MuJoCo.
 #![deny(missing_docs)]
 
+pub mod demos;
 mod env;
 mod error;
 pub mod ik;
 pub mod rollout;
+pub mod scripted;
 mod task;
 
+pub use demos::{record, Demo, HumanStyle, Style};
 pub use env::{
     unnormalize_gripper, AlohaEnv, AlohaModel, EnvConfig, Observation, Step, CONTROL_DT, SUBSTEPS,
 };
