@@ -33,6 +33,10 @@ enum Command {
     Plan(cmd::plan::Args),
     /// Write the accelerated dataset (replicate-before-downsample) as ACT HDF5 or LeRobot v3.0.
     Export(cmd::export::Args),
+    /// Record ALOHA demonstrations (human-style or scripted) with ground-truth phases.
+    Record(cmd::record::Args),
+    /// Evaluate a policy in the ALOHA simulator (success rate, episode length).
+    Eval(cmd::eval::Args),
     /// The main job on generated data: demonstrations + proxy samples → entropy → segment → plan → export.
     Demo(cmd::demo::Args),
     /// Time entropy + segment + plan on synthetic samples (BENCHMARKS.md).
@@ -47,6 +51,8 @@ fn main() -> ExitCode {
         Command::Segment(a) => cmd::segment::run(a),
         Command::Plan(a) => cmd::plan::run(a),
         Command::Export(a) => cmd::export::run(a),
+        Command::Record(a) => cmd::record::run(a),
+        Command::Eval(a) => cmd::eval::run(a),
         Command::Demo(a) => cmd::demo::run(a),
         Command::Bench(a) => cmd::bench::run(a),
     };

@@ -7,6 +7,7 @@
 //!   `pause_probability`) and, per arm, a smooth detour through a random via-point;
 //! - precision segments (pre-grasp alignment, closing, handover) run `precision_slowdown` times
 //!   slower, the same in every episode, with no pause or detour: careful and consistent.
+//!
 //! Every frame is labelled with the phase of the plan time it aims at.
 
 use demospeedup_core::policy::{Observation as PolicyObservation, Policy};

@@ -6,6 +6,9 @@
 //! frame, whose relation to `gripper_link` is taken at the model's reference pose (qpos0), as
 //! MuJoCo's weld does.
 
+// Small fixed-size matrix code reads best with explicit indices.
+#![allow(clippy::needless_range_loop)]
+
 use mujoco_rs::prelude::*;
 
 use crate::env::AlohaModel;

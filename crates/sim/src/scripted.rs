@@ -124,8 +124,8 @@ fn detour_at(detours: &[Detour], t: f64) -> [f64; 3] {
     let mut d = [0.0; 3];
     for x in detours.iter().filter(|x| t > x.from && t < x.to) {
         let bump = (std::f64::consts::PI * (t - x.from) / (x.to - x.from)).sin();
-        for i in 0..3 {
-            d[i] += x.offset[i] * bump;
+        for (di, oi) in d.iter_mut().zip(x.offset) {
+            *di += oi * bump;
         }
     }
     d

@@ -3,9 +3,11 @@
 pub mod bench;
 pub mod demo;
 pub mod entropy;
+pub mod eval;
 pub mod export;
 pub mod inspect;
 pub mod plan;
+pub mod record;
 pub mod segment;
 
 use std::path::Path;
@@ -28,6 +30,8 @@ pub fn parse_kebab<T: serde::de::DeserializeOwned>(s: &str, choices: &[&str]) ->
 pub const ESTIMATORS: [&str; 3] = ["paper", "official", "paper-literal"];
 /// `--rule` values.
 pub const RULES: [&str; 3] = ["paper", "official-aloha", "official-bigym"];
+/// `--task` values.
+pub const TASKS: [&str; 2] = ["transfer_cube", "insertion"];
 /// `--walk` values.
 pub const WALKS: [&str; 3] = ["paper", "official-aloha", "official-bigym"];
 

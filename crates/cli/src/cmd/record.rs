@@ -1,0 +1,130 @@
+use std::path::PathBuf;
+
+use anyhow::{bail, Result};
+use demospeedup_core::Phase;
+use demospeedup_data::{act_hdf5, write_atomic, Dataset, Format};
+use demospeedup_sim::{record, AlohaModel, EnvConfig, HumanStyle, Style, Task};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// `transfer_cube` or `insertion`.
+    #[arg(long, value_parser = |s: &str| super::parse_kebab::<Task>(s, &super::TASKS))]
+    pub task: Task,
+    /// Demonstrations to record.
+    #[arg(long, default_value_t = 50)]
+    pub episodes: usize,
+    /// `human` (slow, varied casual phases) or `scripted` (brisk, deterministic).
+    #[arg(long, default_value = "human", value_parser = |s: &str| super::parse_kebab::<Style>(s, &["human", "scripted"]))]
+    pub style: Style,
+    /// Seed: episode i draws from seed + i, so results do not depend on the thread count.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output ACT/ALOHA HDF5 folder (must not exist).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also record the `top` camera (not available yet).
+    #[arg(long)]
+    pub render: bool,
+    /// The task assets (scripts/fetch-mujoco.sh puts them here).
+    #[arg(long, default_value = "third_party/aloha-assets")]
+    pub assets: PathBuf,
+    /// Human style: casual-phase slowdown range, "lo,hi".
+    #[arg(long, default_value = "2.0,3.0")]
+    pub casual_slowdown: String,
+    /// Human style: precision-phase slowdown.
+    #[arg(long, default_value_t = 1.3)]
+    pub precision_slowdown: f64,
+    /// Redraws allowed per demonstration.
+    #[arg(long, default_value_t = 20)]
+    pub max_attempts: usize,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    if args.render {
+        bail!("--render: camera rendering (EGL) is not implemented yet; record state-only demonstrations");
+    }
+    let (lo, hi) = args
+        .casual_slowdown
+        .split_once(',')
+        .and_then(|(a, b)| Some((a.trim().parse::<f64>().ok()?, b.trim().parse::<f64>().ok()?)))
+        .filter(|(a, b)| *a >= 1.0 && b >= a)
+        .ok_or_else(|| {
+            anyhow::anyhow!(
+                "--casual-slowdown: expected \"lo,hi\" with 1 ≤ lo ≤ hi, found `{}`",
+                args.casual_slowdown
+            )
+        })?;
+    let human = HumanStyle {
+        casual_slowdown: (lo, hi),
+        precision_slowdown: args.precision_slowdown,
+        ..Default::default()
+    };
+    let model = AlohaModel::load(
+        &args.assets,
+        EnvConfig {
+            task: args.task,
+            high_gain_gripper: false,
+        },
+    )?;
+    let pb = crate::progress::bar(args.episodes as u64, "record");
+    let demos: Vec<_> = (0..args.episodes)
+        .into_par_iter()
+        .map(|i| {
+            let mut rng = ChaCha8Rng::seed_from_u64(args.seed.wrapping_add(i as u64));
+            let d = record(&model, args.style, &human, &mut rng, args.max_attempts);
+            pb.inc(1);
+            d
+        })
+        .collect::<Result<_, _>>()?;
+    pb.finish_and_clear();
+    let ds = Dataset {
+        root: args.out.clone(),
+        format: Format::ActHdf5,
+        fps: 50.0,
+        robot: Some("aloha-sim".into()),
+        tasks: vec![args.task.name().to_string()],
+        episodes: demos
+            .iter()
+            .enumerate()
+            .map(|(i, d)| d.to_episode(i))
+            .collect(),
+    };
+    act_hdf5::write(&ds, &args.out)?;
+    let lengths: Vec<usize> = demos.iter().map(|d| d.actions.len()).collect();
+    let shares: Vec<f64> = demos
+        .iter()
+        .map(|d| {
+            d.phases.iter().filter(|&&p| p == Phase::Precision).count() as f64
+                / d.phases.len() as f64
+        })
+        .collect();
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let lens_f: Vec<f64> = lengths.iter().map(|&l| l as f64).collect();
+    let summary = serde_json::json!({
+        "task": args.task.name(), "style": args.style, "episodes": demos.len(), "seed": args.seed,
+        "length_mean": mean(&lens_f), "length_min": lengths.iter().min(), "length_max": lengths.iter().max(),
+        "success_step_mean": mean(&demos.iter().map(|d| d.success_step as f64).collect::<Vec<_>>()),
+        "precision_share_mean": mean(&shares), "attempts": demos.iter().map(|d| d.attempts).sum::<usize>(),
+        "human_style": human, "lengths": lengths,
+    });
+    write_atomic(
+        &args.out.join("summary.json"),
+        serde_json::to_string_pretty(&summary)?.as_bytes(),
+    )?;
+    println!(
+        "record: {} {:?} {} demonstrations, length {:.0} (min {} max {}), precision {:.0} %, {} attempts → {}",
+        demos.len(),
+        args.style,
+        args.task.name(),
+        summary["length_mean"].as_f64().unwrap_or(0.0),
+        summary["length_min"],
+        summary["length_max"],
+        100.0 * mean(&shares),
+        summary["attempts"],
+        args.out.display()
+    );
+    Ok(())
+}
