@@ -194,3 +194,72 @@ fn inspect_reads_every_fixture_format() {
         assert_eq!(report["format"], format, "{dir}");
     }
 }
+
+#[test]
+fn record_then_replay_succeeds() {
+    let tmp = tempfile::tempdir().unwrap();
+    let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../third_party/aloha-assets");
+    let data = tmp.path().join("demos");
+    let o = bin()
+        .args([
+            "record",
+            "--task",
+            "transfer_cube",
+            "--episodes",
+            "3",
+            "--style",
+            "human",
+            "--seed",
+            "4",
+            "--assets",
+        ])
+        .arg(&assets)
+        .arg("--out")
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(data.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["episodes"], 3);
+    let run = tmp.path().join("eval");
+    let o = bin()
+        .args([
+            "eval",
+            "--task",
+            "transfer_cube",
+            "--policy",
+            "replay",
+            "--assets",
+        ])
+        .arg(&assets)
+        .arg("--dataset")
+        .arg(&data)
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(m["success_rate"], 1.0);
+    assert_eq!(m["per_episode"].as_array().unwrap().len(), 3);
+    // The recorded demonstrations carry ground-truth phases for `segment --truth`.
+    let o = bin()
+        .arg("inspect")
+        .arg(&data)
+        .arg("--json")
+        .output()
+        .unwrap();
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(report["phase_labels"], true);
+    // Rendering is not there yet: a clear error, nothing written.
+    let o = bin()
+        .args(["record", "--task", "transfer_cube", "--render", "--out"])
+        .arg(tmp.path().join("r"))
+        .output()
+        .unwrap();
+    assert!(
+        !o.status.success() && String::from_utf8_lossy(&o.stderr).contains("not implemented yet")
+    );
+}

@@ -1,0 +1,153 @@
+//! Demonstrations: scripted ones succeed; human-style ones succeed, are slower, and vary more in
+//! casual than in precision phases.
+
+use std::path::PathBuf;
+
+use demospeedup_core::Phase;
+use demospeedup_sim::rollout::{evaluate, metrics};
+use demospeedup_sim::{record, AlohaModel, Demo, EnvConfig, HumanStyle, ReplayPolicy, Style, Task};
+use rand::SeedableRng;
+
+fn model() -> AlohaModel {
+    let assets = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../third_party/aloha-assets");
+    AlohaModel::load(
+        &assets,
+        EnvConfig {
+            task: Task::TransferCube,
+            high_gain_gripper: false,
+        },
+    )
+    .unwrap()
+}
+
+fn demos(model: &AlohaModel, style: Style, n: u64) -> Vec<Demo> {
+    (0..n)
+        .map(|i| {
+            record(
+                model,
+                style,
+                &HumanStyle::default(),
+                &mut rand_chacha::ChaCha8Rng::seed_from_u64(100 + i),
+                5,
+            )
+            .unwrap()
+        })
+        .collect()
+}
+
+/// Lengths of the runs of equal phase, in order.
+fn runs(phases: &[Phase]) -> Vec<(Phase, usize)> {
+    let mut out: Vec<(Phase, usize)> = Vec::new();
+    for &p in phases {
+        match out.last_mut() {
+            Some((q, n)) if *q == p => *n += 1,
+            _ => out.push((p, 1)),
+        }
+    }
+    out
+}
+
+fn variance(v: &[f64]) -> f64 {
+    let m = v.iter().sum::<f64>() / v.len() as f64;
+    v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64
+}
+
+#[test]
+fn scripted_and_human_demos_succeed_and_differ_as_intended() {
+    let model = model();
+    let scripted = demos(&model, Style::Scripted, 4);
+    let human = demos(&model, Style::Human, 6);
+    for d in scripted.iter().chain(&human) {
+        assert!(d.success_step > 0 && d.actions.len() <= Task::TransferCube.episode_len());
+        assert_eq!(d.phases.len(), d.actions.len());
+        assert!(d.phases.contains(&Phase::Precision) && d.phases.contains(&Phase::Casual));
+    }
+    // Scripted demonstrations are deterministic given the pose: different poses, same timeline.
+    assert!(scripted
+        .windows(2)
+        .all(|w| w[0].actions.len() == w[1].actions.len() && w[0].object_pose != w[1].object_pose));
+    let mean_len =
+        |d: &[Demo]| d.iter().map(|x| x.actions.len() as f64).sum::<f64>() / d.len() as f64;
+    let ratio = mean_len(&human) / mean_len(&scripted);
+    assert!(ratio >= 1.8, "human / scripted mean length {ratio:.2}");
+
+    // Phase durations: the k-th run of each episode, variance across episodes.
+    let all_runs: Vec<Vec<(Phase, usize)>> = human.iter().map(|d| runs(&d.phases)).collect();
+    let k = all_runs[0].len();
+    assert!(
+        all_runs.iter().all(|r| r.len() == k),
+        "episodes differ in their phase structure"
+    );
+    let (mut var_c, mut var_p) = (Vec::new(), Vec::new());
+    for j in 0..k {
+        let durations: Vec<f64> = all_runs.iter().map(|r| r[j].1 as f64).collect();
+        if all_runs[0][j].0 == Phase::Casual {
+            var_c.push(variance(&durations))
+        } else {
+            var_p.push(variance(&durations))
+        }
+    }
+    let (vc, vp) = (
+        var_c.iter().sum::<f64>() / var_c.len() as f64,
+        var_p.iter().sum::<f64>() / var_p.len() as f64,
+    );
+    assert!(
+        vc > 10.0 * vp.max(0.1),
+        "duration variance casual {vc:.1} vs precision {vp:.1}"
+    );
+
+    // Paths: joint-space path length per phase, variance across episodes.
+    let path = |d: &Demo, phase: Phase| -> f64 {
+        d.actions
+            .windows(2)
+            .zip(&d.phases[1..])
+            .filter(|(_, &p)| p == phase)
+            .map(|(w, _)| {
+                w[0].iter()
+                    .zip(&w[1])
+                    .map(|(a, b)| (a - b).abs())
+                    .sum::<f64>()
+            })
+            .sum()
+    };
+    let pc: Vec<f64> = human.iter().map(|d| path(d, Phase::Casual)).collect();
+    let pp: Vec<f64> = human.iter().map(|d| path(d, Phase::Precision)).collect();
+    assert!(
+        variance(&pc) > variance(&pp),
+        "path variance casual {:.4} vs precision {:.4}",
+        variance(&pc),
+        variance(&pp)
+    );
+}
+
+#[test]
+fn replaying_recorded_demonstrations_succeeds() {
+    let model = model();
+    let recorded = demos(&model, Style::Human, 3);
+    let episodes: Vec<_> = recorded
+        .iter()
+        .enumerate()
+        .map(|(i, d)| d.to_episode(i))
+        .collect();
+    let poses: Vec<Vec<f64>> = episodes
+        .iter()
+        .map(|e| ReplayPolicy::initial_pose(e).unwrap())
+        .collect();
+    for (p, d) in poses.iter().zip(&recorded) {
+        for (a, b) in p.iter().zip(&d.object_pose) {
+            assert!(
+                (a - b).abs() < 1e-6,
+                "recorded env_state differs from the drawn pose"
+            );
+        }
+    }
+    let make = |i: usize| -> Result<Box<dyn demospeedup_core::policy::Policy>, String> {
+        Ok(Box::new(ReplayPolicy::new(&episodes[i])))
+    };
+    let m = metrics(
+        Task::TransferCube,
+        "replay",
+        evaluate(&model, &make, &poses, 400).unwrap(),
+    );
+    assert_eq!(m.success_rate, 1.0, "{:?}", m.per_episode);
+}
