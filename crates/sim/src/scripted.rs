@@ -83,7 +83,7 @@ impl Plan {
         let (init_left, init_right) = (start(Arm::Left)?, start(Arm::Right)?);
         match model.config().task {
             Task::TransferCube => Some(transfer_cube_plan(init_left, init_right, object_pose)),
-            Task::Insertion => None,
+            Task::Insertion => Some(insertion_plan(init_left, init_right, object_pose)),
         }
     }
     /// Plan length (the last waypoint's time).
@@ -239,6 +239,56 @@ fn transfer_cube_plan(init_left: EePose, init_right: EePose, object_pose: &[f64]
         left,
         right,
         precision: vec![(40.0, 75.0), (105.0, 145.0)],
+    }
+}
+
+/// The insertion plan: ACT's `InsertionPolicy` poses (right arm picks the peg, left the socket,
+/// both tilted 60°, meet at (0, 0.5, 0.15) and push together) on a brisker timeline. Precision:
+/// descend and close on the objects (60–110), align and insert (150–200); casual: approach, carry.
+fn insertion_plan(init_left: EePose, init_right: EePose, object_pose: &[f64]) -> Plan {
+    let peg = [object_pose[0], object_pose[1], object_pose[2]];
+    let socket = [object_pose[7], object_pose[8], object_pose[9]];
+    let meet = [0.0, 0.5, 0.15];
+    let lift_right = 0.00715;
+    let pick_right = axis_angle([0.0, 1.0, 0.0], -60.0);
+    let pick_left = axis_angle([0.0, 1.0, 0.0], 60.0);
+    let w = |t: f64, pos: [f64; 3], quat: [f64; 4], gripper: f64| Waypoint {
+        t,
+        pose: EePose { pos, quat },
+        gripper,
+    };
+    let left = vec![
+        w(0.0, init_left.pos, init_left.quat, 0.0),
+        w(60.0, offset(socket, [0.0, 0.0, 0.08]), pick_left, 1.0),
+        w(90.0, offset(socket, [0.0, 0.0, -0.03]), pick_left, 1.0),
+        w(110.0, offset(socket, [0.0, 0.0, -0.03]), pick_left, 0.0),
+        w(150.0, offset(meet, [-0.1, 0.0, 0.0]), pick_left, 0.0),
+        w(185.0, offset(meet, [-0.035, 0.0, 0.0]), pick_left, 0.0),
+        w(200.0, offset(meet, [-0.035, 0.0, 0.0]), pick_left, 0.0),
+    ];
+    let right = vec![
+        w(0.0, init_right.pos, init_right.quat, 0.0),
+        w(60.0, offset(peg, [0.0, 0.0, 0.08]), pick_right, 1.0),
+        w(90.0, offset(peg, [0.0, 0.0, -0.03]), pick_right, 1.0),
+        w(110.0, offset(peg, [0.0, 0.0, -0.03]), pick_right, 0.0),
+        w(150.0, offset(meet, [0.1, 0.0, lift_right]), pick_right, 0.0),
+        w(
+            185.0,
+            offset(meet, [0.035, 0.0, lift_right]),
+            pick_right,
+            0.0,
+        ),
+        w(
+            200.0,
+            offset(meet, [0.035, 0.0, lift_right]),
+            pick_right,
+            0.0,
+        ),
+    ];
+    Plan {
+        left,
+        right,
+        precision: vec![(60.0, 110.0), (150.0, 200.0)],
     }
 }
 

@@ -54,11 +54,19 @@ fn variance(v: &[f64]) -> f64 {
 
 #[test]
 fn scripted_and_human_demos_succeed_and_differ_as_intended() {
-    let model = model();
-    let scripted = demos(&model, Style::Scripted, 4);
-    let human = demos(&model, Style::Human, 6);
+    for task in [Task::TransferCube, Task::Insertion] {
+        check_styles(&model_of(task), task);
+    }
+}
+
+fn check_styles(model: &AlohaModel, task: Task) {
+    let scripted = demos(model, Style::Scripted, 4);
+    let human = demos(model, Style::Human, 6);
     for d in scripted.iter().chain(&human) {
-        assert!(d.success_step > 0 && d.actions.len() <= Task::TransferCube.episode_len());
+        assert!(
+            d.success_step > 0 && d.actions.len() <= task.episode_len(),
+            "{task:?}"
+        );
         assert_eq!(d.phases.len(), d.actions.len());
         assert!(d.phases.contains(&Phase::Precision) && d.phases.contains(&Phase::Casual));
     }
