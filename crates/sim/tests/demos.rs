@@ -8,16 +8,20 @@ use demospeedup_sim::rollout::{evaluate, metrics};
 use demospeedup_sim::{record, AlohaModel, Demo, EnvConfig, HumanStyle, ReplayPolicy, Style, Task};
 use rand::SeedableRng;
 
-fn model() -> AlohaModel {
+fn model_of(task: Task) -> AlohaModel {
     let assets = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../third_party/aloha-assets");
     AlohaModel::load(
         &assets,
         EnvConfig {
-            task: Task::TransferCube,
+            task,
             high_gain_gripper: false,
         },
     )
     .unwrap()
+}
+
+fn model() -> AlohaModel {
+    model_of(Task::TransferCube)
 }
 
 fn demos(model: &AlohaModel, style: Style, n: u64) -> Vec<Demo> {
