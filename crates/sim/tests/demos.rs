@@ -108,27 +108,37 @@ fn check_styles(model: &AlohaModel, task: Task) {
         "duration variance casual {vc:.1} vs precision {vp:.1}"
     );
 
-    // Paths: joint-space path length per phase, variance across episodes.
-    let path = |d: &Demo, phase: Phase| -> f64 {
-        d.actions
-            .windows(2)
-            .zip(&d.phases[1..])
-            .filter(|(_, &p)| p == phase)
-            .map(|(w, _)| {
-                w[0].iter()
-                    .zip(&w[1])
-                    .map(|(a, b)| (a - b).abs())
-                    .sum::<f64>()
-            })
-            .sum()
+    // Paths: per phase run, how much longer the action path is than its straight line (detours),
+    // variance of that excess across episodes; object poses move both phases alike.
+    let excess = |d: &Demo, from: usize, len: usize| -> f64 {
+        let seg = &d.actions[from..from + len];
+        let l1 = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum::<f64>();
+        let path: f64 = seg.windows(2).map(|w| l1(&w[0], &w[1])).sum();
+        path / l1(&seg[0], &seg[len - 1]).max(1e-6)
     };
-    let pc: Vec<f64> = human.iter().map(|d| path(d, Phase::Casual)).collect();
-    let pp: Vec<f64> = human.iter().map(|d| path(d, Phase::Precision)).collect();
+    let (mut ex_c, mut ex_p) = (Vec::new(), Vec::new());
+    for j in 0..k {
+        let values: Vec<f64> = human
+            .iter()
+            .zip(&all_runs)
+            .map(|(d, r)| {
+                let from: usize = r[..j].iter().map(|x| x.1).sum();
+                excess(d, from, r[j].1)
+            })
+            .collect();
+        if all_runs[0][j].0 == Phase::Casual {
+            ex_c.push(variance(&values))
+        } else {
+            ex_p.push(variance(&values))
+        }
+    }
+    let (ec, ep) = (
+        ex_c.iter().sum::<f64>() / ex_c.len() as f64,
+        ex_p.iter().sum::<f64>() / ex_p.len() as f64,
+    );
     assert!(
-        variance(&pc) > variance(&pp),
-        "path variance casual {:.4} vs precision {:.4}",
-        variance(&pc),
-        variance(&pp)
+        ec > ep,
+        "{task:?}: path-excess variance casual {ec:.4} vs precision {ep:.4}"
     );
 }
 
