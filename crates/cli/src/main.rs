@@ -41,6 +41,8 @@ enum Command {
     Demo(cmd::demo::Args),
     /// Time entropy + segment + plan on synthetic samples (BENCHMARKS.md).
     Bench(cmd::bench::Args),
+    /// Time the simulator's control step, physics only (BENCHMARKS.md).
+    BenchSim(cmd::bench_sim::Args),
 }
 
 fn main() -> ExitCode {
@@ -55,6 +57,7 @@ fn main() -> ExitCode {
         Command::Eval(a) => cmd::eval::run(a),
         Command::Demo(a) => cmd::demo::run(a),
         Command::Bench(a) => cmd::bench::run(a),
+        Command::BenchSim(a) => cmd::bench_sim::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

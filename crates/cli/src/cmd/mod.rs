@@ -1,6 +1,7 @@
 //! One module per subcommand: `Args` (clap) and `run(args) -> anyhow::Result<()>`.
 
 pub mod bench;
+pub mod bench_sim;
 pub mod demo;
 pub mod entropy;
 pub mod eval;
