@@ -3,11 +3,14 @@
 # the HDF5 C library headers for the `hdf5-metno` crate, and libmujoco + the ALOHA assets from
 # their PyPI wheels (scripts/fetch-mujoco.sh). Python is NOT needed for the tests
 # (the golden fixtures are committed); scripts/setup-fixtures-env.sh is for regenerating them.
+# --render also installs Mesa's EGL (libegl1 libegl-mesa0 libgl1-mesa-dri) for offscreen camera
+# rendering; without it everything runs state-only and asking for images is a clear error.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+pkgs=(libhdf5-dev pkg-config)
+[ "${1:-}" = "--render" ] && pkgs+=(libegl1 libegl-mesa0 libgl1-mesa-dri)
 need=()
-dpkg -s libhdf5-dev >/dev/null 2>&1 || need+=(libhdf5-dev)
-dpkg -s pkg-config >/dev/null 2>&1 || need+=(pkg-config)
+for p in "${pkgs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || need+=("$p"); done
 if [ ${#need[@]} -gt 0 ]; then
   SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO="sudo"
   $SUDO apt-get update -qq

@@ -253,13 +253,38 @@ fn record_then_replay_succeeds() {
         .unwrap();
     let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(report["phase_labels"], true);
-    // Rendering is not there yet: a clear error, nothing written.
+    // With --render the demonstrations carry the `top` camera (EGL, installed by setup.sh --render).
+    let cams = tmp.path().join("cams");
     let o = bin()
-        .args(["record", "--task", "transfer_cube", "--render", "--out"])
-        .arg(tmp.path().join("r"))
+        .args([
+            "record",
+            "--task",
+            "transfer_cube",
+            "--episodes",
+            "1",
+            "--style",
+            "scripted",
+            "--render",
+            "--quality",
+            "fast",
+            "--width",
+            "32",
+            "--height",
+            "24",
+            "--assets",
+        ])
+        .arg(&assets)
+        .arg("--out")
+        .arg(&cams)
         .output()
         .unwrap();
-    assert!(
-        !o.status.success() && String::from_utf8_lossy(&o.stderr).contains("not implemented yet")
-    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = bin()
+        .arg("inspect")
+        .arg(&cams)
+        .arg("--json")
+        .output()
+        .unwrap();
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(report["cameras"][0], "top 32x24");
 }

@@ -316,11 +316,46 @@ fn write_ints(group: &hdf5::Group, name: &str, v: &[i64], path: &Path) -> Result
 /// Images are written raw (T, H, W, 3), frame by frame. ACT's loader reads `qvel`; a dataset
 /// without one gets zeros of the state's width there.
 pub fn write(ds: &Dataset, out: &Path) -> Result<PathBuf, DataError> {
-    let dir = AtomicDir::new(out)?;
-    for (i, ep) in ds.episodes.iter().enumerate() {
-        write_episode(ds, ep, &dir.path().join(format!("episode_{i}.hdf5")))?;
+    let mut w = Writer::new(out)?;
+    for ep in &ds.episodes {
+        w.write_episode(ds, ep)?;
     }
-    dir.commit()
+    w.commit()
+}
+
+/// Writes an ACT/ALOHA folder one episode at a time (so that rendered images of one episode at a
+/// time sit in memory), atomically: nothing appears at the destination before [`Writer::commit`].
+pub struct Writer {
+    dir: AtomicDir,
+    next: usize,
+}
+
+impl Writer {
+    /// Starts a folder at `out` (which must not exist).
+    pub fn new(out: &Path) -> Result<Self, DataError> {
+        Ok(Self {
+            dir: AtomicDir::new(out)?,
+            next: 0,
+        })
+    }
+    /// Appends `episode` as `episode_<n>.hdf5`; `meta` supplies fps and the sim flag.
+    pub fn write_episode(&mut self, meta: &Dataset, episode: &Episode) -> Result<(), DataError> {
+        write_episode(
+            meta,
+            episode,
+            &self.dir.path().join(format!("episode_{}.hdf5", self.next)),
+        )?;
+        self.next += 1;
+        Ok(())
+    }
+    /// The temporary folder (for files written next to the episodes).
+    pub fn path(&self) -> &Path {
+        self.dir.path()
+    }
+    /// Moves the folder into place.
+    pub fn commit(self) -> Result<PathBuf, DataError> {
+        self.dir.commit()
+    }
 }
 
 fn write_episode(ds: &Dataset, ep: &Episode, path: &Path) -> Result<(), DataError> {

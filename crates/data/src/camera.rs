@@ -34,6 +34,11 @@ pub enum CameraSource {
         /// Encoded length of each frame (`/compress_len` row).
         lengths: Vec<usize>,
     },
+    /// Frames held in memory (`frames × height × width × 3`), e.g. just rendered by the simulator.
+    Memory {
+        /// The pixels.
+        pixels: std::sync::Arc<Vec<u8>>,
+    },
     /// A LeRobot video file; frames sit at `from_timestamp + frame / fps`.
     Video {
         /// The mp4 file.
@@ -118,6 +123,11 @@ impl CameraStream {
                 };
                 Ok(Image { height: h, width: w, data })
             }
+            CameraSource::Memory { pixels } => {
+                let n = self.height * self.width * 3;
+                let data = pixels.get(src * n..(src + 1) * n).ok_or_else(|| self.out_of_range(t))?.to_vec();
+                Ok(Image { height: self.height, width: self.width, data })
+            }
             CameraSource::Video { file, .. } => Err(DataError::unsupported(
                 file,
                 format!("decoding video frames of `{}`", self.name),
@@ -127,10 +137,12 @@ impl CameraStream {
     }
 
     fn out_of_range(&self, t: usize) -> DataError {
+        let memory = PathBuf::from("<memory>");
         let file = match &self.source {
             CameraSource::Hdf5Raw { file, .. }
             | CameraSource::Hdf5Jpeg { file, .. }
             | CameraSource::Video { file, .. } => file,
+            CameraSource::Memory { .. } => &memory,
         };
         DataError::invalid(
             file,

@@ -12,12 +12,13 @@
 
 use demospeedup_core::policy::{Observation as PolicyObservation, Policy};
 use demospeedup_core::Phase;
-use demospeedup_data::{Episode, Feature, Matrix};
+use demospeedup_data::{CameraSource, CameraStream, Episode, Feature, Matrix};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::env::AlohaModel;
 use crate::error::SimError;
+use crate::render::Camera;
 use crate::scripted::{Detour, Plan, ScriptedPolicy};
 use crate::task::sample_object_pose;
 
@@ -81,6 +82,8 @@ pub struct Demo {
     pub success_step: usize,
     /// Attempts it took (failed ones are redrawn).
     pub attempts: usize,
+    /// Rendered `top` frames (`frames × height × width × 3`) with their size, if rendered.
+    pub top: Option<(usize, usize, std::sync::Arc<Vec<u8>>)>,
 }
 
 impl Demo {
@@ -110,7 +113,20 @@ impl Demo {
                     ),
                 },
             ],
-            cameras: Vec::new(),
+            cameras: self
+                .top
+                .iter()
+                .map(|(h, w, pixels)| CameraStream {
+                    name: "top".into(),
+                    height: *h,
+                    width: *w,
+                    frames: t,
+                    source: CameraSource::Memory {
+                        pixels: pixels.clone(),
+                    },
+                    frame_map: None,
+                })
+                .collect(),
             phases: Some(self.phases.clone()),
             source: Default::default(),
             provenance: None,
@@ -255,6 +271,7 @@ fn play(
         phases: Vec::new(),
         success_step: 0,
         attempts: attempt,
+        top: None,
     };
     for step in 0..steps {
         let po = PolicyObservation {
@@ -276,4 +293,28 @@ fn play(
         obs = s.observation;
     }
     Ok((demo.success_step > 0).then_some(demo))
+}
+
+/// Renders a recorded demonstration's `top` camera: replays its actions from its object pose
+/// (stepping is deterministic, and rendering does not touch the physics) and captures the frame
+/// each action was taken from. Fails if the replay leaves the recorded trajectory.
+pub fn render_demo(
+    model: &AlohaModel,
+    demo: &mut Demo,
+    camera: &mut Camera,
+) -> Result<(), SimError> {
+    let mut env = model.env();
+    env.reset(&demo.object_pose)?;
+    let mut pixels = Vec::new();
+    for (t, action) in demo.actions.iter().enumerate() {
+        if env.observation().qpos != demo.qpos[t] {
+            return Err(SimError::Render(format!(
+                "replay left the recorded trajectory at frame {t}"
+            )));
+        }
+        pixels.extend(camera.capture(&mut env)?);
+        env.step(action)?;
+    }
+    demo.top = Some((camera.height(), camera.width(), std::sync::Arc::new(pixels)));
+    Ok(())
 }

@@ -163,7 +163,7 @@ pub fn unnormalize_gripper(g: f64) -> f64 {
     g * (GRIPPER_OPEN - GRIPPER_CLOSE) + GRIPPER_CLOSE
 }
 
-impl AlohaEnv<'_> {
+impl<'m> AlohaEnv<'m> {
     /// Resets arms and controls to the start pose and the objects to `object_pose`
     /// (7 values per object: position, quaternion), then `mj_forward`.
     pub fn reset(&mut self, object_pose: &[f64]) -> Result<Observation, SimError> {
@@ -277,6 +277,11 @@ impl AlohaEnv<'_> {
         self.data.qpos_mut()[16..].copy_from_slice(object_pose);
         self.data.forward();
         Ok(())
+    }
+
+    /// The MuJoCo data (for the renderer).
+    pub fn data_mut(&mut self) -> &mut MjData<&'m MjModel> {
+        &mut self.data
     }
 
     /// Full physics state (qpos, qvel, time) for determinism checks.

@@ -27,6 +27,9 @@ pub enum SimError {
         /// Its name.
         name: String,
     },
+    /// Offscreen rendering failed (EGL missing, context lost, …).
+    #[error("rendering: {0}")]
+    Render(String),
     /// Wrong input size or value.
     #[error("invalid input: {0}")]
     Input(String),

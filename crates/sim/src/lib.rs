@@ -12,11 +12,12 @@ pub mod demos;
 mod env;
 mod error;
 pub mod ik;
+pub mod render;
 pub mod rollout;
 pub mod scripted;
 mod task;
 
-pub use demos::{record, Demo, HumanStyle, Style};
+pub use demos::{record, render_demo, Demo, HumanStyle, Style};
 pub use env::{
     unnormalize_gripper, AlohaEnv, AlohaModel, EnvConfig, Observation, Step, CONTROL_DT, SUBSTEPS,
 };

@@ -223,3 +223,36 @@ fn ik_end_effector_is_symmetric_and_converges() {
         assert!((0..3).all(|i| (p2[i] - tp[i]).abs() < 1e-3));
     }
 }
+
+/// The `top` camera through EGL: the image changes as the arm moves, and the red cube is in view.
+#[test]
+fn renders_the_top_camera() {
+    use demospeedup_sim::render::{Camera, Quality};
+    let model = load(Task::TransferCube, false);
+    let mut env = model.env();
+    env.reset(&[0.1, 0.5, 0.05, 1.0, 0.0, 0.0, 0.0]).unwrap();
+    let mut cam = Camera::top(&model, 80, 60, Quality::Fast).unwrap();
+    let before = cam.capture(&mut env).unwrap();
+    assert_eq!(before.len(), 80 * 60 * 3);
+    let red = before
+        .chunks_exact(3)
+        .filter(|p| p[0] > 150 && p[1] < 60 && p[2] < 60)
+        .count();
+    assert!(red > 0, "no red cube pixels in view");
+    let mut action = START;
+    action[0] = 0.6;
+    action[7] = -0.6;
+    for _ in 0..30 {
+        env.step(&action).unwrap();
+    }
+    let after = cam.capture(&mut env).unwrap();
+    let changed = before.iter().zip(&after).filter(|(a, b)| a != b).count();
+    assert!(
+        changed > 100,
+        "only {changed} bytes changed after moving both waists"
+    );
+    // Rendering leaves the physics alone.
+    let state = env.physics_state();
+    cam.capture(&mut env).unwrap();
+    assert_eq!(env.physics_state(), state);
+}

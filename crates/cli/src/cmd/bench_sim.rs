@@ -24,7 +24,13 @@ pub struct Args {
 /// Physics only: one control step = set controls, 10 substeps, observation and reward; single
 /// thread, as gym-aloha's `env.step` minus its rendering.
 pub fn run(args: Args) -> Result<()> {
-    let model = AlohaModel::load(&args.assets, EnvConfig { task: args.task, high_gain_gripper: false })?;
+    let model = AlohaModel::load(
+        &args.assets,
+        EnvConfig {
+            task: args.task,
+            high_gain_gripper: false,
+        },
+    )?;
     let start = [0.0, -0.96, 1.16, 0.0, -0.3, 0.0, 0.0998];
     let hold: Vec<f64> = start.iter().chain(start.iter()).copied().collect();
     let runs: Vec<(Vec<f64>, Vec<Vec<f64>>)> = match &args.dataset {
@@ -34,16 +40,25 @@ pub fn run(args: Args) -> Result<()> {
             .take(args.episodes)
             .filter_map(|e| {
                 let pose = ReplayPolicy::initial_pose(e)?;
-                Some((pose, (0..e.len()).map(|t| e.action.row(t).iter().map(|&v| v as f64).collect()).collect()))
+                Some((
+                    pose,
+                    (0..e.len())
+                        .map(|t| e.action.row(t).iter().map(|&v| v as f64).collect())
+                        .collect(),
+                ))
             })
             .collect(),
         None => {
             // The objects where scripts/bench_gym_aloha.py puts them.
             let pose = match args.task {
                 Task::TransferCube => vec![0.1, 0.5, 0.05, 1.0, 0.0, 0.0, 0.0],
-                Task::Insertion => vec![0.15, 0.5, 0.05, 1.0, 0.0, 0.0, 0.0, -0.15, 0.5, 0.05, 1.0, 0.0, 0.0, 0.0],
+                Task::Insertion => vec![
+                    0.15, 0.5, 0.05, 1.0, 0.0, 0.0, 0.0, -0.15, 0.5, 0.05, 1.0, 0.0, 0.0, 0.0,
+                ],
             };
-            (0..args.episodes).map(|_| (pose.clone(), vec![hold.clone(); args.task.episode_len()])).collect()
+            (0..args.episodes)
+                .map(|_| (pose.clone(), vec![hold.clone(); args.task.episode_len()]))
+                .collect()
         }
     };
     let (mut steps, mut secs) = (0usize, 0.0f64);

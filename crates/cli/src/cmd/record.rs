@@ -1,9 +1,10 @@
 use std::path::PathBuf;
 
-use anyhow::{bail, Result};
+use anyhow::Result;
 use demospeedup_core::Phase;
 use demospeedup_data::{act_hdf5, write_atomic, Dataset, Format};
-use demospeedup_sim::{record, AlohaModel, EnvConfig, HumanStyle, Style, Task};
+use demospeedup_sim::render::{Camera, Quality};
+use demospeedup_sim::{record, render_demo, AlohaModel, EnvConfig, HumanStyle, Style, Task};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -25,9 +26,18 @@ pub struct Args {
     /// Output ACT/ALOHA HDF5 folder (must not exist).
     #[arg(long)]
     pub out: PathBuf,
-    /// Also record the `top` camera (not available yet).
+    /// Also record the `top` camera (EGL offscreen; `scripts/setup.sh --render` installs it).
     #[arg(long)]
     pub render: bool,
+    /// Rendering quality: `scene` (shadows, MSAA, as gym-aloha) or `fast`.
+    #[arg(long, default_value = "scene", value_parser = |s: &str| super::parse_kebab::<Quality>(s, &["scene", "fast"]))]
+    pub quality: Quality,
+    /// Image width.
+    #[arg(long, default_value_t = 640)]
+    pub width: usize,
+    /// Image height.
+    #[arg(long, default_value_t = 480)]
+    pub height: usize,
     /// The task assets (scripts/fetch-mujoco.sh puts them here).
     #[arg(long, default_value = "third_party/aloha-assets")]
     pub assets: PathBuf,
@@ -43,9 +53,6 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    if args.render {
-        bail!("--render: camera rendering (EGL) is not implemented yet; record state-only demonstrations");
-    }
     let (lo, hi) = args
         .casual_slowdown
         .split_once(',')
@@ -70,7 +77,7 @@ pub fn run(args: Args) -> Result<()> {
         },
     )?;
     let pb = crate::progress::bar(args.episodes as u64, "record");
-    let demos: Vec<_> = (0..args.episodes)
+    let mut demos: Vec<_> = (0..args.episodes)
         .into_par_iter()
         .map(|i| {
             let mut rng = ChaCha8Rng::seed_from_u64(args.seed.wrapping_add(i as u64));
@@ -80,19 +87,37 @@ pub fn run(args: Args) -> Result<()> {
         })
         .collect::<Result<_, _>>()?;
     pb.finish_and_clear();
-    let ds = Dataset {
+    let meta = Dataset {
         root: args.out.clone(),
         format: Format::ActHdf5,
         fps: 50.0,
         robot: Some("aloha-sim".into()),
         tasks: vec![args.task.name().to_string()],
-        episodes: demos
-            .iter()
-            .enumerate()
-            .map(|(i, d)| d.to_episode(i))
-            .collect(),
+        episodes: Vec::new(),
     };
-    act_hdf5::write(&ds, &args.out)?;
+    let mut writer = act_hdf5::Writer::new(&args.out)?;
+    let threads = rayon::current_num_threads().max(1);
+    let pb = crate::progress::bar(
+        demos.len() as u64,
+        if args.render { "render" } else { "write" },
+    );
+    for (c, chunk) in demos.chunks_mut(threads).enumerate() {
+        if args.render {
+            // One camera (GL context) per demonstration of the batch, in parallel.
+            chunk.par_iter_mut().try_for_each(|d| -> Result<()> {
+                let mut camera = Camera::top(&model, args.width, args.height, args.quality)?;
+                render_demo(&model, d, &mut camera)?;
+                Ok(())
+            })?;
+        }
+        for (k, d) in chunk.iter_mut().enumerate() {
+            writer.write_episode(&meta, &d.to_episode(c * threads + k))?;
+            d.top = None; // the frames are on disk now
+            pb.inc(1);
+        }
+    }
+    pb.finish_and_clear();
+    let summary_path = writer.path().join("summary.json");
     let lengths: Vec<usize> = demos.iter().map(|d| d.actions.len()).collect();
     let shares: Vec<f64> = demos
         .iter()
@@ -109,11 +134,13 @@ pub fn run(args: Args) -> Result<()> {
         "success_step_mean": mean(&demos.iter().map(|d| d.success_step as f64).collect::<Vec<_>>()),
         "precision_share_mean": mean(&shares), "attempts": demos.iter().map(|d| d.attempts).sum::<usize>(),
         "human_style": human, "lengths": lengths,
+        "render": args.render.then(|| serde_json::json!({"camera": "top", "width": args.width, "height": args.height, "quality": args.quality})),
     });
     write_atomic(
-        &args.out.join("summary.json"),
+        &summary_path,
         serde_json::to_string_pretty(&summary)?.as_bytes(),
     )?;
+    writer.commit()?;
     println!(
         "record: {} {:?} {} demonstrations, length {:.0} (min {} max {}), precision {:.0} %, {} attempts → {}",
         demos.len(),
