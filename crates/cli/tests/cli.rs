@@ -244,6 +244,8 @@ fn record_then_replay_succeeds() {
         serde_json::from_str(&std::fs::read_to_string(run.join("metrics.json")).unwrap()).unwrap();
     assert_eq!(m["success_rate"], 1.0);
     assert_eq!(m["per_episode"].as_array().unwrap().len(), 3);
+    let gif = std::fs::read(run.join("videos/episode_0.gif")).unwrap();
+    assert_eq!(&gif[..6], b"GIF89a");
     // The recorded demonstrations carry ground-truth phases for `segment --truth`.
     let o = bin()
         .arg("inspect")

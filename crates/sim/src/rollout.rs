@@ -79,13 +79,48 @@ pub fn rollout(
     pose: &[f64],
     max_steps: usize,
 ) -> Result<EpisodeResult, SimError> {
+    Ok(run_episode(model, policy, episode, pose, max_steps, None)?.0)
+}
+
+/// [`rollout`] that also renders every step (the observation each action was taken from, and the
+/// final state): frames of `height × width × 3` bytes, for videos of chosen rollouts.
+pub fn rollout_frames(
+    model: &AlohaModel,
+    policy: &mut dyn Policy,
+    episode: usize,
+    pose: &[f64],
+    max_steps: usize,
+    camera: &mut crate::render::Camera,
+) -> Result<(EpisodeResult, Vec<Vec<u8>>), SimError> {
+    run_episode(model, policy, episode, pose, max_steps, Some(camera))
+}
+
+fn run_episode(
+    model: &AlohaModel,
+    policy: &mut dyn Policy,
+    episode: usize,
+    pose: &[f64],
+    max_steps: usize,
+    mut camera: Option<&mut crate::render::Camera>,
+) -> Result<(EpisodeResult, Vec<Vec<u8>>), SimError> {
     let mut env = model.env();
     let mut obs = env.reset(pose)?;
     policy
         .reset(episode)
         .map_err(|e| SimError::Input(format!("policy {}: reset: {e}", policy.name())))?;
-    let mut max_reward = 0;
+    let (mut max_reward, mut frames) = (0, Vec::new());
+    let mut result = EpisodeResult {
+        episode,
+        object_pose: pose.to_vec(),
+        success: false,
+        steps_to_success: None,
+        official_len: None,
+        max_reward: 0,
+    };
     for t in 0..max_steps {
+        if let Some(c) = camera.as_deref_mut() {
+            frames.push(c.capture(&mut env)?);
+        }
         let action = policy
             .act(&to_policy_observation(&obs, t))
             .map_err(|e| SimError::Input(format!("policy {} at step {t}: {e}", policy.name())))?;
@@ -93,24 +128,25 @@ pub fn rollout(
         max_reward = max_reward.max(step.reward);
         obs = step.observation;
         if step.reward == 4 {
-            return Ok(EpisodeResult {
-                episode,
-                object_pose: pose.to_vec(),
+            result = EpisodeResult {
                 success: true,
                 steps_to_success: Some(t + 1),
                 official_len: Some(t),
-                max_reward,
-            });
+                ..result
+            };
+            break;
         }
     }
-    Ok(EpisodeResult {
-        episode,
-        object_pose: pose.to_vec(),
-        success: false,
-        steps_to_success: None,
-        official_len: None,
-        max_reward,
-    })
+    if let Some(c) = camera {
+        frames.push(c.capture(&mut env)?);
+    }
+    Ok((
+        EpisodeResult {
+            max_reward,
+            ..result
+        },
+        frames,
+    ))
 }
 
 /// Evaluates a policy on the given poses, rollouts in parallel; `make_policy` builds one policy

@@ -3,7 +3,8 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use demospeedup_core::policy::Policy;
 use demospeedup_data::read_any;
-use demospeedup_sim::rollout::{evaluate, metrics};
+use demospeedup_sim::render::{Camera, Quality};
+use demospeedup_sim::rollout::{evaluate, metrics, rollout_frames};
 use demospeedup_sim::{AlohaModel, EnvConfig, ReplayPolicy, Task};
 
 #[derive(clap::Args)]
@@ -26,6 +27,12 @@ pub struct Args {
     /// Step budget (default: the task's, 400 / 500).
     #[arg(long)]
     pub max_steps: Option<usize>,
+    /// Also write GIFs of the first K rollouts to `RUN/videos/` (needs EGL rendering).
+    #[arg(long, default_value_t = 0)]
+    pub video: usize,
+    /// Video frame size, "WxH".
+    #[arg(long, default_value = "320x240")]
+    pub video_size: String,
     /// Run directory for `metrics.json`.
     #[arg(long)]
     pub out: PathBuf,
@@ -55,6 +62,7 @@ pub fn run(args: Args) -> Result<()> {
                 .map(|e| ReplayPolicy::initial_pose(e).with_context(|| format!("{}: field `env_state`: expected the recorded object poses, found none", e.source.display())))
                 .collect::<Result<_>>()?;
             let make = |i: usize| -> Result<Box<dyn Policy>, String> { Ok(Box::new(ReplayPolicy::new(&episodes[i]))) };
+            write_videos(&args, &model, &make, &poses, max_steps)?;
             (evaluate(&model, &make, &poses, max_steps)?, "replay")
         }
         other => bail!("--policy: expected `replay`, found `{other}` (trained policies come with the ACT issue)"),
@@ -76,5 +84,54 @@ pub fn run(args: Args) -> Result<()> {
         fmt(m.mean_success_len_official),
         args.out.join("metrics.json").display()
     );
+    Ok(())
+}
+
+/// GIFs (25 fps: every other 50 Hz step) of the first `--video` rollouts, rendered `fast`.
+fn write_videos(
+    args: &Args,
+    model: &AlohaModel,
+    make: &(dyn Fn(usize) -> Result<Box<dyn Policy>, String> + Sync),
+    poses: &[Vec<f64>],
+    max_steps: usize,
+) -> Result<()> {
+    if args.video == 0 {
+        return Ok(());
+    }
+    let (w, h) = args
+        .video_size
+        .split_once('x')
+        .and_then(|(a, b)| Some((a.parse::<usize>().ok()?, b.parse::<usize>().ok()?)))
+        .filter(|(a, b)| *a > 0 && *b > 0 && *a <= 4096 && *b <= 4096)
+        .ok_or_else(|| {
+            anyhow::anyhow!("--video-size: expected WxH, found `{}`", args.video_size)
+        })?;
+    let mut camera = Camera::top(model, w, h, Quality::Fast)?;
+    let dir = args.out.join("videos");
+    std::fs::create_dir_all(&dir)?;
+    for (i, pose) in poses.iter().enumerate().take(args.video) {
+        let mut policy = make(i).map_err(|e| anyhow::anyhow!(e))?;
+        let (result, frames) =
+            rollout_frames(model, policy.as_mut(), i, pose, max_steps, &mut camera)?;
+        let path = dir.join(format!("episode_{i}.gif"));
+        let tmp = dir.join(format!(".episode_{i}.gif.tmp"));
+        {
+            let file = std::fs::File::create(&tmp)?;
+            let mut enc = gif::Encoder::new(file, w as u16, h as u16, &[])?;
+            enc.set_repeat(gif::Repeat::Infinite)?;
+            for rgb in frames.iter().step_by(2) {
+                let mut frame = gif::Frame::from_rgb_speed(w as u16, h as u16, rgb, 20);
+                frame.delay = 4;
+                enc.write_frame(&frame)?;
+            }
+        }
+        std::fs::rename(&tmp, &path)?;
+        println!(
+            "eval: video of rollout {i} ({}, {} steps) → {}",
+            if result.success { "success" } else { "failure" },
+            frames.len() - 1,
+            path.display()
+        );
+    }
     Ok(())
 }
