@@ -230,6 +230,10 @@ fn record_then_replay_succeeds() {
             "transfer_cube",
             "--policy",
             "replay",
+            "--video",
+            "1",
+            "--video-size",
+            "32x24",
             "--assets",
         ])
         .arg(&assets)
