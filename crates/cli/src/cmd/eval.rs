@@ -4,7 +4,8 @@ use anyhow::{bail, Context, Result};
 use demospeedup_core::policy::Policy;
 use demospeedup_data::read_any;
 use demospeedup_sim::render::{Camera, Quality};
-use demospeedup_sim::rollout::{evaluate, metrics, rollout_frames};
+use demospeedup_sim::rollout::{evaluate, metrics, object_poses, rollout_frames};
+use demospeedup_sim::scripted::{Plan, ScriptedPolicy};
 use demospeedup_sim::{AlohaModel, EnvConfig, ReplayPolicy, Task};
 
 #[derive(clap::Args)]
@@ -12,9 +13,13 @@ pub struct Args {
     /// `transfer_cube` or `insertion`.
     #[arg(long, value_parser = |s: &str| super::parse_kebab::<Task>(s, &super::TASKS))]
     pub task: Task,
-    /// `replay` (a dataset's recorded actions from its recorded initial object poses).
+    /// `replay` (a dataset's recorded actions from its recorded initial object poses) or
+    /// `scripted` (the scripted demonstrator from seeded object poses: the oracle's success rate).
     #[arg(long)]
     pub policy: String,
+    /// Seed of the object poses (policies that do not replay a dataset).
+    #[arg(long, default_value_t = 1000)]
+    pub seed: u64,
     /// Dataset for `--policy replay`.
     #[arg(long)]
     pub dataset: Option<PathBuf>,
@@ -65,7 +70,16 @@ pub fn run(args: Args) -> Result<()> {
             write_videos(&args, &model, &make, &poses, max_steps)?;
             (evaluate(&model, &make, &poses, max_steps)?, "replay")
         }
-        other => bail!("--policy: expected `replay`, found `{other}` (trained policies come with the ACT issue)"),
+        "scripted" => {
+            let poses = object_poses(args.task, args.episodes, args.seed);
+            let make = |i: usize| -> Result<Box<dyn Policy + '_>, String> {
+                let plan = Plan::new(&model, &poses[i]).ok_or("no plan for this task")?;
+                Ok(Box::new(ScriptedPolicy::new(&model, plan).ok_or("the model lacks the gripper links")?))
+            };
+            write_videos(&args, &model, &make, &poses, max_steps)?;
+            (evaluate(&model, &make, &poses, max_steps)?, "scripted")
+        }
+        other => bail!("--policy: expected `replay` or `scripted`, found `{other}` (trained policies come with the ACT issue)"),
     };
     let m = metrics(args.task, name, results);
     std::fs::create_dir_all(&args.out)?;
@@ -88,10 +102,10 @@ pub fn run(args: Args) -> Result<()> {
 }
 
 /// GIFs (25 fps: every other 50 Hz step) of the first `--video` rollouts, rendered `fast`.
-fn write_videos(
+fn write_videos<'a>(
     args: &Args,
-    model: &AlohaModel,
-    make: &(dyn Fn(usize) -> Result<Box<dyn Policy>, String> + Sync),
+    model: &'a AlohaModel,
+    make: &(dyn Fn(usize) -> Result<Box<dyn Policy + 'a>, String> + Sync),
     poses: &[Vec<f64>],
     max_steps: usize,
 ) -> Result<()> {

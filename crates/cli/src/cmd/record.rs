@@ -47,27 +47,48 @@ pub struct Args {
     /// Human style: precision-phase slowdown.
     #[arg(long, default_value_t = 1.3)]
     pub precision_slowdown: f64,
+    /// Human style: chance of a pause in each casual segment.
+    #[arg(long, default_value_t = 0.5)]
+    pub pause_probability: f64,
+    /// Human style: pause length range in control steps, "lo,hi".
+    #[arg(long, default_value = "5,20")]
+    pub pause_steps: String,
+    /// Human style: chance of a via-point detour per arm and casual segment.
+    #[arg(long, default_value_t = 0.7)]
+    pub detour_probability: f64,
+    /// Human style: detour peak distance range in metres, "lo,hi".
+    #[arg(long, default_value = "0.02,0.05")]
+    pub detour_m: String,
     /// Redraws allowed per demonstration.
     #[arg(long, default_value_t = 20)]
     pub max_attempts: usize,
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let (lo, hi) = args
-        .casual_slowdown
-        .split_once(',')
-        .and_then(|(a, b)| Some((a.trim().parse::<f64>().ok()?, b.trim().parse::<f64>().ok()?)))
-        .filter(|(a, b)| *a >= 1.0 && b >= a)
-        .ok_or_else(|| {
-            anyhow::anyhow!(
-                "--casual-slowdown: expected \"lo,hi\" with 1 ≤ lo ≤ hi, found `{}`",
-                args.casual_slowdown
-            )
-        })?;
+    let casual_slowdown = parse_range("--casual-slowdown", &args.casual_slowdown, 1.0)?;
+    let pause = parse_range("--pause-steps", &args.pause_steps, 0.0)?;
+    let detour_m = parse_range("--detour-m", &args.detour_m, 0.0)?;
+    for (flag, p) in [
+        ("--pause-probability", args.pause_probability),
+        ("--detour-probability", args.detour_probability),
+    ] {
+        if !(0.0..=1.0).contains(&p) {
+            anyhow::bail!("{flag}: expected a probability in [0, 1], found {p}");
+        }
+    }
+    if args.precision_slowdown < 1.0 {
+        anyhow::bail!(
+            "--precision-slowdown: expected ≥ 1, found {}",
+            args.precision_slowdown
+        );
+    }
     let human = HumanStyle {
-        casual_slowdown: (lo, hi),
+        casual_slowdown,
         precision_slowdown: args.precision_slowdown,
-        ..Default::default()
+        pause_probability: args.pause_probability,
+        pause_steps: (pause.0 as usize, pause.1 as usize),
+        detour_probability: args.detour_probability,
+        detour_m,
     };
     let model = AlohaModel::load(
         &args.assets,
@@ -154,4 +175,14 @@ pub fn run(args: Args) -> Result<()> {
         args.out.display()
     );
     Ok(())
+}
+
+/// "lo,hi" with min ≤ lo ≤ hi.
+fn parse_range(flag: &str, text: &str, min: f64) -> Result<(f64, f64)> {
+    text.split_once(',')
+        .and_then(|(a, b)| Some((a.trim().parse::<f64>().ok()?, b.trim().parse::<f64>().ok()?)))
+        .filter(|(a, b)| *a >= min && b >= a)
+        .ok_or_else(|| {
+            anyhow::anyhow!("{flag}: expected \"lo,hi\" with {min} ≤ lo ≤ hi, found `{text}`")
+        })
 }
