@@ -151,9 +151,9 @@ fn run_episode(
 
 /// Evaluates a policy on the given poses, rollouts in parallel; `make_policy` builds one policy
 /// per rollout (policies carry per-episode state).
-pub fn evaluate(
+pub fn evaluate<'p>(
     model: &AlohaModel,
-    make_policy: &(dyn Fn(usize) -> Result<Box<dyn Policy + '_>, String> + Sync),
+    make_policy: &(dyn Fn(usize) -> Result<Box<dyn Policy + 'p>, String> + Sync),
     poses: &[Vec<f64>],
     max_steps: usize,
 ) -> Result<Vec<EpisodeResult>, SimError> {
