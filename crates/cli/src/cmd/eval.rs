@@ -102,10 +102,10 @@ pub fn run(args: Args) -> Result<()> {
 }
 
 /// GIFs (25 fps: every other 50 Hz step) of the first `--video` rollouts, rendered `fast`.
-fn write_videos<'a>(
+fn write_videos<'p>(
     args: &Args,
-    model: &'a AlohaModel,
-    make: &(dyn Fn(usize) -> Result<Box<dyn Policy + 'a>, String> + Sync),
+    model: &AlohaModel,
+    make: &(dyn Fn(usize) -> Result<Box<dyn Policy + 'p>, String> + Sync),
     poses: &[Vec<f64>],
     max_steps: usize,
 ) -> Result<()> {
