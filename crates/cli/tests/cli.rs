@@ -250,6 +250,34 @@ fn record_then_replay_succeeds() {
     assert_eq!(m["per_episode"].as_array().unwrap().len(), 3);
     let gif = std::fs::read(run.join("videos/episode_0.gif")).unwrap();
     assert_eq!(&gif[..6], b"GIF89a");
+    // The scripted oracle on seeded poses succeeds too (insertion).
+    let oracle = tmp.path().join("oracle");
+    let o = bin()
+        .args([
+            "eval",
+            "--task",
+            "insertion",
+            "--policy",
+            "scripted",
+            "--episodes",
+            "2",
+            "--seed",
+            "9",
+            "--assets",
+        ])
+        .arg(&assets)
+        .arg("--out")
+        .arg(&oracle)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(oracle.join("metrics.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        (m["success_rate"].as_f64(), m["policy"].as_str()),
+        (Some(1.0), Some("scripted"))
+    );
     // The recorded demonstrations carry ground-truth phases for `segment --truth`.
     let o = bin()
         .arg("inspect")
