@@ -18,6 +18,15 @@ const START_ARM_POSE: [f64; 8] = [0.0, -0.96, 1.16, 0.0, -0.3, 0.0, 0.02239, -0.
 const GRIPPER_CLOSE: f64 = 0.01844;
 const GRIPPER_OPEN: f64 = 0.05800;
 
+/// The 14-D action that holds the start pose (grippers at the start finger position, normalised).
+pub const START_ACTION: [f64; 14] = {
+    let g = (START_ARM_POSE[6] - GRIPPER_CLOSE) / (GRIPPER_OPEN - GRIPPER_CLOSE);
+    let a = START_ARM_POSE;
+    [
+        a[0], a[1], a[2], a[3], a[4], a[5], g, a[0], a[1], a[2], a[3], a[4], a[5], g,
+    ]
+};
+
 /// Which task and variant to load.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct EnvConfig {

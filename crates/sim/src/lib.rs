@@ -19,7 +19,8 @@ mod task;
 
 pub use demos::{record, render_demo, Demo, HumanStyle, Style};
 pub use env::{
-    unnormalize_gripper, AlohaEnv, AlohaModel, EnvConfig, Observation, Step, CONTROL_DT, SUBSTEPS,
+    unnormalize_gripper, AlohaEnv, AlohaModel, EnvConfig, Observation, Step, CONTROL_DT,
+    START_ACTION, SUBSTEPS,
 };
 pub use error::SimError;
 pub use rollout::{evaluate, metrics, object_poses, EpisodeResult, EvalMetrics, ReplayPolicy};

@@ -20,9 +20,14 @@ fn load(task: Task, high_gain_gripper: bool) -> AlohaModel {
     .unwrap()
 }
 
-const START: [f64; 14] = [
-    0.0, -0.96, 1.16, 0.0, -0.3, 0.0, 0.0998483, 0.0, -0.96, 1.16, 0.0, -0.3, 0.0, 0.0998483,
-];
+const START: [f64; 14] = demospeedup_sim::START_ACTION;
+
+#[test]
+fn start_action_by_hand() {
+    // (0.02239 − 0.01844) / (0.05800 − 0.01844) = 0.0998483…
+    assert!((START[6] - 0.0998483).abs() < 1e-6 && START[6] == START[13]);
+    assert_eq!(&START[..6], &[0.0, -0.96, 1.16, 0.0, -0.3, 0.0]);
+}
 
 #[test]
 fn both_tasks_load_with_both_gains() {

@@ -3,7 +3,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 use demospeedup_data::read_any;
-use demospeedup_sim::{AlohaModel, EnvConfig, ReplayPolicy, Task};
+use demospeedup_sim::{AlohaModel, EnvConfig, ReplayPolicy, Task, START_ACTION};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -31,8 +31,7 @@ pub fn run(args: Args) -> Result<()> {
             high_gain_gripper: false,
         },
     )?;
-    let start = [0.0, -0.96, 1.16, 0.0, -0.3, 0.0, 0.0998];
-    let hold: Vec<f64> = start.iter().chain(start.iter()).copied().collect();
+    let hold = START_ACTION.to_vec();
     let runs: Vec<(Vec<f64>, Vec<Vec<f64>>)> = match &args.dataset {
         Some(p) => read_any(p)?
             .episodes
