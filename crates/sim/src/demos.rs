@@ -10,7 +10,7 @@
 //!
 //! Every frame is labelled with the phase of the plan time it aims at.
 
-use demospeedup_core::policy::{Observation as PolicyObservation, Policy};
+use demospeedup_core::policy::Policy;
 use demospeedup_core::Phase;
 use demospeedup_data::{CameraSource, CameraStream, Episode, Feature, Matrix};
 use rand::Rng;
@@ -274,12 +274,7 @@ fn play(
         top: None,
     };
     for step in 0..steps {
-        let po = PolicyObservation {
-            step,
-            qpos: obs.qpos.to_vec(),
-            qvel: obs.qvel.to_vec(),
-            env_state: obs.env_state.clone(),
-        };
+        let po = crate::rollout::to_policy_observation(&obs, step);
         let action = policy.act(&po).map_err(SimError::Input)?;
         demo.qpos.push(obs.qpos);
         demo.qvel.push(obs.qvel);

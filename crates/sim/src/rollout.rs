@@ -61,7 +61,8 @@ pub fn object_poses(task: Task, episodes: usize, seed: u64) -> Vec<Vec<f64>> {
         .collect()
 }
 
-fn to_policy_observation(o: &Observation, step: usize) -> PolicyObservation {
+/// What a policy sees of an environment observation at control step `step`.
+pub(crate) fn to_policy_observation(o: &Observation, step: usize) -> PolicyObservation {
     PolicyObservation {
         step,
         qpos: o.qpos.to_vec(),
