@@ -11,6 +11,26 @@ fn fixtures() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures")
 }
 
+/// `demospeedup inspect PATH --json`, parsed.
+fn inspect_json(path: &Path) -> serde_json::Value {
+    let o = bin()
+        .arg("inspect")
+        .arg(path)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+/// A JSON file of a run directory, parsed.
+fn read_json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(
+        &std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())),
+    )
+    .unwrap()
+}
+
 fn demo(out: &Path) -> std::process::Output {
     bin()
         .args([
@@ -58,16 +78,14 @@ fn demo_writes_the_run_directory_and_is_deterministic() {
             "{f} differs between runs with the same seed"
         );
     }
-    let metrics: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(a.join("metrics.json")).unwrap()).unwrap();
+    let metrics = read_json(&a.join("metrics.json"));
     let f1 = metrics["segment"]["precision_f1_vs_truth"]
         .as_f64()
         .unwrap();
     assert!(f1 > 0.9, "precision F1 {f1}");
     let speedup = metrics["plan"]["speedup"].as_f64().unwrap();
     assert!((2.0..=4.0).contains(&speedup), "speed-up {speedup}");
-    let plan: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(a.join("plan.json")).unwrap()).unwrap();
+    let plan = read_json(&a.join("plan.json"));
     assert_eq!(
         plan["episodes"][0]["indices"].as_array().unwrap().len(),
         160
@@ -84,9 +102,7 @@ fn demo_writes_the_run_directory_and_is_deterministic() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let e: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(scott.join("entropy.json")).unwrap())
-            .unwrap();
+    let e = read_json(&scott.join("entropy.json"));
     let h = e["bandwidth"].as_f64().unwrap();
     assert!(h > 0.0 && h < 1.0, "scott bandwidth {h}");
     assert!(std::fs::read_to_string(scott.join("config.toml"))
@@ -131,13 +147,7 @@ fn demo_writes_the_run_directory_and_is_deterministic() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let o = bin()
-        .arg("inspect")
-        .arg(&out)
-        .arg("--json")
-        .output()
-        .unwrap();
-    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let report = inspect_json(&out);
     assert_eq!(report["format"], "lerobot-v30");
     assert!(report["total_frames"].as_u64().unwrap() >= 480);
 }
@@ -219,8 +229,7 @@ fn record_then_replay_succeeds() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(data.join("summary.json")).unwrap()).unwrap();
+    let summary = read_json(&data.join("summary.json"));
     assert_eq!(summary["episodes"], 3);
     let run = tmp.path().join("eval");
     let o = bin()
@@ -244,8 +253,7 @@ fn record_then_replay_succeeds() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let m: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(run.join("metrics.json")).unwrap()).unwrap();
+    let m = read_json(&run.join("metrics.json"));
     assert_eq!(m["success_rate"], 1.0);
     assert_eq!(m["per_episode"].as_array().unwrap().len(), 3);
     let gif = std::fs::read(run.join("videos/episode_0.gif")).unwrap();
@@ -271,21 +279,13 @@ fn record_then_replay_succeeds() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let m: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(oracle.join("metrics.json")).unwrap())
-            .unwrap();
+    let m = read_json(&oracle.join("metrics.json"));
     assert_eq!(
         (m["success_rate"].as_f64(), m["policy"].as_str()),
         (Some(1.0), Some("scripted"))
     );
     // The recorded demonstrations carry ground-truth phases for `segment --truth`.
-    let o = bin()
-        .arg("inspect")
-        .arg(&data)
-        .arg("--json")
-        .output()
-        .unwrap();
-    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let report = inspect_json(&data);
     assert_eq!(report["phase_labels"], true);
     // With --render the demonstrations carry the `top` camera (EGL, installed by setup.sh --render).
     let cams = tmp.path().join("cams");
@@ -313,12 +313,6 @@ fn record_then_replay_succeeds() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let o = bin()
-        .arg("inspect")
-        .arg(&cams)
-        .arg("--json")
-        .output()
-        .unwrap();
-    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let report = inspect_json(&cams);
     assert_eq!(report["cameras"][0], "top 32x24");
 }

@@ -3,7 +3,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 use demospeedup_data::read_any;
-use demospeedup_sim::{AlohaModel, EnvConfig, ReplayPolicy, Task, START_ACTION};
+use demospeedup_sim::{ReplayPolicy, Task, START_ACTION};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -24,13 +24,7 @@ pub struct Args {
 /// Physics only: one control step = set controls, 10 substeps, observation and reward; single
 /// thread, as gym-aloha's `env.step` minus its rendering.
 pub fn run(args: Args) -> Result<()> {
-    let model = AlohaModel::load(
-        &args.assets,
-        EnvConfig {
-            task: args.task,
-            high_gain_gripper: false,
-        },
-    )?;
+    let model = super::load_model(&args.assets, args.task, false)?;
     let hold = START_ACTION.to_vec();
     let runs: Vec<(Vec<f64>, Vec<Vec<f64>>)> = match &args.dataset {
         Some(p) => read_any(p)?

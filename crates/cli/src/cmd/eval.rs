@@ -6,7 +6,7 @@ use demospeedup_data::read_any;
 use demospeedup_sim::render::{Camera, Quality};
 use demospeedup_sim::rollout::{evaluate, metrics, object_poses, rollout_frames};
 use demospeedup_sim::scripted::{Plan, ScriptedPolicy};
-use demospeedup_sim::{AlohaModel, EnvConfig, ReplayPolicy, Task};
+use demospeedup_sim::{AlohaModel, ReplayPolicy, Task};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -47,13 +47,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let model = AlohaModel::load(
-        &args.assets,
-        EnvConfig {
-            task: args.task,
-            high_gain_gripper: args.high_gain_gripper,
-        },
-    )?;
+    let model = super::load_model(&args.assets, args.task, args.high_gain_gripper)?;
     let max_steps = args.max_steps.unwrap_or(args.task.episode_len());
     let (results, name) = match args.policy.as_str() {
         "replay" => {

@@ -48,6 +48,21 @@ pub fn record_metrics(run: &Path, stage: &str, metrics: Value) -> Result<()> {
     crate::run::write_json(&path, &all)
 }
 
+/// Loads a task's model from the assets folder (normal or high-gain gripper).
+pub fn load_model(
+    assets: &Path,
+    task: demospeedup_sim::Task,
+    high_gain_gripper: bool,
+) -> Result<demospeedup_sim::AlohaModel> {
+    Ok(demospeedup_sim::AlohaModel::load(
+        assets,
+        demospeedup_sim::EnvConfig {
+            task,
+            high_gain_gripper,
+        },
+    )?)
+}
+
 /// Writes to stdout; a closed pipe (`| head`) is not an error.
 pub fn print(text: &str) -> Result<()> {
     use std::io::Write;

@@ -4,7 +4,7 @@ use anyhow::Result;
 use demospeedup_core::Phase;
 use demospeedup_data::{act_hdf5, write_atomic, Dataset, Format};
 use demospeedup_sim::render::{Camera, Quality};
-use demospeedup_sim::{record, render_demo, AlohaModel, EnvConfig, HumanStyle, Style, Task};
+use demospeedup_sim::{record, render_demo, HumanStyle, Style, Task};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -90,13 +90,7 @@ pub fn run(args: Args) -> Result<()> {
         detour_probability: args.detour_probability,
         detour_m,
     };
-    let model = AlohaModel::load(
-        &args.assets,
-        EnvConfig {
-            task: args.task,
-            high_gain_gripper: false,
-        },
-    )?;
+    let model = super::load_model(&args.assets, args.task, false)?;
     let pb = crate::progress::bar(args.episodes as u64, "record");
     let mut demos: Vec<_> = (0..args.episodes)
         .into_par_iter()
