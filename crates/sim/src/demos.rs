@@ -48,6 +48,9 @@ pub struct HumanStyle {
     pub detour_probability: f64,
     /// Detour peak distance range (m); detours never go down (z ≥ 0).
     pub detour_m: (f64, f64),
+    /// Speed changes inside casual segments: the speed swings by ± this fraction along a slow
+    /// sine of random period (0.5–2 segment lengths) and phase.
+    pub speed_jitter: f64,
 }
 
 impl Default for HumanStyle {
@@ -59,6 +62,7 @@ impl Default for HumanStyle {
             pause_steps: (5, 20),
             detour_probability: 0.7,
             detour_m: (0.02, 0.05),
+            speed_jitter: 0.3,
         }
     }
 }
@@ -146,6 +150,8 @@ pub fn human_warp<R: Rng>(
         slowdown: f64,
         pause_at: Option<f64>,
         pause_len: usize,
+        /// (cycles over the segment, phase) of the speed swing; none in precision segments.
+        swing: Option<(f64, f64)>,
     }
     let mut left = Vec::new();
     let mut right = Vec::new();
@@ -157,6 +163,7 @@ pub fn human_warp<R: Rng>(
                     slowdown: style.precision_slowdown,
                     pause_at: None,
                     pause_len: 0,
+                    swing: None,
                 };
             }
             let detour = |rng: &mut R| {
@@ -190,6 +197,12 @@ pub fn human_warp<R: Rng>(
                 } else {
                     0
                 },
+                swing: (style.speed_jitter > 0.0).then(|| {
+                    (
+                        rng.gen_range(0.5..2.0),
+                        rng.gen_range(0.0..std::f64::consts::TAU),
+                    )
+                }),
             }
         })
         .collect();
@@ -209,7 +222,13 @@ pub fn human_warp<R: Rng>(
                 warp.extend(std::iter::repeat_n(t, s.pause_len));
             }
         }
-        t = (t + 1.0 / s.slowdown).min(end);
+        let mut rate = 1.0 / s.slowdown;
+        if let Some((cycles, phase)) = s.swing {
+            let (a, b) = segments[k];
+            let u = (t - a) / (b - a).max(1e-9);
+            rate *= 1.0 + style.speed_jitter * (std::f64::consts::TAU * cycles * u + phase).sin();
+        }
+        t = (t + rate.max(0.05 / s.slowdown)).min(end);
         warp.push(t);
     }
     (warp, left, right)

@@ -59,6 +59,9 @@ pub struct Args {
     /// Human style: detour peak distance range in metres, "lo,hi".
     #[arg(long, default_value = "0.02,0.05")]
     pub detour_m: String,
+    /// Human style: speed swing inside casual segments, ± fraction (0 = constant speed).
+    #[arg(long, default_value_t = 0.3)]
+    pub speed_jitter: f64,
     /// Redraws allowed per demonstration.
     #[arg(long, default_value_t = 20)]
     pub max_attempts: usize,
@@ -76,6 +79,12 @@ pub fn run(args: Args) -> Result<()> {
             anyhow::bail!("{flag}: expected a probability in [0, 1], found {p}");
         }
     }
+    if !(0.0..1.0).contains(&args.speed_jitter) {
+        anyhow::bail!(
+            "--speed-jitter: expected a fraction in [0, 1), found {}",
+            args.speed_jitter
+        );
+    }
     if args.precision_slowdown < 1.0 {
         anyhow::bail!(
             "--precision-slowdown: expected ≥ 1, found {}",
@@ -89,6 +98,7 @@ pub fn run(args: Args) -> Result<()> {
         pause_steps: (pause.0 as usize, pause.1 as usize),
         detour_probability: args.detour_probability,
         detour_m,
+        speed_jitter: args.speed_jitter,
     };
     let model = super::load_model(&args.assets, args.task, false)?;
     let pb = crate::progress::bar(args.episodes as u64, "record");
