@@ -31,6 +31,19 @@ fn read_json(path: &Path) -> serde_json::Value {
     .unwrap()
 }
 
+/// `demospeedup export --format lerobot` of a demo run's own dataset.
+fn export_lerobot(run: &Path, out: &Path) -> std::process::Output {
+    bin()
+        .args(["export", "--format", "lerobot", "--run"])
+        .arg(run)
+        .arg("--dataset")
+        .arg(run.join("dataset"))
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap()
+}
+
 fn demo(out: &Path) -> std::process::Output {
     bin()
         .args([
@@ -117,15 +130,7 @@ fn demo_writes_the_run_directory_and_is_deterministic() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let out = tmp.path().join("fast");
-    let o = bin()
-        .args(["export", "--format", "lerobot", "--run"])
-        .arg(&a)
-        .arg("--dataset")
-        .arg(a.join("dataset"))
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let o = export_lerobot(&a, &out);
     assert!(!o.status.success());
     assert!(
         String::from_utf8_lossy(&o.stderr).contains("needs the paper walk"),
@@ -137,15 +142,7 @@ fn demo_writes_the_run_directory_and_is_deterministic() {
     // The paper walk exports to LeRobot, which reads back with every source frame shown.
     let o = bin().args(["plan", "--run"]).arg(&a).output().unwrap();
     assert!(o.status.success());
-    let o = bin()
-        .args(["export", "--format", "lerobot", "--run"])
-        .arg(&a)
-        .arg("--dataset")
-        .arg(a.join("dataset"))
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let o = export_lerobot(&a, &out);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let report = inspect_json(&out);
     assert_eq!(report["format"], "lerobot-v30");

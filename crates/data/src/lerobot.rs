@@ -723,6 +723,9 @@ fn batch(path: &Path, cols: Vec<(&str, ArrayRef)>) -> Result<RecordBatch, DataEr
     .map_err(|e| DataError::corrupt(path, "record batch", e))
 }
 
+/// One per-episode statistic as a list column of `meta/episodes`.
+type StatColumn = fn(&FeatureStats) -> Vec<f64>;
+
 fn stats_json(s: &FeatureStats) -> Value {
     json!({"mean": s.mean, "std": s.std_raw, "min": s.min, "max": s.max, "count": [s.count]})
 }
@@ -891,26 +894,19 @@ pub fn write_v30(ds: &Dataset, out: &Path, drop_cameras: bool) -> Result<PathBuf
             .iter()
             .map(|e| FeatureStats::compute([get(e)]))
             .collect();
-        ep_cols.push((
-            format!("stats/{name}/mean"),
-            list_f64(&per.iter().map(|s| s.mean.clone()).collect::<Vec<_>>()),
-        ));
-        ep_cols.push((
-            format!("stats/{name}/std"),
-            list_f64(&per.iter().map(|s| s.std_raw.clone()).collect::<Vec<_>>()),
-        ));
-        ep_cols.push((
-            format!("stats/{name}/min"),
-            list_f64(&per.iter().map(|s| s.min.clone()).collect::<Vec<_>>()),
-        ));
-        ep_cols.push((
-            format!("stats/{name}/max"),
-            list_f64(&per.iter().map(|s| s.max.clone()).collect::<Vec<_>>()),
-        ));
-        ep_cols.push((
-            format!("stats/{name}/count"),
-            list_f64(&per.iter().map(|s| vec![s.count as f64]).collect::<Vec<_>>()),
-        ));
+        let columns: [(&str, StatColumn); 5] = [
+            ("mean", |s| s.mean.clone()),
+            ("std", |s| s.std_raw.clone()),
+            ("min", |s| s.min.clone()),
+            ("max", |s| s.max.clone()),
+            ("count", |s| vec![s.count as f64]),
+        ];
+        for (stat, value) in columns {
+            ep_cols.push((
+                format!("stats/{name}/{stat}"),
+                list_f64(&per.iter().map(value).collect::<Vec<_>>()),
+            ));
+        }
     }
     let ep_path = root.join("meta/episodes/chunk-000/file-000.parquet");
     write_parquet(
