@@ -1,0 +1,136 @@
+//! ACT's hyper-parameters, named as LeRobot's `ACTConfig` so that configs translate one to one.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::PolicyError;
+
+/// Feed-forward activation of the transformer layers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Activation {
+    /// ACT's choice.
+    Relu,
+    /// Offered by LeRobot.
+    Gelu,
+}
+
+/// Named configurations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Preset {
+    /// The ACT/DemoSpeedup paper: hidden 512, 4 encoder / 7 decoder layers, FFN 3200, 8 heads, K 50.
+    Paper,
+    /// Small enough that `demospeedup run` trains two policies within its 30-minute budget on 2 CPU cores.
+    Cpu,
+}
+
+/// The network and its loss (LeRobot's `ACTConfig` field names).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActConfig {
+    /// K: actions predicted per query.
+    pub chunk_size: usize,
+    /// Transformer width.
+    pub dim_model: usize,
+    /// Attention heads (divides `dim_model`).
+    pub n_heads: usize,
+    /// Hidden width of the feed-forward blocks.
+    pub dim_feedforward: usize,
+    /// Feed-forward activation.
+    pub feedforward_activation: Activation,
+    /// Layers of the transformer encoder.
+    pub n_encoder_layers: usize,
+    /// Layers of the decoder (the original ACT code has 7 but, through a bug, uses only the first;
+    /// LeRobot defaults to 1 — we build and use all of them).
+    pub n_decoder_layers: usize,
+    /// Layers of the CVAE encoder.
+    pub n_vae_encoder_layers: usize,
+    /// Train with the CVAE objective (otherwise the latent is always 0).
+    pub use_vae: bool,
+    /// Dimension of the style latent z.
+    pub latent_dim: usize,
+    /// Dropout in the transformer layers (attention weights and residual branches).
+    pub dropout: f64,
+    /// Weight of the KL term of the loss.
+    pub kl_weight: f64,
+}
+
+impl ActConfig {
+    /// A preset with K = `chunk_size`.
+    pub fn preset(preset: Preset) -> Self {
+        match preset {
+            Preset::Paper => Self {
+                chunk_size: 50,
+                dim_model: 512,
+                n_heads: 8,
+                dim_feedforward: 3200,
+                feedforward_activation: Activation::Relu,
+                n_encoder_layers: 4,
+                n_decoder_layers: 7,
+                n_vae_encoder_layers: 4,
+                use_vae: true,
+                latent_dim: 32,
+                dropout: 0.1,
+                kl_weight: 10.0,
+            },
+            Preset::Cpu => Self {
+                dim_model: 128,
+                n_heads: 8,
+                dim_feedforward: 512,
+                n_encoder_layers: 2,
+                n_decoder_layers: 2,
+                n_vae_encoder_layers: 2,
+                ..Self::preset(Preset::Paper)
+            },
+        }
+    }
+
+    /// Checks the fields that the network's shapes depend on.
+    pub fn validate(&self) -> Result<(), PolicyError> {
+        let bad = |field: &str, value: String, expected: &str| {
+            Err(PolicyError::Config {
+                field: field.into(),
+                value,
+                expected: expected.into(),
+            })
+        };
+        if self.chunk_size == 0 {
+            return bad("chunk_size", "0".into(), "≥ 1");
+        }
+        if self.dim_model == 0 || self.n_heads == 0 || self.dim_model % self.n_heads != 0 {
+            return bad(
+                "n_heads",
+                format!("{} (dim_model {})", self.n_heads, self.dim_model),
+                "a divisor of dim_model",
+            );
+        }
+        if self.n_encoder_layers == 0 || self.n_decoder_layers == 0 {
+            return bad(
+                "n_encoder_layers / n_decoder_layers",
+                format!("{} / {}", self.n_encoder_layers, self.n_decoder_layers),
+                "≥ 1 each",
+            );
+        }
+        if self.use_vae && self.n_vae_encoder_layers == 0 {
+            return bad("n_vae_encoder_layers", "0".into(), "≥ 1 with use_vae");
+        }
+        if self.latent_dim == 0 {
+            return bad("latent_dim", "0".into(), "≥ 1");
+        }
+        if !(0.0..1.0).contains(&self.dropout) {
+            return bad("dropout", self.dropout.to_string(), "in [0, 1)");
+        }
+        Ok(())
+    }
+}
+
+/// What the dataset fixes: the input and output widths.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ActSpec {
+    /// `observation.state` (qpos) width.
+    pub state_dim: usize,
+    /// `observation.environment_state` width (0: not an input).
+    pub env_state_dim: usize,
+    /// Action width.
+    pub action_dim: usize,
+}

@@ -1,0 +1,9 @@
+//! ACT: configuration ([`config`]), network ([`model`]) and deployment ([`policy`]).
+
+pub mod config;
+pub mod model;
+pub mod policy;
+
+pub use config::{ActConfig, ActSpec, Activation, Preset};
+pub use model::{Act, ActLoss, ActOutput};
+pub use policy::{ensemble_weights, ActPolicy, Execution, TemporalEnsembler};

@@ -1,0 +1,387 @@
+//! ACT — Action Chunking with Transformers (Zhao et al., RSS 2023), as LeRobot implements it
+//! (`lerobot/policies/act/modeling_act.py`, lerobot 0.4.4): the same modules, parameter names,
+//! initialisation and post-norm layers, so a LeRobot ACT `model.safetensors` of the same
+//! configuration loads (`fixtures/act_lerobot`, checked by the parity test). State inputs only
+//! (robot state and, optionally, the environment state); camera inputs are not built yet.
+//!
+//! ```text
+//!  training only:  [CLS, state, a_1..a_K] → CVAE encoder → CLS → (μ, 2 log σ) → z = μ + σ·ε
+//!  always:         [proj(z), proj(state), proj(env_state)] + learned 1-D pos → encoder → memory
+//!                  K zero queries + learned pos → decoder (self-attn, cross-attn on memory) → head → â_1..â_K
+//! ```
+//! At inference z is 0 (LeRobot) or drawn from the prior N(0, I) (DemoSpeedup's proxy samples).
+
+use tch::nn::Path;
+use tch::{Device, Kind, Tensor};
+
+use super::config::{ActConfig, ActSpec, Activation};
+use crate::error::PolicyError;
+use crate::nn::{
+    activation, embedding, sinusoidal_table, xavier, LayerNorm, Linear, MultiheadAttention,
+};
+
+/// One post-norm encoder layer (LeRobot's `ACTEncoderLayer`, `pre_norm = False`).
+#[derive(Debug)]
+struct EncoderLayer {
+    self_attn: MultiheadAttention,
+    linear1: Linear,
+    linear2: Linear,
+    norm1: LayerNorm,
+    norm2: LayerNorm,
+    dropout: f64,
+    act: Activation,
+}
+
+/// Feed-forward weights: ACT re-initialises the encoder's and decoder's matrices with xavier, the
+/// CVAE encoder keeps PyTorch's defaults.
+fn ff(p: &Path, d: i64, f: i64, xav: bool) -> (Linear, Linear) {
+    if xav {
+        (
+            Linear::with_init(p / "linear1", d, f, xavier(f, d)),
+            Linear::with_init(p / "linear2", f, d, xavier(d, f)),
+        )
+    } else {
+        (
+            Linear::new(p / "linear1", d, f),
+            Linear::new(p / "linear2", f, d),
+        )
+    }
+}
+
+fn attn(p: Path, c: &ActConfig, xav: bool) -> MultiheadAttention {
+    let d = c.dim_model as i64;
+    MultiheadAttention::new(p, d, c.n_heads as i64, c.dropout, xav.then(|| xavier(d, d)))
+}
+
+impl EncoderLayer {
+    fn new(p: Path, c: &ActConfig, xav: bool) -> Self {
+        let (d, f) = (c.dim_model as i64, c.dim_feedforward as i64);
+        let (linear1, linear2) = ff(&p, d, f, xav);
+        Self {
+            self_attn: attn(&p / "self_attn", c, xav),
+            linear1,
+            linear2,
+            norm1: LayerNorm::new(&p / "norm1", d),
+            norm2: LayerNorm::new(&p / "norm2", d),
+            dropout: c.dropout,
+            act: c.feedforward_activation,
+        }
+    }
+
+    fn forward(&self, x: &Tensor, pos: &Tensor, pad: Option<&Tensor>, train: bool) -> Tensor {
+        let qk = x + pos;
+        let a = self.self_attn.forward(&qk, &qk, x, pad, train);
+        let x = self.norm1.forward(&(x + a.dropout(self.dropout, train)));
+        let h = activation(&self.linear1.forward(&x), self.act).dropout(self.dropout, train);
+        let f = self.linear2.forward(&h);
+        self.norm2.forward(&(&x + f.dropout(self.dropout, train)))
+    }
+}
+
+/// One post-norm decoder layer (LeRobot's `ACTDecoderLayer`).
+#[derive(Debug)]
+struct DecoderLayer {
+    self_attn: MultiheadAttention,
+    multihead_attn: MultiheadAttention,
+    linear1: Linear,
+    linear2: Linear,
+    norm1: LayerNorm,
+    norm2: LayerNorm,
+    norm3: LayerNorm,
+    dropout: f64,
+    act: Activation,
+}
+
+impl DecoderLayer {
+    fn new(p: Path, c: &ActConfig) -> Self {
+        let (d, f) = (c.dim_model as i64, c.dim_feedforward as i64);
+        let (linear1, linear2) = ff(&p, d, f, true);
+        Self {
+            self_attn: attn(&p / "self_attn", c, true),
+            multihead_attn: attn(&p / "multihead_attn", c, true),
+            linear1,
+            linear2,
+            norm1: LayerNorm::new(&p / "norm1", d),
+            norm2: LayerNorm::new(&p / "norm2", d),
+            norm3: LayerNorm::new(&p / "norm3", d),
+            dropout: c.dropout,
+            act: c.feedforward_activation,
+        }
+    }
+
+    fn forward(
+        &self,
+        x: &Tensor,
+        mem: &Tensor,
+        pos: &Tensor,
+        mem_pos: &Tensor,
+        train: bool,
+    ) -> Tensor {
+        let qk = x + pos;
+        let a = self.self_attn.forward(&qk, &qk, x, None, train);
+        let x = self.norm1.forward(&(x + a.dropout(self.dropout, train)));
+        let a = self
+            .multihead_attn
+            .forward(&(&x + pos), &(mem + mem_pos), mem, None, train);
+        let x = self.norm2.forward(&(&x + a.dropout(self.dropout, train)));
+        let h = activation(&self.linear1.forward(&x), self.act).dropout(self.dropout, train);
+        let f = self.linear2.forward(&h);
+        self.norm3.forward(&(&x + f.dropout(self.dropout, train)))
+    }
+}
+
+/// The CVAE encoder q(z | state, action chunk).
+#[derive(Debug)]
+struct VaeEncoder {
+    cls_embed: Tensor,
+    robot_state_input_proj: Linear,
+    action_input_proj: Linear,
+    latent_output_proj: Linear,
+    layers: Vec<EncoderLayer>,
+    /// `[1, K + 2, D]` fixed sinusoidal positions (a buffer in LeRobot's state dict).
+    pos_enc: Tensor,
+}
+
+/// The network.
+#[derive(Debug)]
+pub struct Act {
+    config: ActConfig,
+    spec: ActSpec,
+    vae: Option<VaeEncoder>,
+    encoder: Vec<EncoderLayer>,
+    decoder: Vec<DecoderLayer>,
+    decoder_norm: LayerNorm,
+    encoder_robot_state_input_proj: Linear,
+    encoder_env_state_input_proj: Option<Linear>,
+    encoder_latent_input_proj: Linear,
+    encoder_1d_feature_pos_embed: Tensor,
+    decoder_pos_embed: Tensor,
+    action_head: Linear,
+}
+
+/// What one forward pass returns.
+#[derive(Debug)]
+pub struct ActOutput {
+    /// `[B, K, A]` predicted chunk (normalised action units).
+    pub chunk: Tensor,
+    /// `[B, latent]` posterior mean (only when the CVAE encoder ran).
+    pub mu: Option<Tensor>,
+    /// `[B, latent]` posterior 2·log σ.
+    pub log_sigma_x2: Option<Tensor>,
+}
+
+/// The loss terms (LeRobot's `ACTPolicy.forward`).
+#[derive(Debug)]
+pub struct ActLoss {
+    /// `l1 + kl_weight · kld`, a scalar tensor with its graph.
+    pub loss: Tensor,
+    /// Mean masked L1.
+    pub l1: f64,
+    /// Mean KL divergence to N(0, I), summed over latent dimensions.
+    pub kld: f64,
+}
+
+impl Act {
+    /// Builds the network under `p` (use `vs.root() / "model"` for LeRobot's names).
+    pub fn new(p: Path, config: &ActConfig, spec: ActSpec) -> Result<Self, PolicyError> {
+        config.validate()?;
+        if spec.state_dim == 0 || spec.action_dim == 0 {
+            return Err(PolicyError::Config {
+                field: "state_dim / action_dim".into(),
+                value: format!("{} / {}", spec.state_dim, spec.action_dim),
+                expected: "≥ 1 each (ACT needs a robot state and an action)".into(),
+            });
+        }
+        let c = config;
+        let (d, k) = (c.dim_model as i64, c.chunk_size as i64);
+        let (s, a, l) = (
+            spec.state_dim as i64,
+            spec.action_dim as i64,
+            c.latent_dim as i64,
+        );
+        let vae = c.use_vae.then(|| {
+            let table = sinusoidal_table(c.chunk_size + 2, c.dim_model).unsqueeze(0);
+            VaeEncoder {
+                layers: (0..c.n_vae_encoder_layers)
+                    .map(|i| EncoderLayer::new(&p / "vae_encoder" / "layers" / i, c, false))
+                    .collect(),
+                cls_embed: embedding(&p / "vae_encoder_cls_embed", 1, d),
+                robot_state_input_proj: Linear::new(
+                    &p / "vae_encoder_robot_state_input_proj",
+                    s,
+                    d,
+                ),
+                action_input_proj: Linear::new(&p / "vae_encoder_action_input_proj", a, d),
+                latent_output_proj: Linear::new(&p / "vae_encoder_latent_output_proj", d, 2 * l),
+                pos_enc: p.add("vae_encoder_pos_enc", table, false),
+            }
+        });
+        let n1d = 2 + (spec.env_state_dim > 0) as i64;
+        Ok(Self {
+            vae,
+            encoder: (0..c.n_encoder_layers)
+                .map(|i| EncoderLayer::new(&p / "encoder" / "layers" / i, c, true))
+                .collect(),
+            decoder: (0..c.n_decoder_layers)
+                .map(|i| DecoderLayer::new(&p / "decoder" / "layers" / i, c))
+                .collect(),
+            decoder_norm: LayerNorm::new(&p / "decoder" / "norm", d),
+            encoder_robot_state_input_proj: Linear::new(
+                &p / "encoder_robot_state_input_proj",
+                s,
+                d,
+            ),
+            encoder_env_state_input_proj: (spec.env_state_dim > 0).then(|| {
+                Linear::new(
+                    &p / "encoder_env_state_input_proj",
+                    spec.env_state_dim as i64,
+                    d,
+                )
+            }),
+            encoder_latent_input_proj: Linear::new(&p / "encoder_latent_input_proj", l, d),
+            encoder_1d_feature_pos_embed: embedding(&p / "encoder_1d_feature_pos_embed", n1d, d),
+            decoder_pos_embed: embedding(&p / "decoder_pos_embed", k, d),
+            action_head: Linear::new(&p / "action_head", d, a),
+            config: c.clone(),
+            spec,
+        })
+    }
+
+    /// The configuration it was built from.
+    pub fn config(&self) -> &ActConfig {
+        &self.config
+    }
+
+    /// Input and output widths.
+    pub fn spec(&self) -> ActSpec {
+        self.spec
+    }
+
+    /// The CVAE posterior `(μ, 2 log σ)`, each `[B, latent]`.
+    ///
+    /// # Shapes
+    /// `state` `[B, S]`, `action` `[B, K, A]`, `action_is_pad` `[B, K]` bool.
+    pub fn encode_latent(
+        &self,
+        state: &Tensor,
+        action: &Tensor,
+        action_is_pad: &Tensor,
+        train: bool,
+    ) -> Option<(Tensor, Tensor)> {
+        let vae = self.vae.as_ref()?;
+        let b = state.size()[0];
+        let d = self.config.dim_model as i64;
+        let cls = vae.cls_embed.unsqueeze(0).expand([b, 1, d], false);
+        let st = vae.robot_state_input_proj.forward(state).unsqueeze(1);
+        let ac = vae.action_input_proj.forward(action);
+        let mut x = Tensor::cat(&[cls, st, ac], 1);
+        let unpadded = Tensor::zeros([b, 2], (Kind::Bool, state.device()));
+        let pad = Tensor::cat(&[unpadded, action_is_pad.to_kind(Kind::Bool)], 1);
+        for layer in &vae.layers {
+            x = layer.forward(&x, &vae.pos_enc, Some(&pad), train);
+        }
+        let params = vae.latent_output_proj.forward(&x.select(1, 0));
+        let l = self.config.latent_dim as i64;
+        Some((params.narrow(1, 0, l), params.narrow(1, l, l)))
+    }
+
+    /// The chunk for given latents.
+    ///
+    /// # Shapes
+    /// `state` `[B, S]`, `env_state` `[B, E]` (when the spec has one), `latent` `[B, latent]`
+    /// → `[B, K, A]`.
+    pub fn decode(
+        &self,
+        state: &Tensor,
+        env_state: Option<&Tensor>,
+        latent: &Tensor,
+        train: bool,
+    ) -> Tensor {
+        let mut tokens = vec![
+            self.encoder_latent_input_proj.forward(latent),
+            self.encoder_robot_state_input_proj.forward(state),
+        ];
+        if let (Some(proj), Some(e)) = (&self.encoder_env_state_input_proj, env_state) {
+            tokens.push(proj.forward(e));
+        }
+        let pos = self.encoder_1d_feature_pos_embed.unsqueeze(0);
+        let mut mem = Tensor::stack(&tokens, 1);
+        for layer in &self.encoder {
+            mem = layer.forward(&mem, &pos, None, train);
+        }
+        let b = state.size()[0];
+        let (k, d) = (self.config.chunk_size as i64, self.config.dim_model as i64);
+        let dpos = self.decoder_pos_embed.unsqueeze(0);
+        let mut x = Tensor::zeros([b, k, d], (Kind::Float, state.device()));
+        for layer in &self.decoder {
+            x = layer.forward(&x, &mem, &dpos, &pos, train);
+        }
+        self.action_head.forward(&self.decoder_norm.forward(&x))
+    }
+
+    /// Training/validation pass: with the CVAE, z = μ + σ·`noise` (`noise` ~ N(0, I), `[B,
+    /// latent]`); without it, z = 0. `train` switches dropout.
+    pub fn forward(
+        &self,
+        state: &Tensor,
+        env_state: Option<&Tensor>,
+        action: &Tensor,
+        action_is_pad: &Tensor,
+        noise: &Tensor,
+        train: bool,
+    ) -> ActOutput {
+        match self.encode_latent(state, action, action_is_pad, train) {
+            Some((mu, ls)) => {
+                let z = &mu + (&ls / 2.0).exp() * noise;
+                ActOutput {
+                    chunk: self.decode(state, env_state, &z, train),
+                    mu: Some(mu),
+                    log_sigma_x2: Some(ls),
+                }
+            }
+            None => ActOutput {
+                chunk: self.decode(
+                    state,
+                    env_state,
+                    &self.zero_latent(state.size()[0], state.device()),
+                    train,
+                ),
+                mu: None,
+                log_sigma_x2: None,
+            },
+        }
+    }
+
+    /// `[B, latent]` zeros: LeRobot's inference latent.
+    pub fn zero_latent(&self, b: i64, device: Device) -> Tensor {
+        Tensor::zeros([b, self.config.latent_dim as i64], (Kind::Float, device))
+    }
+
+    /// LeRobot's loss: L1 over unpadded targets averaged over every element, plus
+    /// `kl_weight` × the batch-mean KL divergence (summed over latent dimensions).
+    pub fn loss(&self, out: &ActOutput, action: &Tensor, action_is_pad: &Tensor) -> ActLoss {
+        let keep = action_is_pad
+            .to_kind(Kind::Bool)
+            .logical_not()
+            .unsqueeze(-1)
+            .to_kind(Kind::Float);
+        let l1 = ((action - &out.chunk).abs() * keep).mean(Kind::Float);
+        let (loss, kld) = match (&out.mu, &out.log_sigma_x2) {
+            (Some(mu), Some(ls)) => {
+                let kld = ((ls + 1.0 - mu.pow_tensor_scalar(2) - ls.exp()) * -0.5)
+                    .sum_dim_intlist(-1, false, Kind::Float)
+                    .mean(Kind::Float);
+                (&l1 + &kld * self.config.kl_weight, kld.double_value(&[]))
+            }
+            _ => (l1.shallow_clone(), 0.0),
+        };
+        ActLoss {
+            l1: l1.double_value(&[]),
+            kld,
+            loss,
+        }
+    }
+}
+
+/// Parameters that are not trained (LeRobot's buffers).
+pub const BUFFERS: [&str; 1] = ["model.vae_encoder_pos_enc"];

@@ -1,0 +1,70 @@
+//! Batched N-sample prediction for labelling: every frame of a recorded episode, N latents from
+//! the CVAE prior z ~ N(0, I), all decoded in batches of frames × samples (the official code
+//! queries one frame at a time). Samples stay in the policy's normalised action units.
+
+use demospeedup_core::ChunkSamples;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use tch::Tensor;
+
+use crate::act::Act;
+use crate::error::PolicyError;
+use crate::train::{normals, TrainingData};
+
+/// The latent generator of (episode, frame): a frame's samples do not depend on how frames are
+/// batched.
+fn frame_rng(seed: u64, episode: usize, t: usize) -> ChaCha8Rng {
+    let mut r =
+        ChaCha8Rng::seed_from_u64(seed ^ (episode as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    r.set_stream(t as u64);
+    r
+}
+
+/// `[T, N, K, A]` samples for episode `e` of `data`, decoding `frames_per_batch` frames × `n`
+/// samples per forward pass.
+pub fn sample_episode(
+    act: &Act,
+    data: &TrainingData,
+    e: usize,
+    n: usize,
+    frames_per_batch: usize,
+    seed: u64,
+) -> Result<ChunkSamples, PolicyError> {
+    if n == 0 || frames_per_batch == 0 {
+        return Err(PolicyError::Input(format!(
+            "samples per frame and frames per batch must be ≥ 1, found {n} and {frames_per_batch}"
+        )));
+    }
+    let len = data.episode_len(e);
+    let (k, a, l) = (
+        act.config().chunk_size,
+        act.spec().action_dim,
+        act.config().latent_dim,
+    );
+    let mut out = Vec::with_capacity(len * n * k * a);
+    let _g = tch::no_grad_guard();
+    let mut t0 = 0;
+    while t0 < len {
+        let t1 = (t0 + frames_per_batch).min(len);
+        let f = (t1 - t0) as i64;
+        let (state, env) = data.observations(e, t0..t1);
+        let tile = |x: Tensor| {
+            let d = x.size()[1];
+            x.unsqueeze(1)
+                .expand([f, n as i64, d], false)
+                .reshape([f * n as i64, d])
+        };
+        let z: Vec<Tensor> = (t0..t1)
+            .map(|t| normals(&mut frame_rng(seed, e, t), n, l))
+            .collect();
+        let chunk = act.decode(
+            &tile(state),
+            env.map(tile).as_ref(),
+            &Tensor::cat(&z, 0),
+            false,
+        );
+        out.extend(Vec::<f32>::try_from(chunk.flatten(0, -1))?);
+        t0 = t1;
+    }
+    Ok(ChunkSamples::new(out, len, n, k, a)?)
+}

@@ -1,0 +1,647 @@
+//! Training: seeded episode split, batches of (observation, target chunk, pad mask) — the
+//! recorded next K actions, or with a plan each frame's accelerated chunk — AdamW with global-norm
+//! gradient clipping, validation loss, `best` / `last` checkpoints and exact resumption.
+//!
+//! Every random draw of step s (the batch, the latent noise, dropout) comes from generators seeded
+//! with (seed, s), so a run resumed from its last checkpoint continues bit for bit as if it had
+//! never stopped.
+
+use std::path::{Path, PathBuf};
+
+use demospeedup_core::EpisodePlan;
+use demospeedup_data::Dataset;
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use tch::nn::VarStore;
+use tch::{Kind, Tensor};
+
+use crate::act::Act;
+use crate::checkpoint::{load_weights, named_variables, read_tensors, save_tensors, save_weights};
+use crate::error::PolicyError;
+use crate::normalize::{env_state_of, Normalizer};
+
+/// Optimisation settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Gradient steps.
+    pub steps: usize,
+    /// Frames per batch.
+    pub batch_size: usize,
+    /// AdamW learning rate (constant, as ACT).
+    pub lr: f64,
+    /// AdamW decoupled weight decay (ACT: 1e-4).
+    pub weight_decay: f64,
+    /// Global gradient-norm clip (LeRobot: 10; 0 = off).
+    pub grad_clip_norm: f64,
+    /// Share of episodes held out for validation (ACT: 0.2).
+    pub val_fraction: f64,
+    /// Steps between validations (and loss-curve points).
+    pub val_every: usize,
+    /// At most this many validation frames (evenly spaced) per validation.
+    pub val_frames: usize,
+    /// Steps between `last` checkpoints (also written at the end).
+    pub checkpoint_every: usize,
+    /// Seed of the split, the batches, the latent noise and dropout.
+    pub seed: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            steps: 3000,
+            batch_size: 32,
+            lr: 1e-4,
+            weight_decay: 1e-4,
+            grad_clip_norm: 10.0,
+            val_fraction: 0.2,
+            val_every: 100,
+            val_frames: 1024,
+            checkpoint_every: 500,
+            seed: 0,
+        }
+    }
+}
+
+/// One episode, normalised.
+#[derive(Debug)]
+struct Prepared {
+    len: usize,
+    state: Vec<f32>,
+    env_state: Option<Vec<f32>>,
+    action: Vec<f32>,
+}
+
+/// A batch of training pairs.
+#[derive(Debug)]
+pub struct Batch {
+    /// `[B, S]`.
+    pub state: Tensor,
+    /// `[B, E]`.
+    pub env_state: Option<Tensor>,
+    /// `[B, K, A]` targets.
+    pub action: Tensor,
+    /// `[B, K]` bool, true where a target is padding.
+    pub action_is_pad: Tensor,
+}
+
+/// The dataset as the trainer sees it: normalised arrays and, per frame, its K targets.
+#[derive(Debug)]
+pub struct TrainingData {
+    episodes: Vec<Prepared>,
+    plans: Option<Vec<EpisodePlan>>,
+    chunk: usize,
+    dims: (usize, usize, usize),
+}
+
+impl TrainingData {
+    /// Targets are `a_t … a_{t+K−1}` (padded past the end), or each frame's planned chunk.
+    pub fn new(
+        ds: &Dataset,
+        norm: &Normalizer,
+        chunk: usize,
+        plans: Option<Vec<EpisodePlan>>,
+    ) -> Result<Self, PolicyError> {
+        if ds.episodes.is_empty() {
+            return Err(PolicyError::file(&ds.root, "no episodes to train on"));
+        }
+        if let Some(p) = &plans {
+            if p.len() != ds.episodes.len() {
+                return Err(PolicyError::Input(format!(
+                    "the plan has {} episodes, the dataset {} has {}",
+                    p.len(),
+                    ds.root.display(),
+                    ds.episodes.len()
+                )));
+            }
+        }
+        let mut episodes = Vec::with_capacity(ds.episodes.len());
+        for (i, e) in ds.episodes.iter().enumerate() {
+            if let Some(p) = plans.as_ref().map(|p| &p[i]) {
+                if p.frames() != e.len() || p.chunk != chunk {
+                    return Err(PolicyError::Input(format!(
+                        "plan of episode {i}: expected {} frames with K = {chunk}, found {} frames with K = {}",
+                        e.len(),
+                        p.frames(),
+                        p.chunk
+                    )));
+                }
+            }
+            let env_state = match &norm.env_state {
+                Some(n) => Some(n.apply(env_state_of(e).ok_or_else(|| {
+                    PolicyError::file(&e.source, "field `env_state`: expected the environment state the policy was configured with, found none")
+                })?)),
+                None => None,
+            };
+            episodes.push(Prepared {
+                len: e.len(),
+                state: norm.state.apply(&e.state),
+                env_state,
+                action: norm.action.apply(&e.action),
+            });
+        }
+        let env_dim = norm.env_state.as_ref().map_or(0, |n| n.mean.len());
+        Ok(Self {
+            dims: (ds.state_dim(), env_dim, ds.action_dim()),
+            episodes,
+            plans,
+            chunk,
+        })
+    }
+
+    /// Frames of the given episodes as (episode, t).
+    pub fn frames_of(&self, episodes: &[usize]) -> Vec<(usize, usize)> {
+        episodes
+            .iter()
+            .flat_map(|&e| (0..self.episodes[e].len).map(move |t| (e, t)))
+            .collect()
+    }
+
+    /// Number of episodes.
+    pub fn episodes(&self) -> usize {
+        self.episodes.len()
+    }
+
+    /// The K targets of (episode, t) and their pad flags.
+    fn targets(&self, e: usize, t: usize) -> (Vec<usize>, Vec<bool>) {
+        match &self.plans {
+            Some(p) => {
+                let (i, pad) = p[e].chunk_of(t);
+                (i.to_vec(), pad.to_vec())
+            }
+            None => {
+                let len = self.episodes[e].len;
+                (0..self.chunk)
+                    .map(|k| ((t + k).min(len - 1), t + k >= len))
+                    .unzip()
+            }
+        }
+    }
+
+    /// Observations of frames `range` of episode `e`: `[F, S]` and `[F, E]`.
+    pub fn observations(
+        &self,
+        e: usize,
+        range: std::ops::Range<usize>,
+    ) -> (Tensor, Option<Tensor>) {
+        let (s, en, _) = self.dims;
+        let ep = &self.episodes[e];
+        let f = range.len() as i64;
+        let state =
+            Tensor::from_slice(&ep.state[range.start * s..range.end * s]).view([f, s as i64]);
+        let env = ep
+            .env_state
+            .as_ref()
+            .map(|v| Tensor::from_slice(&v[range.start * en..range.end * en]).view([f, en as i64]));
+        (state, env)
+    }
+
+    /// Frames of episode `e`.
+    pub fn episode_len(&self, e: usize) -> usize {
+        self.episodes[e].len
+    }
+
+    /// Assembles a batch.
+    pub fn batch(&self, frames: &[(usize, usize)]) -> Batch {
+        let (s, en, a) = self.dims;
+        let k = self.chunk;
+        let b = frames.len();
+        let (mut state, mut env, mut action, mut pad) = (
+            Vec::with_capacity(b * s),
+            Vec::with_capacity(b * en),
+            Vec::with_capacity(b * k * a),
+            Vec::with_capacity(b * k),
+        );
+        for &(e, t) in frames {
+            let ep = &self.episodes[e];
+            state.extend_from_slice(&ep.state[t * s..(t + 1) * s]);
+            if let Some(v) = &ep.env_state {
+                env.extend_from_slice(&v[t * en..(t + 1) * en]);
+            }
+            let (idx, p) = self.targets(e, t);
+            for &i in &idx {
+                action.extend_from_slice(&ep.action[i * a..(i + 1) * a]);
+            }
+            pad.extend(p.into_iter().map(u8::from));
+        }
+        let b = b as i64;
+        Batch {
+            state: Tensor::from_slice(&state).view([b, s as i64]),
+            env_state: (en > 0).then(|| Tensor::from_slice(&env).view([b, en as i64])),
+            action: Tensor::from_slice(&action).view([b, k as i64, a as i64]),
+            action_is_pad: Tensor::from_slice(&pad)
+                .view([b, k as i64])
+                .to_kind(Kind::Bool),
+        }
+    }
+}
+
+/// Seeded episode split: (train, validation), each sorted. With one episode, no validation.
+pub fn split_episodes(n: usize, val_fraction: f64, seed: u64) -> (Vec<usize>, Vec<usize>) {
+    let mut order: Vec<usize> = (0..n).collect();
+    order.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
+    let n_val = if n < 2 {
+        0
+    } else {
+        ((n as f64 * val_fraction).round() as usize).clamp(usize::from(val_fraction > 0.0), n - 1)
+    };
+    let mut val = order[..n_val].to_vec();
+    let mut train = order[n_val..].to_vec();
+    val.sort_unstable();
+    train.sort_unstable();
+    (train, val)
+}
+
+/// One point of the loss curve.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LossPoint {
+    /// Steps done.
+    pub step: usize,
+    /// Mean training loss since the previous point.
+    pub train_loss: f64,
+    /// Mean training L1 since the previous point.
+    pub train_l1: f64,
+    /// Mean training KL since the previous point.
+    pub train_kld: f64,
+    /// Validation loss at this step (no dropout), if there is a validation set.
+    pub val_loss: Option<f64>,
+}
+
+/// What a checkpoint remembers besides the weights.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainState {
+    /// Steps done.
+    pub step: usize,
+    /// The minimum validation loss so far and its step.
+    pub best: Option<(f64, usize)>,
+    /// The loss curve.
+    pub history: Vec<LossPoint>,
+    /// Training episodes.
+    pub train_episodes: Vec<usize>,
+    /// Validation episodes.
+    pub val_episodes: Vec<usize>,
+}
+
+/// Shown while training.
+#[derive(Debug, Clone, Copy)]
+pub struct Progress {
+    /// Steps done.
+    pub step: usize,
+    /// Steps in all.
+    pub steps: usize,
+    /// Latest mean training loss.
+    pub loss: f64,
+    /// Latest validation loss.
+    pub val_loss: Option<f64>,
+}
+
+/// AdamW (PyTorch's formulas), with its moments saved in checkpoints.
+struct AdamW {
+    params: Vec<(String, Tensor)>,
+    m: Vec<Tensor>,
+    v: Vec<Tensor>,
+    step: i64,
+}
+
+const BETA1: f64 = 0.9;
+const BETA2: f64 = 0.999;
+const EPS: f64 = 1e-8;
+
+impl AdamW {
+    fn new(vs: &VarStore) -> Self {
+        let params: Vec<(String, Tensor)> = named_variables(vs)
+            .into_iter()
+            .filter(|(_, t)| t.requires_grad())
+            .collect();
+        let m = params.iter().map(|(_, p)| p.zeros_like()).collect();
+        let v = params.iter().map(|(_, p)| p.zeros_like()).collect();
+        Self {
+            params,
+            m,
+            v,
+            step: 0,
+        }
+    }
+
+    fn zero_grad(&mut self) {
+        for (_, p) in &mut self.params {
+            p.zero_grad();
+        }
+    }
+
+    /// Clips the global gradient norm to `max` and returns the norm before clipping.
+    fn clip(&self, max: f64) -> f64 {
+        let _g = tch::no_grad_guard();
+        let grads: Vec<Tensor> = self
+            .params
+            .iter()
+            .map(|(_, p)| p.grad())
+            .filter(Tensor::defined)
+            .collect();
+        if grads.is_empty() {
+            return 0.0;
+        }
+        let sq: Vec<Tensor> = grads
+            .iter()
+            .map(|g| g.pow_tensor_scalar(2).sum(Kind::Float))
+            .collect();
+        let norm = Tensor::stack(&sq, 0)
+            .sum(Kind::Float)
+            .sqrt()
+            .double_value(&[]);
+        if max > 0.0 {
+            let coef = max / (norm + 1e-6);
+            if coef < 1.0 {
+                for mut g in grads {
+                    let _ = g.g_mul_scalar_(coef);
+                }
+            }
+        }
+        norm
+    }
+
+    fn update(&mut self, lr: f64, wd: f64) {
+        let _g = tch::no_grad_guard();
+        self.step += 1;
+        let bc1 = 1.0 - BETA1.powi(self.step as i32);
+        let bc2 = 1.0 - BETA2.powi(self.step as i32);
+        for ((_, p), (m, v)) in self
+            .params
+            .iter_mut()
+            .zip(self.m.iter_mut().zip(self.v.iter_mut()))
+        {
+            let g = p.grad();
+            if !g.defined() {
+                continue;
+            }
+            let _ = p.g_mul_scalar_(1.0 - lr * wd);
+            let _ = m.g_mul_scalar_(BETA1);
+            let _ = m.g_add_(&(&g * (1.0 - BETA1)));
+            let _ = v.g_mul_scalar_(BETA2);
+            let _ = v.g_add_(&(&g * &g * (1.0 - BETA2)));
+            let denom = v.sqrt() / bc2.sqrt() + EPS;
+            let _ = p.g_add_(&(&*m / denom * (-lr / bc1)));
+        }
+    }
+
+    fn save(&self, path: &Path) -> Result<(), PolicyError> {
+        let mut named = Vec::with_capacity(2 * self.params.len() + 1);
+        for ((n, _), (m, v)) in self.params.iter().zip(self.m.iter().zip(&self.v)) {
+            named.push((format!("exp_avg.{n}"), m.shallow_clone()));
+            named.push((format!("exp_avg_sq.{n}"), v.shallow_clone()));
+        }
+        named.push(("step".into(), Tensor::from_slice(&[self.step])));
+        save_tensors(path, &named)
+    }
+
+    fn load(&mut self, path: &Path) -> Result<(), PolicyError> {
+        let file = read_tensors(path)?;
+        let get = |k: String| {
+            file.get(&k).map(Tensor::shallow_clone).ok_or_else(|| {
+                PolicyError::file(
+                    path,
+                    format!("tensor `{k}`: expected in the optimizer state, not found"),
+                )
+            })
+        };
+        let _g = tch::no_grad_guard();
+        for ((n, _), (m, v)) in self
+            .params
+            .iter()
+            .zip(self.m.iter_mut().zip(self.v.iter_mut()))
+        {
+            m.copy_(&get(format!("exp_avg.{n}"))?);
+            v.copy_(&get(format!("exp_avg_sq.{n}"))?);
+        }
+        self.step = get("step".into())?.int64_value(&[0]);
+        Ok(())
+    }
+}
+
+fn step_rng(seed: u64, step: usize) -> ChaCha8Rng {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(step as u64 + 1);
+    r
+}
+
+/// `[n, d]` standard normals from `rng`.
+pub fn normals(rng: &mut impl Rng, n: usize, d: usize) -> Tensor {
+    let v: Vec<f32> = (0..n * d)
+        .map(|_| rng.sample(rand_distr::StandardNormal))
+        .collect();
+    Tensor::from_slice(&v).view([n as i64, d as i64])
+}
+
+/// Where the checkpoints of a training run live.
+#[derive(Debug, Clone)]
+pub struct CheckpointDir(pub PathBuf);
+
+impl CheckpointDir {
+    /// `<dir>/last` (weights, optimizer, state) and `<dir>/best` (weights).
+    pub fn last(&self) -> PathBuf {
+        self.0.join("last")
+    }
+    /// The minimum-validation-loss weights.
+    pub fn best(&self) -> PathBuf {
+        self.0.join("best")
+    }
+    /// Whether a resumable checkpoint exists.
+    pub fn resumable(&self) -> bool {
+        self.last().join("state.json").is_file()
+    }
+}
+
+fn write_last(
+    dir: &CheckpointDir,
+    vs: &VarStore,
+    opt: &AdamW,
+    state: &TrainState,
+) -> Result<(), PolicyError> {
+    // The three files go into a fresh folder that replaces `last` by renames, so a kill leaves
+    // either the old or the new checkpoint, never a mix.
+    let tmp = dir.0.join(".last.tmp");
+    let old = dir.0.join(".last.old");
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).map_err(|e| PolicyError::file(&tmp, e))?;
+    save_weights(vs, &tmp.join("model.safetensors"))?;
+    opt.save(&tmp.join("optimizer.safetensors"))?;
+    let json = serde_json::to_string_pretty(state).map_err(|e| PolicyError::file(&tmp, e))?;
+    std::fs::write(tmp.join("state.json"), json).map_err(|e| PolicyError::file(&tmp, e))?;
+    let last = dir.last();
+    let _ = std::fs::remove_dir_all(&old);
+    if last.exists() {
+        std::fs::rename(&last, &old).map_err(|e| PolicyError::file(&last, e))?;
+    }
+    std::fs::rename(&tmp, &last).map_err(|e| PolicyError::file(&last, e))?;
+    let _ = std::fs::remove_dir_all(&old);
+    Ok(())
+}
+
+fn validation_loss(
+    act: &Act,
+    data: &TrainingData,
+    frames: &[(usize, usize)],
+    seed: u64,
+) -> Option<f64> {
+    if frames.is_empty() {
+        return None;
+    }
+    let _g = tch::no_grad_guard();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x7661_6c69_6461_7465);
+    let (mut sum, mut n) = (0.0, 0usize);
+    for part in frames.chunks(256) {
+        let b = data.batch(part);
+        let noise = normals(&mut rng, part.len(), act.config().latent_dim);
+        let out = act.forward(
+            &b.state,
+            b.env_state.as_ref(),
+            &b.action,
+            &b.action_is_pad,
+            &noise,
+            false,
+        );
+        sum += act
+            .loss(&out, &b.action, &b.action_is_pad)
+            .loss
+            .double_value(&[])
+            * part.len() as f64;
+        n += part.len();
+    }
+    Some(sum / n as f64)
+}
+
+/// Trains `act` (whose weights live in `vs`) and writes checkpoints under `dir`; with `resume`
+/// and a `last` checkpoint there, continues from it. Returns the final state.
+pub fn train(
+    act: &Act,
+    vs: &mut VarStore,
+    data: &TrainingData,
+    cfg: &TrainConfig,
+    dir: &CheckpointDir,
+    resume: bool,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<TrainState, PolicyError> {
+    if cfg.batch_size == 0 || cfg.steps == 0 || cfg.val_every == 0 || cfg.checkpoint_every == 0 {
+        return Err(PolicyError::Config {
+            field: "steps / batch_size / val_every / checkpoint_every".into(),
+            value: format!(
+                "{} / {} / {} / {}",
+                cfg.steps, cfg.batch_size, cfg.val_every, cfg.checkpoint_every
+            ),
+            expected: "≥ 1 each".into(),
+        });
+    }
+    let (train_eps, val_eps) = split_episodes(data.episodes(), cfg.val_fraction, cfg.seed);
+    let train_frames = data.frames_of(&train_eps);
+    let all_val = data.frames_of(&val_eps);
+    let stride = all_val.len().div_ceil(cfg.val_frames.max(1)).max(1);
+    let val_frames: Vec<_> = all_val.into_iter().step_by(stride).collect();
+    let mut opt = AdamW::new(vs);
+    let mut state = TrainState {
+        step: 0,
+        best: None,
+        history: Vec::new(),
+        train_episodes: train_eps,
+        val_episodes: val_eps,
+    };
+    if resume && dir.resumable() {
+        let last = dir.last();
+        load_weights(vs, &last.join("model.safetensors"))?;
+        opt.load(&last.join("optimizer.safetensors"))?;
+        let p = last.join("state.json");
+        let text = std::fs::read_to_string(&p).map_err(|e| PolicyError::file(&p, e))?;
+        let saved: TrainState =
+            serde_json::from_str(&text).map_err(|e| PolicyError::file(&p, e))?;
+        if (
+            saved.train_episodes.as_slice(),
+            saved.val_episodes.as_slice(),
+        ) != (
+            state.train_episodes.as_slice(),
+            state.val_episodes.as_slice(),
+        ) {
+            return Err(PolicyError::file(&p, "field `train_episodes`: the checkpoint was trained on another split (different dataset or seed)"));
+        }
+        state = saved;
+    }
+    let (mut acc, mut acc_l1, mut acc_kl, mut acc_n) = (0.0, 0.0, 0.0, 0usize);
+    while state.step < cfg.steps {
+        let mut rng = step_rng(cfg.seed, state.step);
+        let frames: Vec<(usize, usize)> = (0..cfg.batch_size)
+            .map(|_| train_frames[rng.gen_range(0..train_frames.len())])
+            .collect();
+        let noise = normals(&mut rng, frames.len(), act.config().latent_dim);
+        tch::manual_seed(rng.gen::<i64>() & i64::MAX);
+        let b = data.batch(&frames);
+        let out = act.forward(
+            &b.state,
+            b.env_state.as_ref(),
+            &b.action,
+            &b.action_is_pad,
+            &noise,
+            true,
+        );
+        let l = act.loss(&out, &b.action, &b.action_is_pad);
+        opt.zero_grad();
+        l.loss.backward();
+        opt.clip(cfg.grad_clip_norm);
+        opt.update(cfg.lr, cfg.weight_decay);
+        let lv = l.loss.double_value(&[]);
+        if !lv.is_finite() {
+            return Err(PolicyError::Input(format!(
+                "training diverged at step {}: loss {lv} (try a lower --lr)",
+                state.step
+            )));
+        }
+        acc += lv;
+        acc_l1 += l.l1;
+        acc_kl += l.kld;
+        acc_n += 1;
+        state.step += 1;
+        let at_end = state.step == cfg.steps;
+        if state.step % cfg.val_every == 0 || at_end {
+            let val_loss = validation_loss(act, data, &val_frames, cfg.seed);
+            let n = acc_n.max(1) as f64;
+            state.history.push(LossPoint {
+                step: state.step,
+                train_loss: acc / n,
+                train_l1: acc_l1 / n,
+                train_kld: acc_kl / n,
+                val_loss,
+            });
+            let score = val_loss.unwrap_or(acc / n);
+            if state.best.is_none_or(|(b, _)| score < b) {
+                state.best = Some((score, state.step));
+                save_weights(vs, &dir.best().join("model.safetensors"))?;
+            }
+            progress(Progress {
+                step: state.step,
+                steps: cfg.steps,
+                loss: acc / n,
+                val_loss,
+            });
+            (acc, acc_l1, acc_kl, acc_n) = (0.0, 0.0, 0.0, 0);
+        }
+        if state.step % cfg.checkpoint_every == 0 || at_end {
+            write_last(dir, vs, &opt, &state)?;
+        }
+    }
+    Ok(state)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn split_is_seeded_and_disjoint() {
+        let (t, v) = split_episodes(10, 0.2, 3);
+        assert_eq!((t.len(), v.len()), (8, 2));
+        assert_eq!(split_episodes(10, 0.2, 3), (t.clone(), v.clone()));
+        assert!(v.iter().all(|e| !t.contains(e)));
+        assert_ne!(split_episodes(10, 0.2, 4).1, v);
+        assert_eq!(split_episodes(1, 0.2, 0), (vec![0], vec![]));
+        assert_eq!(split_episodes(3, 0.2, 0).1.len(), 1);
+    }
+}

@@ -1,0 +1,323 @@
+//! ACT against LeRobot's own implementation (fixtures/act_lerobot, made by
+//! scripts/make_act_fixture.py with lerobot 0.4.4), and the training / checkpoint / sampling
+//! behaviour the pipeline relies on.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use demospeedup_data::{Dataset, Episode, Feature, Format, Matrix};
+use demospeedup_policy::act::{Act, ActConfig, ActSpec, Activation, Preset};
+use demospeedup_policy::checkpoint::{load_weights, named_variables, read_tensors, save_weights};
+use demospeedup_policy::normalize::{ActionNorm, Normalizer};
+use demospeedup_policy::sample::sample_episode;
+use demospeedup_policy::train::{train, CheckpointDir, TrainConfig, TrainingData};
+use tch::nn::VarStore;
+use tch::{Device, Kind, Tensor};
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../fixtures/act_lerobot")
+        .join(name)
+}
+
+fn lerobot_config() -> (ActConfig, ActSpec) {
+    let c = ActConfig {
+        chunk_size: 6,
+        dim_model: 32,
+        n_heads: 4,
+        dim_feedforward: 64,
+        feedforward_activation: Activation::Relu,
+        n_encoder_layers: 2,
+        n_decoder_layers: 2,
+        n_vae_encoder_layers: 2,
+        use_vae: true,
+        latent_dim: 8,
+        dropout: 0.0,
+        kl_weight: 10.0,
+    };
+    let s = ActSpec {
+        state_dim: 14,
+        env_state_dim: 7,
+        action_dim: 14,
+    };
+    (c, s)
+}
+
+fn max_diff(a: &Tensor, b: &Tensor) -> f64 {
+    (a - b).abs().max().double_value(&[])
+}
+
+#[test]
+fn parameter_names_and_shapes_are_lerobots() {
+    let _rng = torch_rng();
+    let (c, s) = lerobot_config();
+    let vs = VarStore::new(Device::Cpu);
+    let _act = Act::new(vs.root() / "model", &c, s).unwrap();
+    let ours: BTreeSet<(String, Vec<i64>)> = named_variables(&vs)
+        .into_iter()
+        .map(|(n, t)| (n, t.size()))
+        .collect();
+    let theirs: BTreeSet<(String, Vec<i64>)> = read_tensors(&fixture("model.safetensors"))
+        .unwrap()
+        .into_iter()
+        .map(|(n, t)| (n, t.size()))
+        .collect();
+    assert_eq!(ours, theirs);
+}
+
+#[test]
+fn forward_matches_lerobot() {
+    let _rng = torch_rng();
+    let (c, s) = lerobot_config();
+    let mut vs = VarStore::new(Device::Cpu);
+    let act = Act::new(vs.root() / "model", &c, s).unwrap();
+    load_weights(&mut vs, &fixture("model.safetensors")).unwrap();
+    let io = read_tensors(&fixture("io.safetensors")).unwrap();
+    let t = |k: &str| io[k].shallow_clone();
+    let pad = t("action_is_pad").to_kind(Kind::Bool);
+    tch::no_grad(|| {
+        // Eval mode: latent 0.
+        let z = act.zero_latent(3, Device::Cpu);
+        let chunk = act.decode(&t("state"), Some(&t("env_state")), &z, false);
+        assert_eq!(chunk.size(), vec![3, 6, 14]);
+        assert!(
+            max_diff(&chunk, &t("chunk_eval")) < 1e-5,
+            "{}",
+            max_diff(&chunk, &t("chunk_eval"))
+        );
+        // Training mode (dropout 0): the CVAE posterior, the chunk from z = μ + σ·ε, the loss.
+        let out = act.forward(
+            &t("state"),
+            Some(&t("env_state")),
+            &t("action"),
+            &pad,
+            &t("eps"),
+            true,
+        );
+        assert!(max_diff(out.mu.as_ref().unwrap(), &t("mu")) < 1e-5);
+        assert!(max_diff(out.log_sigma_x2.as_ref().unwrap(), &t("log_sigma_x2")) < 1e-5);
+        assert!(max_diff(&out.chunk, &t("chunk_train")) < 1e-5);
+        let l = act.loss(&out, &t("action"), &pad);
+        assert!((l.l1 - t("l1_loss").double_value(&[0])).abs() < 1e-5);
+        assert!((l.kld - t("kld_loss").double_value(&[0])).abs() < 1e-4);
+        assert!((l.loss.double_value(&[]) - t("loss").double_value(&[0])).abs() < 1e-3);
+    });
+}
+
+#[test]
+fn wrong_checkpoint_names_the_tensor() {
+    let _rng = torch_rng();
+    let (mut c, s) = lerobot_config();
+    c.dim_model = 16;
+    c.n_heads = 2;
+    let mut vs = VarStore::new(Device::Cpu);
+    let _act = Act::new(vs.root() / "model", &c, s).unwrap();
+    let err = load_weights(&mut vs, &fixture("model.safetensors"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("model.safetensors") && err.contains("expected shape"),
+        "{err}"
+    );
+    let err = ActConfig { n_heads: 5, ..c }
+        .validate()
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("n_heads"), "{err}");
+}
+
+/// A tiny dataset: the action is a smooth function of the state, the env state a constant per
+/// episode.
+fn toy_dataset(episodes: usize, len: usize) -> Dataset {
+    let eps = (0..episodes)
+        .map(|e| {
+            let (mut st, mut ac, mut env) = (Vec::new(), Vec::new(), Vec::new());
+            for t in 0..len {
+                let x = t as f32 / len as f32 + e as f32 * 0.1;
+                st.extend([x, (3.0 * x).sin(), 1.0 - x]);
+                ac.extend([x + 0.05, (3.0 * x + 0.1).sin()]);
+                env.extend([e as f32, 0.5]);
+            }
+            Episode {
+                index: e,
+                state: Matrix::new(len, 3, st),
+                action: Matrix::new(len, 2, ac),
+                extra: vec![Feature {
+                    name: "env_state".into(),
+                    values: Matrix::new(len, 2, env),
+                }],
+                cameras: vec![],
+                phases: None,
+                source: PathBuf::from(format!("toy/episode_{e}.hdf5")),
+                provenance: None,
+            }
+        })
+        .collect();
+    Dataset {
+        root: "toy".into(),
+        format: Format::ActHdf5,
+        fps: 50.0,
+        robot: None,
+        tasks: vec![],
+        episodes: eps,
+    }
+}
+
+fn tiny_config() -> ActConfig {
+    ActConfig {
+        chunk_size: 4,
+        dim_model: 16,
+        n_heads: 2,
+        dim_feedforward: 32,
+        n_encoder_layers: 1,
+        n_decoder_layers: 1,
+        n_vae_encoder_layers: 1,
+        latent_dim: 4,
+        ..ActConfig::preset(Preset::Cpu)
+    }
+}
+
+/// libtorch's generator (initialisation, dropout) is process-global and tests run on threads:
+/// whatever draws from it holds this lock.
+static TORCH_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn torch_rng() -> std::sync::MutexGuard<'static, ()> {
+    TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Callers hold `torch_rng()`.
+fn tiny_train(dir: &Path, steps: usize, resume: bool) -> (VarStore, Act, Vec<f64>) {
+    tch::manual_seed(0);
+    let ds = toy_dataset(4, 30);
+    let norm = Normalizer::from_dataset(&ds, true, ActionNorm::Std).unwrap();
+    let data = TrainingData::new(&ds, &norm, 4, None).unwrap();
+    let spec = ActSpec {
+        state_dim: 3,
+        env_state_dim: 2,
+        action_dim: 2,
+    };
+    let mut vs = VarStore::new(Device::Cpu);
+    let act = Act::new(vs.root() / "model", &tiny_config(), spec).unwrap();
+    let cfg = TrainConfig {
+        steps,
+        batch_size: 16,
+        lr: 3e-3,
+        val_every: 10,
+        checkpoint_every: 20,
+        ..TrainConfig::default()
+    };
+    let st = train(
+        &act,
+        &mut vs,
+        &data,
+        &cfg,
+        &CheckpointDir(dir.join("checkpoints")),
+        resume,
+        &mut |_| {},
+    )
+    .unwrap();
+    let losses = st.history.iter().map(|p| p.train_loss).collect();
+    (vs, act, losses)
+}
+
+#[test]
+fn loss_decreases_and_resume_is_exact() {
+    let _rng = torch_rng();
+    let dir = tempfile::tempdir().unwrap();
+    let (vs, _act, losses) = tiny_train(dir.path(), 60, false);
+    assert!(losses.last().unwrap() < &(losses[0] * 0.5), "{losses:?}");
+    assert!(dir
+        .path()
+        .join("checkpoints/best/model.safetensors")
+        .is_file());
+    // Train 40 steps, "kill", resume to 60: identical weights to the uninterrupted run.
+    let dir2 = tempfile::tempdir().unwrap();
+    let _ = tiny_train(dir2.path(), 40, false);
+    let (vs2, _, losses2) = tiny_train(dir2.path(), 60, true);
+    for ((n, a), (_, b)) in named_variables(&vs)
+        .iter()
+        .zip(named_variables(&vs2).iter())
+    {
+        assert!(a.equal(b), "{n} differs after resuming");
+    }
+    assert_eq!(losses, losses2);
+}
+
+#[test]
+fn checkpoint_round_trip_gives_identical_outputs_and_samples_follow_z() {
+    let _rng = torch_rng();
+    let dir = tempfile::tempdir().unwrap();
+    let (vs, act, _) = tiny_train(dir.path(), 10, false);
+    let path = dir.path().join("copy.safetensors");
+    save_weights(&vs, &path).unwrap();
+    let mut vs2 = VarStore::new(Device::Cpu);
+    let act2 = Act::new(vs2.root() / "model", act.config(), act.spec()).unwrap();
+    load_weights(&mut vs2, &path).unwrap();
+    let s = Tensor::randn([5, 3], (Kind::Float, Device::Cpu));
+    let e = Tensor::randn([5, 2], (Kind::Float, Device::Cpu));
+    let z = Tensor::randn([5, 4], (Kind::Float, Device::Cpu));
+    tch::no_grad(|| {
+        let a = act.decode(&s, Some(&e), &z, false);
+        let b = act2.decode(&s, Some(&e), &z, false);
+        assert!(a.equal(&b));
+    });
+    // Samples: different across z, identical for the same seed, independent of batching.
+    let ds = toy_dataset(2, 12);
+    let norm = Normalizer::from_dataset(&ds, true, ActionNorm::Std).unwrap();
+    let data = TrainingData::new(&ds, &norm, 4, None).unwrap();
+    let a = sample_episode(&act, &data, 1, 5, 4, 7).unwrap();
+    assert_eq!(
+        (a.frames(), a.samples(), a.chunk(), a.action_dim()),
+        (12, 5, 4, 2)
+    );
+    let b = sample_episode(&act, &data, 1, 5, 5, 7).unwrap();
+    assert_eq!(a.as_slice(), b.as_slice());
+    let c = sample_episode(&act, &data, 1, 5, 4, 8).unwrap();
+    assert_ne!(a.as_slice(), c.as_slice());
+    let per_sample = 4 * 2;
+    let first = &a.as_slice()[..per_sample];
+    let second = &a.as_slice()[per_sample..2 * per_sample];
+    assert_ne!(
+        first, second,
+        "two samples of one frame must differ (different z)"
+    );
+}
+
+#[test]
+fn plan_targets_are_the_planned_frames() {
+    let _rng = torch_rng();
+    use demospeedup_core::EpisodePlan;
+    let ds = toy_dataset(1, 5);
+    let norm = Normalizer::from_dataset(&ds, false, ActionNorm::Std).unwrap();
+    // K = 2: frame t targets t+2 and t+4 (padded past the end).
+    let (mut indices, mut pad) = (Vec::new(), Vec::new());
+    for t in 0..5usize {
+        for k in [2, 4] {
+            indices.push((t + k).min(4));
+            pad.push(t + k > 4);
+        }
+    }
+    let plan = EpisodePlan {
+        chunk: 2,
+        indices,
+        pad,
+    };
+    let data = TrainingData::new(&ds, &norm, 2, Some(vec![plan])).unwrap();
+    let b = data.batch(&[(0, 1)]);
+    let want: Vec<f32> = [3usize, 4]
+        .iter()
+        .flat_map(|&i| norm.action.apply(&ds.episodes[0].action.select_rows(&[i])))
+        .collect();
+    assert_eq!(Vec::<f32>::try_from(b.action.flatten(0, -1)).unwrap(), want);
+    let pads: Vec<u8> = Vec::try_from(b.action_is_pad.to_kind(Kind::Uint8).flatten(0, -1)).unwrap();
+    assert_eq!(pads, vec![0, 1]);
+    let wrong = EpisodePlan {
+        chunk: 3,
+        indices: vec![0; 15],
+        pad: vec![false; 15],
+    };
+    let err = TrainingData::new(&ds, &norm, 2, Some(vec![wrong]))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("K = 2"), "{err}");
+}
