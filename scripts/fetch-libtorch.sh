@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Groundwork for the ACT issue (not called by setup.sh yet): libtorch 2.13.0 for `tch = "=0.26.0"`,
+# Called by scripts/setup.sh: libtorch 2.13.0 for `tch = "=0.26.0"`,
 # CPU-only, from PyPI (shared/reference/ml-stack.md): the torch wheel without its dependencies plus
 # the two small CUDA wheels libtorch_cpu.so links even on CPU (cudart, cupti). Extracted side by
 # side into third_party/libtorch-2.13.0/ so torch's $ORIGIN rpaths find nvidia/cu13/lib.

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs what building and testing needs on a fresh Debian machine (idempotent):
-# the HDF5 C library headers for the `hdf5-metno` crate, and libmujoco + the ALOHA assets from
-# their PyPI wheels (scripts/fetch-mujoco.sh). Python is NOT needed for the tests
+# the HDF5 C library headers for the `hdf5-metno` crate, libmujoco + the ALOHA assets from
+# their PyPI wheels (scripts/fetch-mujoco.sh), and CPU libtorch 2.13.0 for `tch` from the PyPI
+# torch wheel (scripts/fetch-libtorch.sh, ~530 MB download, 1.1 GB on disk). Python is NOT needed for the tests
 # (the golden fixtures are committed); scripts/setup-fixtures-env.sh is for regenerating them.
 # --render also installs Mesa's EGL (libegl1 libegl-mesa0 libgl1-mesa-dri) for offscreen camera
 # rendering; without it everything runs state-only and asking for images is a clear error.
@@ -17,3 +18,4 @@ if [ ${#need[@]} -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need[@]}"
 fi
 scripts/fetch-mujoco.sh
+scripts/fetch-libtorch.sh

@@ -5,6 +5,7 @@
 mod cmd;
 mod plot;
 mod progress;
+mod report;
 mod run;
 mod stages;
 mod synthetic;
@@ -35,9 +36,15 @@ enum Command {
     Export(cmd::export::Args),
     /// Record ALOHA demonstrations (human-style or scripted) with ground-truth phases.
     Record(cmd::record::Args),
+    /// Train ACT on demonstrations (the proxy), or on a plan's accelerated chunks (the fast policy).
+    Train(cmd::train::Args),
+    /// Label a dataset with a trained proxy: N prior samples per frame → entropy → segments → plan.
+    Label(cmd::label::Args),
     /// Evaluate a policy in the ALOHA simulator (success rate, episode length).
     Eval(cmd::eval::Args),
-    /// The main job on generated data: demonstrations + proxy samples → entropy → segment → plan → export.
+    /// The main job: record → train proxy → label → plan → train fast policy → evaluate both → report.
+    Run(cmd::pipeline::Args),
+    /// The pipeline without a policy, on generated data: demonstrations + proxy samples → entropy → segment → plan → export.
     Demo(cmd::demo::Args),
     /// Time entropy + segment + plan on synthetic samples (BENCHMARKS.md).
     Bench(cmd::bench::Args),
@@ -54,7 +61,10 @@ fn main() -> ExitCode {
         Command::Plan(a) => cmd::plan::run(a),
         Command::Export(a) => cmd::export::run(a),
         Command::Record(a) => cmd::record::run(a),
+        Command::Train(a) => cmd::train::run(a),
+        Command::Label(a) => cmd::label::run(a),
         Command::Eval(a) => cmd::eval::run(a),
+        Command::Run(a) => cmd::pipeline::check(&a).and_then(|()| cmd::pipeline::run(a)),
         Command::Demo(a) => cmd::demo::run(a),
         Command::Bench(a) => cmd::bench::run(a),
         Command::BenchSim(a) => cmd::bench_sim::run(a),

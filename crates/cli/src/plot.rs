@@ -126,3 +126,65 @@ pub fn entropy_plot(
     std::fs::rename(&tmp, path)?;
     Ok(())
 }
+
+/// Training and validation loss over steps (log scale), one line each.
+pub fn loss_plot(path: &Path, title: &str, points: &[(usize, f64, Option<f64>)]) -> Result<()> {
+    font();
+    let tmp = path.with_extension("tmp.png");
+    {
+        let root = BitMapBackend::new(&tmp, (800, 400)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+        let vals = points
+            .iter()
+            .flat_map(|&(_, t, v)| std::iter::once(t).chain(v))
+            .filter(|v| v.is_finite() && *v > 0.0);
+        let (lo, hi) = vals.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+            (l.min(v), h.max(v))
+        });
+        let (lo, hi) = if lo.is_finite() && hi > lo {
+            (lo * 0.8, hi * 1.25)
+        } else {
+            (1e-3, 10.0)
+        };
+        let x_max = points.last().map_or(1, |p| p.0).max(1);
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 20))
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0..x_max, (lo..hi).log_scale())
+            .map_err(|e| anyhow!("{e}"))?;
+        chart
+            .configure_mesh()
+            .x_desc("step")
+            .y_desc("loss (L1 + kl_weight·KL)")
+            .draw()
+            .map_err(|e| anyhow!("{e}"))?;
+        let train: Vec<(usize, f64)> = points.iter().map(|&(s, t, _)| (s, t)).collect();
+        chart
+            .draw_series(LineSeries::new(train, BLUE.stroke_width(2)))
+            .map_err(|e| anyhow!("{e}"))?
+            .label("train")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+        let val: Vec<(usize, f64)> = points
+            .iter()
+            .filter_map(|&(s, _, v)| Some((s, v?)))
+            .collect();
+        if !val.is_empty() {
+            chart
+                .draw_series(LineSeries::new(val, CASUAL.stroke_width(2)))
+                .map_err(|e| anyhow!("{e}"))?
+                .label("validation")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], CASUAL));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| anyhow!("{e}"))?;
+        root.present().map_err(|e| anyhow!("{e}"))?;
+    }
+    std::fs::rename(&tmp, path)?;
+    Ok(())
+}

@@ -92,6 +92,17 @@ impl EpisodePlanJson {
     }
 }
 
+impl EpisodePlanJson {
+    /// Back to the core's flat plan (K from plan.json).
+    pub fn to_plan(&self, chunk: usize) -> EpisodePlan {
+        EpisodePlan {
+            chunk,
+            indices: self.indices.concat(),
+            pad: self.pad.concat(),
+        }
+    }
+}
+
 pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;

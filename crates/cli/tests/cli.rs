@@ -313,3 +313,173 @@ fn record_then_replay_succeeds() {
     let report = inspect_json(&cams);
     assert_eq!(report["cameras"][0], "top 32x24");
 }
+
+fn run_ok(args: &[&str], paths: &[(&str, &Path)]) -> std::process::Output {
+    let mut c = bin();
+    c.args(args);
+    for (flag, p) in paths {
+        c.arg(flag).arg(p);
+    }
+    let o = c.output().unwrap();
+    assert!(
+        o.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    o
+}
+
+/// The ACT loop on a tiny recorded dataset: train a proxy, label (N prior samples → entropy →
+/// labels → plan), train the fast policy on the plan, evaluate it in the simulator; then the
+/// whole `run` twice with the same seed gives the same table.
+#[test]
+fn act_train_label_eval_and_run_are_deterministic() {
+    let tmp = tempfile::tempdir().unwrap();
+    let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../third_party/aloha-assets");
+    let data = tmp.path().join("demos");
+    run_ok(
+        &[
+            "record",
+            "--task",
+            "transfer_cube",
+            "--episodes",
+            "3",
+            "--style",
+            "human",
+            "--seed",
+            "1",
+        ],
+        &[("--assets", &assets), ("--out", &data)],
+    );
+    let proxy = tmp.path().join("proxy");
+    let tiny = [
+        "--chunk",
+        "10",
+        "--steps",
+        "20",
+        "--batch-size",
+        "8",
+        "--val-every",
+        "10",
+    ];
+    run_ok(
+        &[&["train"][..], &tiny].concat(),
+        &[("--dataset", &data), ("--out", &proxy)],
+    );
+    for f in [
+        "policy.json",
+        "normalization.json",
+        "checkpoints/best/model.safetensors",
+        "checkpoints/last/optimizer.safetensors",
+        "plots/loss.png",
+        "loss.json",
+    ] {
+        assert!(proxy.join(f).is_file(), "{f}");
+    }
+    // A second train into the same folder without --resume is refused.
+    let o = bin()
+        .args([&["train"][..], &tiny].concat())
+        .arg("--dataset")
+        .arg(&data)
+        .arg("--out")
+        .arg(&proxy)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--resume"));
+
+    let label = tmp.path().join("label");
+    run_ok(
+        &["label", "--samples", "3"],
+        &[("--proxy", &proxy), ("--out", &label)],
+    );
+    let labels = read_json(&label.join("labels.json"));
+    let plan = read_json(&label.join("plan.json"));
+    assert_eq!(labels["episodes"].as_array().unwrap().len(), 3);
+    for (i, e) in plan["episodes"].as_array().unwrap().iter().enumerate() {
+        let frames = e["indices"].as_array().unwrap().len();
+        assert_eq!(
+            labels["episodes"][i]["labels"].as_array().unwrap().len(),
+            frames
+        );
+        assert!(
+            frames > 100,
+            "a human-style transfer lasts > 100 steps, found {frames}"
+        );
+    }
+    assert_eq!(
+        read_json(&label.join("entropy.json"))["samples_per_frame"],
+        3
+    );
+    assert!(label.join("plots/episode_0.png").is_file());
+
+    let fast = tmp.path().join("fast");
+    run_ok(
+        &["train", "--steps", "20", "--batch-size", "8"],
+        &[("--dataset", &data), ("--plan", &label), ("--out", &fast)],
+    );
+    let pf = read_json(&fast.join("policy.json"));
+    assert_eq!(pf["config"]["chunk_size"], plan["chunk"]);
+    assert_eq!(pf["high_gain_gripper"], true);
+    let ev = tmp.path().join("eval");
+    run_ok(
+        &[
+            "eval",
+            "--task",
+            "transfer_cube",
+            "--episodes",
+            "2",
+            "--max-steps",
+            "30",
+        ],
+        &[("--policy", &fast), ("--assets", &assets), ("--out", &ev)],
+    );
+    let m = read_json(&ev.join("metrics.json"));
+    assert_eq!(m["per_episode"].as_array().unwrap().len(), 2);
+    assert_eq!(m["policy"], "act (accelerated)");
+
+    // The main job, tiny, twice with one seed: the same table.
+    let tiny_run = [
+        "run",
+        "--episodes",
+        "3",
+        "--style",
+        "scripted",
+        "--chunk",
+        "10",
+        "--proxy-steps",
+        "20",
+        "--fast-steps",
+        "20",
+        "--batch-size",
+        "8",
+        "--samples",
+        "3",
+        "--eval-episodes",
+        "2",
+    ];
+    let a = run_ok(
+        &tiny_run,
+        &[("--assets", &assets), ("--out", &tmp.path().join("run_a"))],
+    );
+    let b = run_ok(
+        &tiny_run,
+        &[("--assets", &assets), ("--out", &tmp.path().join("run_b"))],
+    );
+    let table = |o: &std::process::Output| {
+        String::from_utf8_lossy(&o.stdout)
+            .lines()
+            .filter(|l| {
+                l.starts_with("Origin") || l.starts_with("DemoSpeedup") || l.starts_with("plan:")
+            })
+            .map(str::to_string)
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(table(&a).len(), 3, "{}", String::from_utf8_lossy(&a.stdout));
+    assert_eq!(table(&a), table(&b));
+    let m = read_json(&tmp.path().join("run_a/metrics.json"));
+    assert!(
+        m["origin"]["success_rate"].is_number() && m["demospeedup"]["success_rate"].is_number()
+    );
+    assert!(tmp.path().join("run_a/report.html").is_file());
+}

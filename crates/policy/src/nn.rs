@@ -3,8 +3,55 @@
 //! `nn::linear` initialises larger than PyTorch and tch has no attention module
 //! (`../shared/reference/ml-stack.md`). Everything is batch-first: `[B, S, D]`.
 
+use std::sync::{Arc, Mutex};
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use tch::nn::{Init, Path};
 use tch::{Kind, Tensor};
+
+/// Inverted dropout whose masks come from a seeded ChaCha8 stream shared by a model's layers.
+/// libtorch's CPU Bernoulli draws ~60 M values/s on one thread, which made dropout half of an
+/// ACT training step here; 16-bit uniforms from ChaCha8 are ~10× faster. A unit is kept when
+/// its uniform u16 is ≥ round(p·65536), so the drop rate is p to within 2⁻¹⁷.
+#[derive(Debug, Clone)]
+pub struct Dropout {
+    p: f64,
+    rng: Arc<Mutex<ChaCha8Rng>>,
+}
+
+/// The generator a model's dropout layers share.
+pub fn dropout_rng(seed: u64) -> Arc<Mutex<ChaCha8Rng>> {
+    Arc::new(Mutex::new(ChaCha8Rng::seed_from_u64(seed)))
+}
+
+impl Dropout {
+    /// Rate `p` drawing from `rng`.
+    pub fn new(p: f64, rng: &Arc<Mutex<ChaCha8Rng>>) -> Self {
+        Self {
+            p,
+            rng: rng.clone(),
+        }
+    }
+
+    /// `x` with units zeroed at rate p and the rest scaled by 1/(1 − p) in training; `x` otherwise.
+    pub fn apply(&self, x: &Tensor, train: bool) -> Tensor {
+        if !train || self.p <= 0.0 {
+            return x.shallow_clone();
+        }
+        let n = x.numel();
+        let mut u = vec![0i16; n];
+        self.rng
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .fill(&mut u[..]);
+        let threshold = (self.p * 65536.0).round() as i64 - 32768;
+        let keep = Tensor::from_slice(&u)
+            .view(x.size().as_slice())
+            .ge(threshold);
+        x * keep * (1.0 / (1.0 - self.p))
+    }
+}
 
 /// PyTorch's `nn.Linear` default: weight and bias ~ U(±1/√fan_in) (kaiming-uniform with a = √5).
 fn torch_default(fan_in: i64) -> Init {
@@ -80,13 +127,13 @@ pub struct MultiheadAttention {
     out_proj: Linear,
     heads: i64,
     dim: i64,
-    dropout: f64,
+    dropout: Dropout,
 }
 
 impl MultiheadAttention {
     /// `dim` must be divisible by `heads` (checked by the config). `out_init` overrides the
     /// output projection's default weight initialisation.
-    pub fn new(p: Path, dim: i64, heads: i64, dropout: f64, out_init: Option<Init>) -> Self {
+    pub fn new(p: Path, dim: i64, heads: i64, dropout: Dropout, out_init: Option<Init>) -> Self {
         let in_proj_weight = p.var("in_proj_weight", &[3 * dim, dim], xavier(3 * dim, dim));
         let in_proj_bias = p.var("in_proj_bias", &[3 * dim], Init::Const(0.0));
         let op = &p / "out_proj";
@@ -132,13 +179,30 @@ impl MultiheadAttention {
         key_padding: Option<&Tensor>,
         train: bool,
     ) -> Tensor {
-        let q = self.split(self.project(query, 0));
+        let mut q = self.split(self.project(query, 0));
         let k = self.split(self.project(key, 1));
         let v = self.split(self.project(value, 2));
-        // SDPA's boolean mask is true where attention is allowed.
-        let mask = key_padding.map(|m| m.logical_not().unsqueeze(1).unsqueeze(1));
-        let dropout = if train { self.dropout } else { 0.0 };
-        let o = Tensor::scaled_dot_product_attention(&q, &k, &v, mask, dropout, false, None, false);
+        // A batch-1 query shared by every key batch (ACT's first decoder layer at inference).
+        let (bq, bk) = (q.size()[0], k.size()[0]);
+        if bq == 1 && bk > 1 {
+            let s = q.size();
+            q = q.expand([bk, s[1], s[2], s[3]], false);
+        }
+        let o = if train && self.dropout.p > 0.0 {
+            // Written out to drop attention weights with our masks.
+            let scale = 1.0 / ((self.dim / self.heads) as f64).sqrt();
+            let mut scores = (&q * scale).matmul(&k.transpose(-2, -1));
+            if let Some(m) = key_padding {
+                scores = scores.masked_fill(&m.unsqueeze(1).unsqueeze(1), f64::NEG_INFINITY);
+            }
+            self.dropout
+                .apply(&scores.softmax(-1, Kind::Float), true)
+                .matmul(&v)
+        } else {
+            // SDPA's boolean mask is true where attention is allowed.
+            let mask = key_padding.map(|m| m.logical_not().unsqueeze(1).unsqueeze(1));
+            Tensor::scaled_dot_product_attention(&q, &k, &v, mask, 0.0, false, None, false)
+        };
         let (b, _, sq, _) = o.size4().unwrap_or((0, 0, 0, 0));
         let o = o.transpose(1, 2).reshape([b, sq, self.dim]);
         self.out_proj.forward(&o)
@@ -189,6 +253,22 @@ mod tests {
     use super::*;
 
     #[test]
+    fn dropout_rate_scale_and_seed() {
+        let x = Tensor::ones([200_000], (Kind::Float, tch::Device::Cpu));
+        let d = Dropout::new(0.1, &dropout_rng(3));
+        let y = d.apply(&x, true);
+        let zeros = y.eq(0.0).sum(Kind::Int64).int64_value(&[]) as f64 / 200_000.0;
+        assert!((zeros - 0.1).abs() < 0.005, "{zeros}");
+        // Kept units are scaled so the mean is preserved.
+        assert!((y.mean(Kind::Float).double_value(&[]) - 1.0).abs() < 0.01);
+        assert!(y.max().double_value(&[]) - 1.0 / 0.9 < 1e-6);
+        // Same seed, same mask; eval is the identity.
+        assert!(Dropout::new(0.1, &dropout_rng(3)).apply(&x, true).equal(&y));
+        assert!(!Dropout::new(0.1, &dropout_rng(4)).apply(&x, true).equal(&y));
+        assert!(d.apply(&x, false).equal(&x));
+    }
+
+    #[test]
     fn sinusoid_matches_hand_values() {
         let t = sinusoidal_table(3, 4);
         let v: Vec<f32> = Vec::try_from(t.flatten(0, -1)).unwrap();
@@ -204,7 +284,13 @@ mod tests {
     fn attention_padding_is_ignored() {
         let vs = tch::nn::VarStore::new(tch::Device::Cpu);
         tch::manual_seed(0);
-        let mha = MultiheadAttention::new(vs.root() / "a", 8, 2, 0.0, None);
+        let mha = MultiheadAttention::new(
+            vs.root() / "a",
+            8,
+            2,
+            Dropout::new(0.0, &dropout_rng(0)),
+            None,
+        );
         let q = Tensor::randn([1, 2, 8], (Kind::Float, tch::Device::Cpu));
         let kv = Tensor::randn([1, 3, 8], (Kind::Float, tch::Device::Cpu));
         let pad = bool_tensor(&[false, false, true], [1, 3]);

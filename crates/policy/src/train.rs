@@ -572,7 +572,7 @@ pub fn train(
             .map(|_| train_frames[rng.gen_range(0..train_frames.len())])
             .collect();
         let noise = normals(&mut rng, frames.len(), act.config().latent_dim);
-        tch::manual_seed(rng.gen::<i64>() & i64::MAX);
+        act.seed_dropout(rng.gen());
         let b = data.batch(&frames);
         let out = act.forward(
             &b.state,

@@ -1,8 +1,10 @@
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use demospeedup_core::policy::Policy;
 use demospeedup_data::read_any;
+use demospeedup_policy::act::{ActPolicy, Execution};
+use demospeedup_policy::run::{load, read_policy_file, Which};
 use demospeedup_sim::render::{Camera, Quality};
 use demospeedup_sim::rollout::{evaluate, metrics, object_poses, rollout_frames};
 use demospeedup_sim::scripted::{Plan, ScriptedPolicy};
@@ -13,10 +15,24 @@ pub struct Args {
     /// `transfer_cube` or `insertion`.
     #[arg(long, value_parser = |s: &str| super::parse_kebab::<Task>(s, &super::TASKS))]
     pub task: Task,
-    /// `replay` (a dataset's recorded actions from its recorded initial object poses) or
-    /// `scripted` (the scripted demonstrator from seeded object poses: the oracle's success rate).
+    /// A trained policy's run directory (`demospeedup train`), `replay` (a dataset's recorded
+    /// actions from its recorded initial object poses) or `scripted` (the scripted demonstrator
+    /// from seeded object poses: the oracle's success rate).
     #[arg(long)]
     pub policy: String,
+    /// Trained policies: `last` (the official choice) or `best` (minimum validation loss).
+    #[arg(long, default_value = "last", value_parser = |s: &str| super::parse_kebab::<Which>(s, &["best", "last"]))]
+    pub checkpoint: Which,
+    /// Trained policies: `ensemble` (query every step, temporal ensembling) or `chunk`
+    /// (execute --n-action-steps actions per query). Default: the policy's (`ensemble`).
+    #[arg(long)]
+    pub execution: Option<String>,
+    /// Temporal-ensembling decay: weights exp(−coeff·m), m = 0 the oldest prediction.
+    #[arg(long, default_value_t = 0.01)]
+    pub coeff: f64,
+    /// Actions executed per query with `--execution chunk` (default: the whole chunk).
+    #[arg(long)]
+    pub n_action_steps: Option<usize>,
     /// Seed of the object poses (policies that do not replay a dataset).
     #[arg(long, default_value_t = 1000)]
     pub seed: u64,
@@ -26,9 +42,10 @@ pub struct Args {
     /// Rollouts (replay: at most the dataset's episodes).
     #[arg(long, default_value_t = 50)]
     pub episodes: usize,
-    /// Finger kp 400 (the paper's setting for accelerated policies).
-    #[arg(long)]
-    pub high_gain_gripper: bool,
+    /// Finger kp 400 (the paper's setting for accelerated policies): `--high-gain-gripper
+    /// [true|false]`; default on for policies trained on a plan, off otherwise.
+    #[arg(long, num_args = 0..=1, default_missing_value = "true")]
+    pub high_gain_gripper: Option<bool>,
     /// Step budget (default: the task's, 400 / 500).
     #[arg(long)]
     pub max_steps: Option<usize>,
@@ -47,7 +64,20 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let model = super::load_model(&args.assets, args.task, args.high_gain_gripper)?;
+    let trained = !matches!(args.policy.as_str(), "replay" | "scripted");
+    let policy_file = if trained {
+        let dir = Path::new(&args.policy);
+        if !dir.join("policy.json").is_file() {
+            bail!("--policy: expected `replay`, `scripted` or a run directory with policy.json (from `demospeedup train`), found `{}`", args.policy);
+        }
+        Some(read_policy_file(dir)?)
+    } else {
+        None
+    };
+    let high_gain = args
+        .high_gain_gripper
+        .unwrap_or(policy_file.as_ref().is_some_and(|f| f.high_gain_gripper));
+    let model = super::load_model(&args.assets, args.task, high_gain)?;
     let max_steps = args.max_steps.unwrap_or(args.task.episode_len());
     let (results, name) = match args.policy.as_str() {
         "replay" => {
@@ -58,9 +88,18 @@ pub fn run(args: Args) -> Result<()> {
             let episodes: Vec<_> = ds.episodes.into_iter().take(args.episodes).collect();
             let poses: Vec<Vec<f64>> = episodes
                 .iter()
-                .map(|e| ReplayPolicy::initial_pose(e).with_context(|| format!("{}: field `env_state`: expected the recorded object poses, found none", e.source.display())))
+                .map(|e| {
+                    ReplayPolicy::initial_pose(e).with_context(|| {
+                        format!(
+                            "{}: field `env_state`: expected the recorded object poses, found none",
+                            e.source.display()
+                        )
+                    })
+                })
                 .collect::<Result<_>>()?;
-            let make = |i: usize| -> Result<Box<dyn Policy>, String> { Ok(Box::new(ReplayPolicy::new(&episodes[i]))) };
+            let make = |i: usize| -> Result<Box<dyn Policy>, String> {
+                Ok(Box::new(ReplayPolicy::new(&episodes[i])))
+            };
             write_videos(&args, &model, &make, &poses, max_steps)?;
             (evaluate(&model, &make, &poses, max_steps)?, "replay")
         }
@@ -68,15 +107,64 @@ pub fn run(args: Args) -> Result<()> {
             let poses = object_poses(args.task, args.episodes, args.seed);
             let make = |i: usize| -> Result<Box<dyn Policy + '_>, String> {
                 let plan = Plan::new(&model, &poses[i]).ok_or("no plan for this task")?;
-                Ok(Box::new(ScriptedPolicy::new(&model, plan).ok_or("the model lacks the gripper links")?))
+                Ok(Box::new(
+                    ScriptedPolicy::new(&model, plan).ok_or("the model lacks the gripper links")?,
+                ))
             };
             write_videos(&args, &model, &make, &poses, max_steps)?;
             (evaluate(&model, &make, &poses, max_steps)?, "scripted")
         }
-        other => bail!("--policy: expected `replay` or `scripted`, found `{other}` (trained policies come with the ACT issue)"),
+        dir => {
+            let file = policy_file.as_ref().context("policy.json")?;
+            let execution = match args.execution.as_deref() {
+                None => file.execution,
+                Some("ensemble") => Execution::TemporalEnsemble { coeff: args.coeff },
+                Some("chunk") => Execution::Chunk {
+                    n_action_steps: args.n_action_steps.unwrap_or(file.config.chunk_size),
+                },
+                Some(o) => bail!("--execution: expected `ensemble` or `chunk`, found `{o}`"),
+            };
+            // Load once up front so a broken checkpoint is one error, not one per rollout.
+            load(Path::new(dir), args.checkpoint)?;
+            let poses = object_poses(args.task, args.episodes, args.seed);
+            let name = if file.plan.is_some() {
+                "act (accelerated)"
+            } else {
+                "act"
+            };
+            let make = |_: usize| -> Result<Box<dyn Policy>, String> {
+                let l = load(Path::new(dir), args.checkpoint).map_err(|e| e.to_string())?;
+                Ok(Box::new(ActPolicy::new(
+                    l.act,
+                    l.vs,
+                    l.norm,
+                    execution,
+                    name.into(),
+                )))
+            };
+            write_videos(&args, &model, &make, &poses, max_steps)?;
+            // One libtorch thread per rollout: rollouts already run in parallel.
+            let threads = tch::get_num_threads();
+            tch::set_num_threads(1);
+            let r = evaluate(&model, &make, &poses, max_steps);
+            tch::set_num_threads(threads);
+            (r?, name)
+        }
     };
     let m = metrics(args.task, name, results);
     std::fs::create_dir_all(&args.out)?;
+    crate::run::write_config(
+        &args.out,
+        "eval",
+        &EvalToml {
+            task: args.task.name(),
+            policy: &args.policy,
+            seed: args.seed,
+            episodes: args.episodes,
+            high_gain_gripper: high_gain,
+            max_steps,
+        },
+    )?;
     crate::run::write_json(&args.out.join("metrics.json"), &m)?;
     let fmt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.1}"));
     println!(
@@ -142,4 +230,14 @@ fn write_videos<'p>(
         );
     }
     Ok(())
+}
+
+#[derive(serde::Serialize)]
+struct EvalToml<'a> {
+    task: &'a str,
+    policy: &'a str,
+    seed: u64,
+    episodes: usize,
+    high_gain_gripper: bool,
+    max_steps: usize,
 }

@@ -7,9 +7,12 @@ pub mod entropy;
 pub mod eval;
 pub mod export;
 pub mod inspect;
+pub mod label;
+pub mod pipeline;
 pub mod plan;
 pub mod record;
 pub mod segment;
+pub mod train;
 
 use std::path::Path;
 

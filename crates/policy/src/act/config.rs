@@ -73,13 +73,16 @@ impl ActConfig {
                 dropout: 0.1,
                 kl_weight: 10.0,
             },
+            // The encoder sees only 2–3 tokens, so its 4 layers cost little; the decoder (K
+            // queries) and the CVAE encoder (K + 2 tokens) dominate, so they get one layer each
+            // (LeRobot's default decoder depth).
             Preset::Cpu => Self {
                 dim_model: 128,
                 n_heads: 8,
                 dim_feedforward: 512,
-                n_encoder_layers: 2,
-                n_decoder_layers: 2,
-                n_vae_encoder_layers: 2,
+                n_encoder_layers: 4,
+                n_decoder_layers: 1,
+                n_vae_encoder_layers: 1,
                 ..Self::preset(Preset::Paper)
             },
         }

@@ -17,7 +17,8 @@ use tch::{Device, Kind, Tensor};
 use super::config::{ActConfig, ActSpec, Activation};
 use crate::error::PolicyError;
 use crate::nn::{
-    activation, embedding, sinusoidal_table, xavier, LayerNorm, Linear, MultiheadAttention,
+    activation, dropout_rng, embedding, sinusoidal_table, xavier, Dropout, LayerNorm, Linear,
+    MultiheadAttention,
 };
 
 /// One post-norm encoder layer (LeRobot's `ACTEncoderLayer`, `pre_norm = False`).
@@ -28,7 +29,7 @@ struct EncoderLayer {
     linear2: Linear,
     norm1: LayerNorm,
     norm2: LayerNorm,
-    dropout: f64,
+    dropout: Dropout,
     act: Activation,
 }
 
@@ -48,22 +49,30 @@ fn ff(p: &Path, d: i64, f: i64, xav: bool) -> (Linear, Linear) {
     }
 }
 
-fn attn(p: Path, c: &ActConfig, xav: bool) -> MultiheadAttention {
+fn attn(p: Path, c: &ActConfig, xav: bool, rng: &DropRng) -> MultiheadAttention {
     let d = c.dim_model as i64;
-    MultiheadAttention::new(p, d, c.n_heads as i64, c.dropout, xav.then(|| xavier(d, d)))
+    MultiheadAttention::new(
+        p,
+        d,
+        c.n_heads as i64,
+        Dropout::new(c.dropout, rng),
+        xav.then(|| xavier(d, d)),
+    )
 }
 
+type DropRng = std::sync::Arc<std::sync::Mutex<rand_chacha::ChaCha8Rng>>;
+
 impl EncoderLayer {
-    fn new(p: Path, c: &ActConfig, xav: bool) -> Self {
+    fn new(p: Path, c: &ActConfig, xav: bool, rng: &DropRng) -> Self {
         let (d, f) = (c.dim_model as i64, c.dim_feedforward as i64);
         let (linear1, linear2) = ff(&p, d, f, xav);
         Self {
-            self_attn: attn(&p / "self_attn", c, xav),
+            self_attn: attn(&p / "self_attn", c, xav, rng),
             linear1,
             linear2,
             norm1: LayerNorm::new(&p / "norm1", d),
             norm2: LayerNorm::new(&p / "norm2", d),
-            dropout: c.dropout,
+            dropout: Dropout::new(c.dropout, rng),
             act: c.feedforward_activation,
         }
     }
@@ -71,10 +80,12 @@ impl EncoderLayer {
     fn forward(&self, x: &Tensor, pos: &Tensor, pad: Option<&Tensor>, train: bool) -> Tensor {
         let qk = x + pos;
         let a = self.self_attn.forward(&qk, &qk, x, pad, train);
-        let x = self.norm1.forward(&(x + a.dropout(self.dropout, train)));
-        let h = activation(&self.linear1.forward(&x), self.act).dropout(self.dropout, train);
+        let x = self.norm1.forward(&(x + self.dropout.apply(&a, train)));
+        let h = self
+            .dropout
+            .apply(&activation(&self.linear1.forward(&x), self.act), train);
         let f = self.linear2.forward(&h);
-        self.norm2.forward(&(&x + f.dropout(self.dropout, train)))
+        self.norm2.forward(&(&x + self.dropout.apply(&f, train)))
     }
 }
 
@@ -88,23 +99,23 @@ struct DecoderLayer {
     norm1: LayerNorm,
     norm2: LayerNorm,
     norm3: LayerNorm,
-    dropout: f64,
+    dropout: Dropout,
     act: Activation,
 }
 
 impl DecoderLayer {
-    fn new(p: Path, c: &ActConfig) -> Self {
+    fn new(p: Path, c: &ActConfig, rng: &DropRng) -> Self {
         let (d, f) = (c.dim_model as i64, c.dim_feedforward as i64);
         let (linear1, linear2) = ff(&p, d, f, true);
         Self {
-            self_attn: attn(&p / "self_attn", c, true),
-            multihead_attn: attn(&p / "multihead_attn", c, true),
+            self_attn: attn(&p / "self_attn", c, true, rng),
+            multihead_attn: attn(&p / "multihead_attn", c, true, rng),
             linear1,
             linear2,
             norm1: LayerNorm::new(&p / "norm1", d),
             norm2: LayerNorm::new(&p / "norm2", d),
             norm3: LayerNorm::new(&p / "norm3", d),
-            dropout: c.dropout,
+            dropout: Dropout::new(c.dropout, rng),
             act: c.feedforward_activation,
         }
     }
@@ -119,14 +130,16 @@ impl DecoderLayer {
     ) -> Tensor {
         let qk = x + pos;
         let a = self.self_attn.forward(&qk, &qk, x, None, train);
-        let x = self.norm1.forward(&(x + a.dropout(self.dropout, train)));
+        let x = self.norm1.forward(&(x + self.dropout.apply(&a, train)));
         let a = self
             .multihead_attn
             .forward(&(&x + pos), &(mem + mem_pos), mem, None, train);
-        let x = self.norm2.forward(&(&x + a.dropout(self.dropout, train)));
-        let h = activation(&self.linear1.forward(&x), self.act).dropout(self.dropout, train);
+        let x = self.norm2.forward(&(&x + self.dropout.apply(&a, train)));
+        let h = self
+            .dropout
+            .apply(&activation(&self.linear1.forward(&x), self.act), train);
         let f = self.linear2.forward(&h);
-        self.norm3.forward(&(&x + f.dropout(self.dropout, train)))
+        self.norm3.forward(&(&x + self.dropout.apply(&f, train)))
     }
 }
 
@@ -157,6 +170,7 @@ pub struct Act {
     encoder_1d_feature_pos_embed: Tensor,
     decoder_pos_embed: Tensor,
     action_head: Linear,
+    dropout_rng: DropRng,
 }
 
 /// What one forward pass returns.
@@ -193,6 +207,7 @@ impl Act {
             });
         }
         let c = config;
+        let rng = dropout_rng(0);
         let (d, k) = (c.dim_model as i64, c.chunk_size as i64);
         let (s, a, l) = (
             spec.state_dim as i64,
@@ -203,7 +218,7 @@ impl Act {
             let table = sinusoidal_table(c.chunk_size + 2, c.dim_model).unsqueeze(0);
             VaeEncoder {
                 layers: (0..c.n_vae_encoder_layers)
-                    .map(|i| EncoderLayer::new(&p / "vae_encoder" / "layers" / i, c, false))
+                    .map(|i| EncoderLayer::new(&p / "vae_encoder" / "layers" / i, c, false, &rng))
                     .collect(),
                 cls_embed: embedding(&p / "vae_encoder_cls_embed", 1, d),
                 robot_state_input_proj: Linear::new(
@@ -220,10 +235,10 @@ impl Act {
         Ok(Self {
             vae,
             encoder: (0..c.n_encoder_layers)
-                .map(|i| EncoderLayer::new(&p / "encoder" / "layers" / i, c, true))
+                .map(|i| EncoderLayer::new(&p / "encoder" / "layers" / i, c, true, &rng))
                 .collect(),
             decoder: (0..c.n_decoder_layers)
-                .map(|i| DecoderLayer::new(&p / "decoder" / "layers" / i, c))
+                .map(|i| DecoderLayer::new(&p / "decoder" / "layers" / i, c, &rng))
                 .collect(),
             decoder_norm: LayerNorm::new(&p / "decoder" / "norm", d),
             encoder_robot_state_input_proj: Linear::new(
@@ -244,7 +259,14 @@ impl Act {
             action_head: Linear::new(&p / "action_head", d, a),
             config: c.clone(),
             spec,
+            dropout_rng: rng,
         })
+    }
+
+    /// Restarts the dropout masks' generator (training seeds it every step).
+    pub fn seed_dropout(&self, seed: u64) {
+        *self.dropout_rng.lock().unwrap_or_else(|e| e.into_inner()) =
+            <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed);
     }
 
     /// The configuration it was built from.
@@ -312,7 +334,12 @@ impl Act {
         let b = state.size()[0];
         let (k, d) = (self.config.chunk_size as i64, self.config.dim_model as i64);
         let dpos = self.decoder_pos_embed.unsqueeze(0);
-        let mut x = Tensor::zeros([b, k, d], (Kind::Float, state.device()));
+        // The decoder's input is zeros, so at inference (no dropout) everything before the
+        // first cross-attention is the same for every batch row: compute it once, as a batch of
+        // one that broadcasts at the cross-attention (~40 % of a 1-layer decoder's work). In
+        // training, dropout masks must differ per row, so the batch is materialised.
+        let rows = if train { b } else { 1 };
+        let mut x = Tensor::zeros([rows, k, d], (Kind::Float, state.device()));
         for layer in &self.decoder {
             x = layer.forward(&x, &mem, &dpos, &pos, train);
         }

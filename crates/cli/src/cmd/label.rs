@@ -1,0 +1,224 @@
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use demospeedup_core::{episode_entropy, Estimator, PrecisionRule, Walk};
+use demospeedup_data::npy::write_npy;
+use demospeedup_data::read_any;
+use demospeedup_policy::run::{load, Which};
+use demospeedup_policy::sample::sample_episode;
+use demospeedup_policy::train::TrainingData;
+use serde::Serialize;
+
+use crate::run::{write_config, write_json, EntropyFile, EpisodeEntropy};
+
+#[derive(clap::Args, Clone)]
+pub struct Args {
+    /// Run directory of the trained proxy (`demospeedup train`).
+    #[arg(long)]
+    pub proxy: PathBuf,
+    /// Demonstrations to label (default: the proxy's training dataset).
+    #[arg(long)]
+    pub dataset: Option<PathBuf>,
+    /// Samples per frame N (z ~ N(0, I)).
+    #[arg(long, default_value_t = 10)]
+    pub samples: usize,
+    /// Run directory for entropy.json, labels.json, plan.json and the plots.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Which proxy weights: `best` (minimum validation loss, as the official code) or `last`.
+    #[arg(long, default_value = "best", value_parser = |s: &str| super::parse_kebab::<Which>(s, &["best", "last"]))]
+    pub checkpoint: Which,
+    /// Frames decoded together (× N samples per forward pass).
+    #[arg(long, default_value_t = 32)]
+    pub frames_per_batch: usize,
+    /// Seed of the latent samples.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Entropy estimator: `paper`, `official` or `paper-literal`.
+    #[arg(long, default_value = "paper", value_parser = |s: &str| super::parse_kebab::<Estimator>(s, &super::ESTIMATORS))]
+    pub estimator: Estimator,
+    /// Kernel bandwidth h in the proxy's normalised action units.
+    #[arg(long, default_value_t = 1.0)]
+    pub bandwidth: f64,
+    /// Also keep the samples as `samples/episode_<i>.npy` ([T, N, K, A]) for `demospeedup entropy`.
+    #[arg(long)]
+    pub save_samples: bool,
+    /// Precision rule: `paper`, `official-aloha` or `official-bigym`.
+    #[arg(long, default_value = "paper", value_parser = |s: &str| super::parse_kebab::<PrecisionRule>(s, &super::RULES))]
+    pub rule: PrecisionRule,
+    /// HDBSCAN min_cluster_size.
+    #[arg(long, default_value_t = 5)]
+    pub min_cluster_size: usize,
+    /// HDBSCAN min_samples.
+    #[arg(long, default_value_t = 5)]
+    pub min_samples: usize,
+    /// Stride in precision phases.
+    #[arg(long, default_value_t = 2)]
+    pub r_low: usize,
+    /// Stride in casual phases.
+    #[arg(long, default_value_t = 4)]
+    pub r_high: usize,
+    /// K of the fast policy (default: geometric consistency with the proxy's K).
+    #[arg(long)]
+    pub chunk: Option<usize>,
+    /// Threads for libtorch (default: all cores).
+    #[arg(long)]
+    pub threads: Option<i32>,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    if let Some(n) = args.threads {
+        tch::set_num_threads(n);
+    }
+    if args.out.join("entropy.json").exists() {
+        bail!(
+            "{}: already holds a labelling; choose another --out or remove it",
+            args.out.display()
+        );
+    }
+    let proxy = load(&args.proxy, args.checkpoint)?;
+    let dataset = args
+        .dataset
+        .clone()
+        .unwrap_or_else(|| proxy.file.dataset.clone());
+    let ds = read_any(&dataset)
+        .with_context(|| format!("the dataset to label ({})", dataset.display()))?;
+    ds.validate(1)?;
+    let spec = proxy.act.spec();
+    if (ds.state_dim(), ds.action_dim()) != (spec.state_dim, spec.action_dim) {
+        bail!(
+            "{}: state/action widths {} / {} differ from the proxy's {} / {} ({})",
+            dataset.display(),
+            ds.state_dim(),
+            ds.action_dim(),
+            spec.state_dim,
+            spec.action_dim,
+            args.proxy.display()
+        );
+    }
+    let k = proxy.act.config().chunk_size;
+    let data = TrainingData::new(&ds, &proxy.norm, k, None)?;
+    std::fs::create_dir_all(&args.out)?;
+    let pb = crate::progress::bar(ds.total_frames() as u64, "label");
+    let (mut sample_s, mut entropy_s) = (0.0, 0.0);
+    let mut episodes = Vec::with_capacity(ds.episodes.len());
+    for (i, ep) in ds.episodes.iter().enumerate() {
+        let t0 = Instant::now();
+        let s = sample_episode(
+            &proxy.act,
+            &data,
+            i,
+            args.samples,
+            args.frames_per_batch,
+            args.seed,
+        )?;
+        sample_s += t0.elapsed().as_secs_f64();
+        if args.save_samples {
+            write_npy(
+                &args
+                    .out
+                    .join("samples")
+                    .join(format!("episode_{}.npy", ep.index)),
+                &[s.frames(), s.samples(), s.chunk(), s.action_dim()],
+                s.as_slice(),
+            )?;
+        }
+        let t1 = Instant::now();
+        let entropy = episode_entropy(&s, args.estimator, args.bandwidth)?;
+        entropy_s += t1.elapsed().as_secs_f64();
+        episodes.push(EpisodeEntropy {
+            episode: ep.index,
+            entropy,
+        });
+        pb.inc(ep.len() as u64);
+    }
+    pb.finish_and_clear();
+    let estimator = serde_json::to_value(args.estimator)?
+        .as_str()
+        .unwrap_or_default()
+        .to_string();
+    write_json(
+        &args.out.join("entropy.json"),
+        &EntropyFile {
+            estimator: estimator.clone(),
+            bandwidth: args.bandwidth,
+            chunk: k,
+            samples_per_frame: args.samples,
+            episodes,
+        },
+    )?;
+    write_config(
+        &args.out,
+        "label",
+        &LabelToml::new(&args, &dataset, &estimator),
+    )?;
+    let frames = ds.total_frames();
+    super::record_metrics(
+        &args.out,
+        "label",
+        serde_json::json!({
+            "episodes": ds.episodes.len(), "frames": frames, "N": args.samples, "K": k,
+            "sampling_seconds": sample_s, "entropy_seconds": entropy_s,
+            "frames_per_second": frames as f64 / (sample_s + entropy_s).max(1e-9),
+            "sample_chunks_per_second": (frames * args.samples) as f64 / sample_s.max(1e-9),
+        }),
+    )?;
+    println!(
+        "label: {} episodes, {frames} frames × N = {} samples of K = {k} from {} in {sample_s:.1} s, entropy ({estimator}, h = {}) in {entropy_s:.1} s",
+        ds.episodes.len(),
+        args.samples,
+        args.proxy.display(),
+        args.bandwidth
+    );
+    let has_truth = ds.episodes.iter().all(|e| e.phases.is_some());
+    super::segment::run(super::segment::Args {
+        run: args.out.clone(),
+        rule: args.rule,
+        outliers: "auto".into(),
+        contamination: 0.1,
+        trees: 100,
+        min_cluster_size: args.min_cluster_size,
+        min_samples: args.min_samples,
+        seed: args.seed,
+        truth: has_truth.then(|| dataset.clone()),
+    })?;
+    super::plan::run(super::plan::Args {
+        run: args.out.clone(),
+        r_low: args.r_low,
+        r_high: args.r_high,
+        chunk: args.chunk,
+        proxy_chunk: None,
+        walk: Walk::Paper,
+    })
+}
+
+#[derive(Serialize)]
+struct LabelToml<'a> {
+    proxy: &'a Path,
+    dataset: &'a Path,
+    samples: usize,
+    checkpoint: &'static str,
+    frames_per_batch: usize,
+    seed: u64,
+    estimator: &'a str,
+    bandwidth: f64,
+}
+
+impl<'a> LabelToml<'a> {
+    fn new(a: &'a Args, dataset: &'a Path, estimator: &'a str) -> Self {
+        Self {
+            proxy: &a.proxy,
+            dataset,
+            samples: a.samples,
+            checkpoint: match a.checkpoint {
+                Which::Best => "best",
+                Which::Last => "last",
+            },
+            frames_per_batch: a.frames_per_batch,
+            seed: a.seed,
+            estimator,
+            bandwidth: a.bandwidth,
+        }
+    }
+}

@@ -1,0 +1,306 @@
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use demospeedup_data::read_any;
+use demospeedup_policy::act::{Act, ActConfig, ActSpec, Execution, Preset};
+use demospeedup_policy::normalize::{env_state_of, ActionNorm, Normalizer};
+use demospeedup_policy::run::{checkpoints, normalization_json, policy_json, PolicyFile};
+use demospeedup_policy::train::{train, TrainConfig, TrainingData};
+use serde::Serialize;
+use tch::nn::VarStore;
+use tch::Device;
+
+use crate::run::{read_json, require, write_json, PlanFile};
+
+#[derive(clap::Args, Clone)]
+pub struct Args {
+    /// Policy family (`act`).
+    #[arg(long, default_value = "act")]
+    pub policy: String,
+    /// Demonstrations (ACT HDF5, LeRobot, robomimic).
+    #[arg(long)]
+    pub dataset: PathBuf,
+    /// A run holding `plan.json`: train on each frame's accelerated chunk (K defaults to the plan's).
+    #[arg(long)]
+    pub plan: Option<PathBuf>,
+    /// Run directory for the policy.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// `cpu` (small, for this machine) or `paper` (hidden 512, 4/7 layers, FFN 3200).
+    #[arg(long, default_value = "cpu", value_parser = |s: &str| super::parse_kebab::<Preset>(s, &["cpu", "paper"]))]
+    pub preset: Preset,
+    /// Chunk K (default 50, or the plan's K with --plan).
+    #[arg(long)]
+    pub chunk: Option<usize>,
+    /// KL weight of the loss.
+    #[arg(long)]
+    pub kl_weight: Option<f64>,
+    /// Gradient steps.
+    #[arg(long, default_value_t = 3000)]
+    pub steps: usize,
+    /// Frames per batch.
+    #[arg(long, default_value_t = 32)]
+    pub batch_size: usize,
+    /// AdamW learning rate.
+    #[arg(long, default_value_t = 1e-4)]
+    pub lr: f64,
+    /// AdamW weight decay.
+    #[arg(long, default_value_t = 1e-4)]
+    pub weight_decay: f64,
+    /// Share of episodes held out for validation.
+    #[arg(long, default_value_t = 0.2)]
+    pub val_fraction: f64,
+    /// Steps between validations.
+    #[arg(long, default_value_t = 100)]
+    pub val_every: usize,
+    /// Steps between resumable checkpoints.
+    #[arg(long, default_value_t = 500)]
+    pub checkpoint_every: usize,
+    /// `std` ((a − mean)/std, ACT) or `two-std` (the official DemoSpeedup code's 2·std).
+    #[arg(long, default_value = "std", value_parser = |s: &str| super::parse_kebab::<ActionNorm>(s, &["std", "two-std"]))]
+    pub action_norm: ActionNorm,
+    /// Do not feed the environment (object) state even if the dataset has one.
+    #[arg(long)]
+    pub no_env_state: bool,
+    /// Continue from `OUT/checkpoints/last` (after a kill).
+    #[arg(long)]
+    pub resume: bool,
+    /// Seed of the initialisation, split, batches, latent noise and dropout.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// libtorch threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<i32>,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    if args.policy != "act" {
+        bail!("--policy: expected `act`, found `{}`", args.policy);
+    }
+    if let Some(n) = args.threads {
+        tch::set_num_threads(n);
+    }
+    let started = Instant::now();
+    let ds = read_any(&args.dataset)?;
+    let plans = match &args.plan {
+        Some(run) => {
+            let plan: PlanFile = read_json(&require(run, "plan.json", "plan")?)?;
+            Some(plan)
+        }
+        None => None,
+    };
+    let chunk = args
+        .chunk
+        .or(plans.as_ref().map(|p| p.chunk))
+        .unwrap_or(ActConfig::preset(args.preset).chunk_size);
+    if let Some(p) = &plans {
+        if p.chunk != chunk {
+            bail!(
+                "--chunk {chunk}: the plan in {} was made for K = {}; re-run `demospeedup plan --chunk {chunk}` or drop --chunk",
+                args.plan.as_deref().unwrap_or(Path::new("")).display(),
+                p.chunk
+            );
+        }
+    }
+    ds.validate(1)?;
+    let use_env = !args.no_env_state
+        && ds
+            .episodes
+            .first()
+            .is_some_and(|e| env_state_of(e).is_some());
+    let norm = Normalizer::from_dataset(&ds, use_env, args.action_norm)?;
+    let mut config = ActConfig {
+        chunk_size: chunk,
+        ..ActConfig::preset(args.preset)
+    };
+    if let Some(w) = args.kl_weight {
+        config.kl_weight = w;
+    }
+    let spec = ActSpec {
+        state_dim: ds.state_dim(),
+        env_state_dim: norm.env_state.as_ref().map_or(0, |n| n.mean.len()),
+        action_dim: ds.action_dim(),
+    };
+    let plan_vec = plans
+        .as_ref()
+        .map(|p| p.episodes.iter().map(|e| e.to_plan(p.chunk)).collect());
+    let data = TrainingData::new(&ds, &norm, chunk, plan_vec)?;
+    let train_cfg = TrainConfig {
+        steps: args.steps,
+        batch_size: args.batch_size,
+        lr: args.lr,
+        weight_decay: args.weight_decay,
+        val_fraction: args.val_fraction,
+        val_every: args.val_every,
+        checkpoint_every: args.checkpoint_every,
+        seed: args.seed,
+        ..TrainConfig::default()
+    };
+    let file = PolicyFile {
+        policy: "act".into(),
+        config: config.clone(),
+        spec,
+        train: train_cfg.clone(),
+        dataset: args.dataset.clone(),
+        plan: args.plan.clone(),
+        execution: Execution::TemporalEnsemble { coeff: 0.01 },
+        high_gain_gripper: args.plan.is_some(),
+    };
+    let ckpt = checkpoints(&args.out);
+    if policy_json(&args.out).exists() {
+        let old: PolicyFile = read_json(&policy_json(&args.out))?;
+        if !args.resume {
+            bail!(
+                "{}: already holds a trained policy; pass --resume to continue it, or choose another --out",
+                args.out.display()
+            );
+        }
+        if old != file {
+            bail!(
+                "{}: --resume with different settings than the run was started with (compare its policy.json)",
+                args.out.display()
+            );
+        }
+    }
+    std::fs::create_dir_all(&args.out)?;
+    // The configuration first, the weights last (a run directory always says what it holds).
+    write_json(&policy_json(&args.out), &file)?;
+    norm.save(&normalization_json(&args.out))?;
+    crate::run::write_config(&args.out, "train", &TrainToml::from(&args))?;
+
+    tch::manual_seed(args.seed as i64);
+    let mut vs = VarStore::new(Device::Cpu);
+    let act = Act::new(vs.root() / "model", &config, spec)?;
+    let params: i64 = vs
+        .trainable_variables()
+        .iter()
+        .map(|t| t.numel() as i64)
+        .sum();
+    let pb = crate::progress::bar(args.steps as u64, "train");
+    let t0 = Instant::now();
+    let resumed_from = if args.resume && ckpt.resumable() {
+        let s: demospeedup_policy::train::TrainState = read_json(&ckpt.last().join("state.json"))?;
+        pb.set_position(s.step as u64);
+        s.step
+    } else {
+        0
+    };
+    pb.reset_eta();
+    let state = train(
+        &act,
+        &mut vs,
+        &data,
+        &train_cfg,
+        &ckpt,
+        args.resume,
+        &mut |p| {
+            pb.set_position(p.step as u64);
+            pb.set_message(match p.val_loss {
+                Some(v) => format!("loss {:.4} val {:.4}", p.loss, v),
+                None => format!("loss {:.4}", p.loss),
+            });
+        },
+    )
+    .with_context(|| format!("training into {}", args.out.display()))?;
+    pb.finish_and_clear();
+    let secs = t0.elapsed().as_secs_f64();
+    let steps_run = state.step - resumed_from;
+    write_json(&args.out.join("loss.json"), &state.history)?;
+    std::fs::create_dir_all(args.out.join("plots"))?;
+    let points: Vec<_> = state
+        .history
+        .iter()
+        .map(|p| (p.step, p.train_loss, p.val_loss))
+        .collect();
+    crate::plot::loss_plot(
+        &args.out.join("plots/loss.png"),
+        &format!(
+            "ACT ({:?} preset, K = {chunk}){}",
+            args.preset,
+            if args.plan.is_some() {
+                ", accelerated"
+            } else {
+                ""
+            }
+        ),
+        &points,
+    )?;
+    let last = state.history.last();
+    super::record_metrics(
+        &args.out,
+        "train",
+        serde_json::json!({
+            "parameters": params,
+            "steps": state.step,
+            "steps_this_run": steps_run,
+            "seconds": secs,
+            "steps_per_second": steps_run as f64 / secs.max(1e-9),
+            "final_train_loss": last.map(|p| p.train_loss),
+            "final_val_loss": last.and_then(|p| p.val_loss),
+            "best_val_loss": state.best.map(|b| b.0),
+            "best_step": state.best.map(|b| b.1),
+            "train_episodes": state.train_episodes.len(),
+            "val_episodes": state.val_episodes.len(),
+            "chunk": chunk,
+            "accelerated": args.plan.is_some(),
+            "wall_seconds": started.elapsed().as_secs_f64(),
+        }),
+    )?;
+    println!(
+        "train: ACT {:?} ({params} parameters, K = {chunk}{}) {} steps in {secs:.0} s ({:.1} steps/s); loss {} (val {}, best {} at step {}) → {}",
+        args.preset,
+        if use_env { ", env state" } else { "" },
+        steps_run,
+        steps_run as f64 / secs.max(1e-9),
+        last.map_or("-".into(), |p| format!("{:.4}", p.train_loss)),
+        last.and_then(|p| p.val_loss).map_or("-".into(), |v| format!("{v:.4}")),
+        state.best.map_or("-".into(), |b| format!("{:.4}", b.0)),
+        state.best.map_or(0, |b| b.1),
+        args.out.display()
+    );
+    Ok(())
+}
+
+/// `config/train.toml`: the command's arguments.
+#[derive(Serialize)]
+struct TrainToml {
+    dataset: PathBuf,
+    plan: Option<PathBuf>,
+    preset: String,
+    chunk: Option<usize>,
+    kl_weight: Option<f64>,
+    steps: usize,
+    batch_size: usize,
+    lr: f64,
+    weight_decay: f64,
+    val_fraction: f64,
+    val_every: usize,
+    checkpoint_every: usize,
+    action_norm: String,
+    no_env_state: bool,
+    seed: u64,
+}
+
+impl From<&Args> for TrainToml {
+    fn from(a: &Args) -> Self {
+        let name = |v: serde_json::Value| v.as_str().unwrap_or_default().to_string();
+        Self {
+            dataset: a.dataset.clone(),
+            plan: a.plan.clone(),
+            preset: name(serde_json::to_value(a.preset).unwrap_or_default()),
+            chunk: a.chunk,
+            kl_weight: a.kl_weight,
+            steps: a.steps,
+            batch_size: a.batch_size,
+            lr: a.lr,
+            weight_decay: a.weight_decay,
+            val_fraction: a.val_fraction,
+            val_every: a.val_every,
+            checkpoint_every: a.checkpoint_every,
+            action_norm: name(serde_json::to_value(a.action_norm).unwrap_or_default()),
+            no_env_state: a.no_env_state,
+            seed: a.seed,
+        }
+    }
+}

@@ -1,0 +1,125 @@
+//! Training steps/s of our ACT through the real training loop (batch assembly, AdamW, clipping),
+//! on random data shaped as ALOHA's (state 14, env state 7, action 14, K 50) — compare with
+//! `scripts/bench_act_torch.py` (BENCHMARKS.md).
+//!
+//!     cargo run --release -p demospeedup-policy --example bench_train -- --preset cpu --batch 32 --steps 30
+
+use std::time::Instant;
+
+use demospeedup_data::{Dataset, Episode, Feature, Format, Matrix};
+use demospeedup_policy::act::{Act, ActConfig, ActSpec, Preset};
+use demospeedup_policy::normalize::{ActionNorm, Normalizer};
+use demospeedup_policy::train::{train, CheckpointDir, TrainConfig, TrainingData};
+use rand::{Rng, SeedableRng};
+
+fn main() {
+    let argv: Vec<String> = std::env::args().collect();
+    let get = |k: &str, d: &str| -> String {
+        argv.iter()
+            .position(|a| a == k)
+            .and_then(|i| argv.get(i + 1))
+            .cloned()
+            .unwrap_or(d.into())
+    };
+    let preset = match get("--preset", "cpu").as_str() {
+        "paper" => Preset::Paper,
+        _ => Preset::Cpu,
+    };
+    let batch: usize = get("--batch", "32").parse().unwrap_or(32);
+    let steps: usize = get("--steps", "30").parse().unwrap_or(30);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let mut m = |rows: usize, cols: usize| {
+        Matrix::new(
+            rows,
+            cols,
+            (0..rows * cols).map(|_| rng.gen::<f32>()).collect(),
+        )
+    };
+    let episodes = (0..10)
+        .map(|i| Episode {
+            index: i,
+            state: m(400, 14),
+            action: m(400, 14),
+            extra: vec![Feature {
+                name: "env_state".into(),
+                values: m(400, 7),
+            }],
+            cameras: vec![],
+            phases: None,
+            source: "random".into(),
+            provenance: None,
+        })
+        .collect();
+    let ds = Dataset {
+        root: "random".into(),
+        format: Format::ActHdf5,
+        fps: 50.0,
+        robot: None,
+        tasks: vec![],
+        episodes,
+    };
+    let norm = Normalizer::from_dataset(&ds, true, ActionNorm::Std).expect("stats");
+    let data = TrainingData::new(&ds, &norm, 50, None).expect("data");
+    let spec = ActSpec {
+        state_dim: 14,
+        env_state_dim: 7,
+        action_dim: 14,
+    };
+    let mut vs = tch::nn::VarStore::new(tch::Device::Cpu);
+    let act = Act::new(vs.root() / "model", &ActConfig::preset(preset), spec).expect("model");
+    let n: i64 = vs
+        .trainable_variables()
+        .iter()
+        .map(|t| t.numel() as i64)
+        .sum();
+    let dir = tempfile::tempdir().expect("tempdir");
+    let cfg = |steps: usize, seed: u64| TrainConfig {
+        steps,
+        batch_size: batch,
+        val_fraction: 0.0,
+        val_every: 1_000_000,
+        checkpoint_every: 1_000_000,
+        seed,
+        ..TrainConfig::default()
+    };
+    let ck = |name: &str| CheckpointDir(dir.path().join(name));
+    // Warm-up (allocator, libtorch's first-call paths), then three timed rounds; each round ends
+    // with one `last` checkpoint write, which is part of the loop.
+    train(
+        &act,
+        &mut vs,
+        &data,
+        &cfg(3, 99),
+        &ck("warm"),
+        false,
+        &mut |_| {},
+    )
+    .expect("train");
+    let mut rates = Vec::new();
+    for round in 0..3 {
+        let t = Instant::now();
+        train(
+            &act,
+            &mut vs,
+            &data,
+            &cfg(steps, round),
+            &ck(&format!("r{round}")),
+            false,
+            &mut |_| {},
+        )
+        .expect("train");
+        rates.push(steps as f64 / t.elapsed().as_secs_f64());
+    }
+    rates.sort_by(f64::total_cmp);
+    println!(
+        "tch {} threads ACT {:?}: {n} parameters, batch {batch}: {:.2} steps/s (rounds {})",
+        tch::get_num_threads(),
+        preset,
+        rates[rates.len() / 2],
+        rates
+            .iter()
+            .map(|r| format!("{r:.2}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+}
