@@ -20,7 +20,7 @@ from lerobot.policies.act.configuration_act import ACTConfig
 from lerobot.policies.act.modeling_act import ACTPolicy
 
 PRESETS = {
-    "cpu": dict(dim_model=128, n_heads=8, dim_feedforward=512, n_encoder_layers=2, n_decoder_layers=2, n_vae_encoder_layers=2),
+    "cpu": dict(dim_model=128, n_heads=8, dim_feedforward=512, n_encoder_layers=4, n_decoder_layers=1, n_vae_encoder_layers=1),
     "paper": dict(dim_model=512, n_heads=8, dim_feedforward=3200, n_encoder_layers=4, n_decoder_layers=7, n_vae_encoder_layers=4),
 }
 

@@ -235,9 +235,14 @@ pub fn sinusoidal_table(n: usize, dim: usize) -> Tensor {
 }
 
 /// `relu` (ACT's default feed-forward activation) — kept as a function so a config can pick others.
-pub fn activation(x: &Tensor, kind: crate::act::Activation) -> Tensor {
+pub fn activation(x: Tensor, kind: crate::act::Activation) -> Tensor {
     match kind {
-        crate::act::Activation::Relu => x.relu(),
+        // In place: `x` is a fresh linear output, and ReLU's backward needs only its output.
+        crate::act::Activation::Relu => {
+            let mut x = x;
+            let _ = x.relu_();
+            x
+        }
         crate::act::Activation::Gelu => x.gelu("none"),
     }
 }

@@ -51,9 +51,9 @@ pub struct TrainConfig {
 impl Default for TrainConfig {
     fn default() -> Self {
         Self {
-            steps: 3000,
+            steps: 4000,
             batch_size: 32,
-            lr: 1e-4,
+            lr: 3e-4,
             weight_decay: 1e-4,
             grad_clip_norm: 10.0,
             val_fraction: 0.2,
@@ -600,7 +600,7 @@ pub fn train(
         acc_n += 1;
         state.step += 1;
         let at_end = state.step == cfg.steps;
-        if state.step % cfg.val_every == 0 || at_end {
+        if state.step.is_multiple_of(cfg.val_every) || at_end {
             let val_loss = validation_loss(act, data, &val_frames, cfg.seed);
             let n = acc_n.max(1) as f64;
             state.history.push(LossPoint {
@@ -623,7 +623,7 @@ pub fn train(
             });
             (acc, acc_l1, acc_kl, acc_n) = (0.0, 0.0, 0.0, 0);
         }
-        if state.step % cfg.checkpoint_every == 0 || at_end {
+        if state.step.is_multiple_of(cfg.checkpoint_every) || at_end {
             write_last(dir, vs, &opt, &state)?;
         }
     }

@@ -82,11 +82,13 @@ pub fn run(args: Args) -> Result<()> {
     })?;
     super::plan::run(super::plan::Args {
         run: args.out.clone(),
-        r_low: 2,
-        r_high: 4,
-        chunk: None,
-        proxy_chunk: None,
-        walk: demospeedup_core::Walk::Paper,
+        options: super::plan::Options {
+            r_low: 2,
+            r_high: 4,
+            chunk: None,
+            proxy_chunk: None,
+            walk: demospeedup_core::Walk::Paper,
+        },
     })?;
     let fast = args.out.join("accelerated");
     if fast.exists() {

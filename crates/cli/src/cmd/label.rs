@@ -2,7 +2,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use demospeedup_core::{episode_entropy, Estimator, PrecisionRule, Walk};
+use demospeedup_core::{episode_entropy, Estimator, PrecisionRule};
 use demospeedup_data::npy::write_npy;
 use demospeedup_data::read_any;
 use demospeedup_policy::run::{load, Which};
@@ -53,15 +53,8 @@ pub struct Args {
     /// HDBSCAN min_samples.
     #[arg(long, default_value_t = 5)]
     pub min_samples: usize,
-    /// Stride in precision phases.
-    #[arg(long, default_value_t = 2)]
-    pub r_low: usize,
-    /// Stride in casual phases.
-    #[arg(long, default_value_t = 4)]
-    pub r_high: usize,
-    /// K of the fast policy (default: geometric consistency with the proxy's K).
-    #[arg(long)]
-    pub chunk: Option<usize>,
+    #[command(flatten)]
+    pub plan: super::plan::Options,
     /// Threads for libtorch (default: all cores).
     #[arg(long)]
     pub threads: Option<i32>,
@@ -185,11 +178,7 @@ pub fn run(args: Args) -> Result<()> {
     })?;
     super::plan::run(super::plan::Args {
         run: args.out.clone(),
-        r_low: args.r_low,
-        r_high: args.r_high,
-        chunk: args.chunk,
-        proxy_chunk: None,
-        walk: Walk::Paper,
+        options: args.plan.clone(),
     })
 }
 

@@ -37,16 +37,16 @@ pub struct Args {
     #[arg(long, default_value_t = 50)]
     pub chunk: usize,
     /// Training steps of the proxy.
-    #[arg(long, default_value_t = 3000)]
+    #[arg(long, default_value_t = 4000)]
     pub proxy_steps: usize,
     /// Training steps of the fast policy.
-    #[arg(long, default_value_t = 3000)]
+    #[arg(long, default_value_t = 4000)]
     pub fast_steps: usize,
     /// Batch size of both trainings.
     #[arg(long, default_value_t = 32)]
     pub batch_size: usize,
     /// Learning rate of both trainings.
-    #[arg(long, default_value_t = 1e-4)]
+    #[arg(long, default_value_t = 3e-4)]
     pub lr: f64,
     /// Action normalisation: `std` or `two-std` (official).
     #[arg(long, default_value = "std", value_parser = |s: &str| super::parse_kebab::<ActionNorm>(s, &["std", "two-std"]))]

@@ -14,6 +14,13 @@ pub struct Args {
     /// Run directory holding `labels.json`.
     #[arg(long)]
     pub run: PathBuf,
+    #[command(flatten)]
+    pub options: Options,
+}
+
+/// The plan's settings (also flags of `label`, which ends with this stage).
+#[derive(clap::Args, Clone)]
+pub struct Options {
     /// Stride in precision phases.
     #[arg(long, default_value_t = 2)]
     pub r_low: usize,
@@ -33,20 +40,20 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let labels: LabelsFile = read_json(&require(&args.run, "labels.json", "segment")?)?;
-    let proxy_chunk = match args.proxy_chunk {
+    let proxy_chunk = match args.options.proxy_chunk {
         Some(k) => k,
         None => read_json::<EntropyFile>(&require(&args.run, "entropy.json", "entropy")?)?.chunk,
     };
     let phases: Vec<Vec<_>> = labels.episodes.iter().map(|e| e.labels.clone()).collect();
     let probe = PlanConfig {
-        r_low: args.r_low,
-        r_high: args.r_high,
+        r_low: args.options.r_low,
+        r_high: args.options.r_high,
         chunk: 3,
-        walk: args.walk,
+        walk: args.options.walk,
     };
     let suggested = crate::stages::fast_chunk(&phases, &probe, proxy_chunk);
     let config = PlanConfig {
-        chunk: args.chunk.unwrap_or(suggested),
+        chunk: args.options.chunk.unwrap_or(suggested),
         ..probe
     };
     let plans = crate::stages::plan_all(&phases, &config)?;
@@ -67,13 +74,13 @@ pub fn run(args: Args) -> Result<()> {
         mean_stride: stride_w / frames.max(1) as f64,
         precision_share: prec_w / frames.max(1) as f64,
     };
-    let walk = serde_json::to_value(args.walk)?
+    let walk = serde_json::to_value(args.options.walk)?
         .as_str()
         .unwrap_or_default()
         .to_string();
     let file = PlanFile {
-        r_low: args.r_low,
-        r_high: args.r_high,
+        r_low: args.options.r_low,
+        r_high: args.options.r_high,
         chunk: config.chunk,
         proxy_chunk,
         suggested_chunk: suggested,
@@ -99,8 +106,8 @@ pub fn run(args: Args) -> Result<()> {
         &args.run,
         "plan",
         &Config {
-            r_low: args.r_low,
-            r_high: args.r_high,
+            r_low: args.options.r_low,
+            r_high: args.options.r_high,
             chunk: config.chunk,
             proxy_chunk,
             walk: &walk,

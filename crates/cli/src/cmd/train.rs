@@ -37,13 +37,14 @@ pub struct Args {
     #[arg(long)]
     pub kl_weight: Option<f64>,
     /// Gradient steps.
-    #[arg(long, default_value_t = 3000)]
+    #[arg(long, default_value_t = 4000)]
     pub steps: usize,
     /// Frames per batch.
     #[arg(long, default_value_t = 32)]
     pub batch_size: usize,
-    /// AdamW learning rate.
-    #[arg(long, default_value_t = 1e-4)]
+    /// AdamW learning rate (constant; 3e-4 suits the `cpu` preset's short schedule, ACT's
+    /// paper setting is 1e-5 over ~100× more steps).
+    #[arg(long, default_value_t = 3e-4)]
     pub lr: f64,
     /// AdamW weight decay.
     #[arg(long, default_value_t = 1e-4)]

@@ -100,7 +100,8 @@ impl ActConfig {
         if self.chunk_size == 0 {
             return bad("chunk_size", "0".into(), "≥ 1");
         }
-        if self.dim_model == 0 || self.n_heads == 0 || self.dim_model % self.n_heads != 0 {
+        if self.dim_model == 0 || self.n_heads == 0 || !self.dim_model.is_multiple_of(self.n_heads)
+        {
             return bad(
                 "n_heads",
                 format!("{} (dim_model {})", self.n_heads, self.dim_model),

@@ -83,7 +83,7 @@ impl EncoderLayer {
         let x = self.norm1.forward(&(x + self.dropout.apply(&a, train)));
         let h = self
             .dropout
-            .apply(&activation(&self.linear1.forward(&x), self.act), train);
+            .apply(&activation(self.linear1.forward(&x), self.act), train);
         let f = self.linear2.forward(&h);
         self.norm2.forward(&(&x + self.dropout.apply(&f, train)))
     }
@@ -137,7 +137,7 @@ impl DecoderLayer {
         let x = self.norm2.forward(&(&x + self.dropout.apply(&a, train)));
         let h = self
             .dropout
-            .apply(&activation(&self.linear1.forward(&x), self.act), train);
+            .apply(&activation(self.linear1.forward(&x), self.act), train);
         let f = self.linear2.forward(&h);
         self.norm3.forward(&(&x + self.dropout.apply(&f, train)))
     }
