@@ -158,6 +158,11 @@ pub fn loss_plot(path: &Path, title: &str, points: &[(usize, f64, Option<f64>)])
             .configure_mesh()
             .x_desc("step")
             .y_desc("loss (L1 + kl_weight·KL)")
+            .y_label_formatter(&|v| {
+                let s = format!("{v:.3}");
+                s.trim_end_matches('0').trim_end_matches('.').to_string()
+            })
+            .light_line_style(WHITE)
             .draw()
             .map_err(|e| anyhow!("{e}"))?;
         let train: Vec<(usize, f64)> = points.iter().map(|&(s, t, _)| (s, t)).collect();

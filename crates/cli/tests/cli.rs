@@ -470,7 +470,9 @@ fn act_train_label_eval_and_run_are_deterministic() {
         String::from_utf8_lossy(&o.stdout)
             .lines()
             .filter(|l| {
-                l.starts_with("Origin") || l.starts_with("DemoSpeedup") || l.starts_with("plan: r_low")
+                l.starts_with("Origin")
+                    || l.starts_with("DemoSpeedup")
+                    || l.starts_with("plan: r_low")
             })
             .map(str::to_string)
             .collect::<Vec<_>>()

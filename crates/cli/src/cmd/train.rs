@@ -217,8 +217,10 @@ pub fn run(args: Args) -> Result<()> {
     crate::plot::loss_plot(
         &args.out.join("plots/loss.png"),
         &format!(
-            "ACT ({:?} preset, K = {chunk}){}",
-            args.preset,
+            "ACT ({} preset, K = {chunk}){}",
+            serde_json::to_value(args.preset)?
+                .as_str()
+                .unwrap_or_default(),
             if args.plan.is_some() {
                 ", accelerated"
             } else {
@@ -249,8 +251,8 @@ pub fn run(args: Args) -> Result<()> {
         }),
     )?;
     println!(
-        "train: ACT {:?} ({params} parameters, K = {chunk}{}) {} steps in {secs:.0} s ({:.1} steps/s); loss {} (val {}, best {} at step {}) → {}",
-        args.preset,
+        "train: ACT {} ({params} parameters, K = {chunk}{}) {} steps in {secs:.0} s ({:.1} steps/s); loss {} (val {}, best {} at step {}) → {}",
+        serde_json::to_value(args.preset)?.as_str().unwrap_or_default(),
         if use_env { ", env state" } else { "" },
         steps_run,
         steps_run as f64 / secs.max(1e-9),
