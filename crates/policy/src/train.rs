@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use tch::nn::VarStore;
 use tch::{Kind, Tensor};
 
-use crate::act::Act;
+use crate::act::{Act, ActLoss};
 use crate::checkpoint::{load_weights, named_variables, read_tensors, save_tensors, save_weights};
 use crate::error::PolicyError;
 use crate::normalize::{env_state_of, Normalizer};
@@ -479,6 +479,19 @@ fn write_last(
     Ok(())
 }
 
+/// The loss of one batch (`noise`: the CVAE's ε; `train` switches dropout).
+fn batch_loss(act: &Act, b: &Batch, noise: &Tensor, train: bool) -> ActLoss {
+    let out = act.forward(
+        &b.state,
+        b.env_state.as_ref(),
+        &b.action,
+        &b.action_is_pad,
+        noise,
+        train,
+    );
+    act.loss(&out, &b.action, &b.action_is_pad)
+}
+
 fn validation_loss(
     act: &Act,
     data: &TrainingData,
@@ -494,19 +507,7 @@ fn validation_loss(
     for part in frames.chunks(256) {
         let b = data.batch(part);
         let noise = normals(&mut rng, part.len(), act.config().latent_dim);
-        let out = act.forward(
-            &b.state,
-            b.env_state.as_ref(),
-            &b.action,
-            &b.action_is_pad,
-            &noise,
-            false,
-        );
-        sum += act
-            .loss(&out, &b.action, &b.action_is_pad)
-            .loss
-            .double_value(&[])
-            * part.len() as f64;
+        sum += batch_loss(act, &b, &noise, false).loss.double_value(&[]) * part.len() as f64;
         n += part.len();
     }
     Some(sum / n as f64)
@@ -574,15 +575,7 @@ pub fn train(
         let noise = normals(&mut rng, frames.len(), act.config().latent_dim);
         act.seed_dropout(rng.gen());
         let b = data.batch(&frames);
-        let out = act.forward(
-            &b.state,
-            b.env_state.as_ref(),
-            &b.action,
-            &b.action_is_pad,
-            &noise,
-            true,
-        );
-        let l = act.loss(&out, &b.action, &b.action_is_pad);
+        let l = batch_loss(act, &b, &noise, true);
         opt.zero_grad();
         l.loss.backward();
         opt.clip(cfg.grad_clip_norm);

@@ -125,10 +125,7 @@ pub fn run(args: Args) -> Result<()> {
         pb.inc(1);
     }
     pb.finish_and_clear();
-    let name = serde_json::to_value(args.estimator)?
-        .as_str()
-        .unwrap_or_default()
-        .to_string();
+    let name = super::kebab_name(args.estimator);
     let file = EntropyFile {
         estimator: name.clone(),
         bandwidth: h,

@@ -127,10 +127,7 @@ pub fn run(args: Args) -> Result<()> {
         pb.inc(ep.len() as u64);
     }
     pb.finish_and_clear();
-    let estimator = serde_json::to_value(args.estimator)?
-        .as_str()
-        .unwrap_or_default()
-        .to_string();
+    let estimator = super::kebab_name(args.estimator);
     write_json(
         &args.out.join("entropy.json"),
         &EntropyFile {
@@ -187,7 +184,7 @@ struct LabelToml<'a> {
     proxy: &'a Path,
     dataset: &'a Path,
     samples: usize,
-    checkpoint: &'static str,
+    checkpoint: String,
     frames_per_batch: usize,
     seed: u64,
     estimator: &'a str,
@@ -200,10 +197,7 @@ impl<'a> LabelToml<'a> {
             proxy: &a.proxy,
             dataset,
             samples: a.samples,
-            checkpoint: match a.checkpoint {
-                Which::Best => "best",
-                Which::Last => "last",
-            },
+            checkpoint: super::kebab_name(a.checkpoint),
             frames_per_batch: a.frames_per_batch,
             seed: a.seed,
             estimator,

@@ -30,6 +30,14 @@ pub fn parse_kebab<T: serde::de::DeserializeOwned>(s: &str, choices: &[&str]) ->
     })
 }
 
+/// The kebab-case name of an enum value (the inverse of `parse_kebab`), as run files record it.
+pub fn kebab_name<T: serde::Serialize>(v: T) -> String {
+    serde_json::to_value(v)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_default()
+}
+
 /// `--estimator` values.
 pub const ESTIMATORS: [&str; 3] = ["paper", "official", "paper-literal"];
 /// `--rule` values.

@@ -100,13 +100,6 @@ fn stage_args<A: clap::Args>(argv: Vec<String>) -> Result<A> {
     Ok(Wrap::<A>::try_parse_from(argv)?.a)
 }
 
-fn kebab<T: Serialize>(v: T) -> String {
-    serde_json::to_value(v)
-        .ok()
-        .and_then(|v| v.as_str().map(str::to_string))
-        .unwrap_or_default()
-}
-
 fn s(p: &Path) -> String {
     p.display().to_string()
 }
@@ -156,7 +149,7 @@ pub fn run(args: Args) -> Result<()> {
             "--episodes".into(),
             args.episodes.to_string(),
             "--style".into(),
-            kebab(args.style),
+            super::kebab_name(args.style),
             "--seed".into(),
             seed.clone(),
             "--out".into(),
@@ -174,7 +167,7 @@ pub fn run(args: Args) -> Result<()> {
             "--out".into(),
             s(dir),
             "--preset".into(),
-            kebab(args.preset),
+            super::kebab_name(args.preset),
             "--steps".into(),
             steps.to_string(),
             "--batch-size".into(),
@@ -182,7 +175,7 @@ pub fn run(args: Args) -> Result<()> {
             "--lr".into(),
             args.lr.to_string(),
             "--action-norm".into(),
-            kebab(args.action_norm),
+            super::kebab_name(args.action_norm),
             "--seed".into(),
             seed.clone(),
             "--resume".into(),
@@ -224,11 +217,11 @@ pub fn run(args: Args) -> Result<()> {
             "--seed".into(),
             seed.clone(),
             "--estimator".into(),
-            kebab(args.estimator),
+            super::kebab_name(args.estimator),
             "--bandwidth".into(),
             args.bandwidth.to_string(),
             "--rule".into(),
-            kebab(args.rule),
+            super::kebab_name(args.rule),
             "--r-low".into(),
             args.r_low.to_string(),
             "--r-high".into(),
@@ -261,7 +254,7 @@ pub fn run(args: Args) -> Result<()> {
             "--policy".into(),
             s(policy),
             "--checkpoint".into(),
-            kebab(Which::Last),
+            super::kebab_name(Which::Last),
             "--episodes".into(),
             args.eval_episodes.to_string(),
             "--seed".into(),
@@ -345,8 +338,8 @@ pub fn table(
         "{} · {} demonstrations ({}) · ACT {} · {} rollouts each · seed {}\n",
         args.task.name(),
         args.episodes,
-        kebab(args.style),
-        kebab(args.preset),
+        super::kebab_name(args.style),
+        super::kebab_name(args.preset),
         args.eval_episodes,
         args.seed
     );
@@ -396,19 +389,19 @@ impl From<&Args> for RunToml {
     fn from(a: &Args) -> Self {
         Self {
             task: a.task.name().into(),
-            style: kebab(a.style),
+            style: super::kebab_name(a.style),
             episodes: a.episodes,
-            preset: kebab(a.preset),
+            preset: super::kebab_name(a.preset),
             chunk: a.chunk,
             proxy_steps: a.proxy_steps,
             fast_steps: a.fast_steps,
             batch_size: a.batch_size,
             lr: a.lr,
-            action_norm: kebab(a.action_norm),
+            action_norm: super::kebab_name(a.action_norm),
             samples: a.samples,
-            estimator: kebab(a.estimator),
+            estimator: super::kebab_name(a.estimator),
             bandwidth: a.bandwidth,
-            rule: kebab(a.rule),
+            rule: super::kebab_name(a.rule),
             r_low: a.r_low,
             r_high: a.r_high,
             eval_episodes: a.eval_episodes,

@@ -74,10 +74,7 @@ pub fn run(args: Args) -> Result<()> {
         mean_stride: stride_w / frames.max(1) as f64,
         precision_share: prec_w / frames.max(1) as f64,
     };
-    let walk = serde_json::to_value(args.options.walk)?
-        .as_str()
-        .unwrap_or_default()
-        .to_string();
+    let walk = super::kebab_name(args.options.walk);
     let file = PlanFile {
         r_low: args.options.r_low,
         r_high: args.options.r_high,

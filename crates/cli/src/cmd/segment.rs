@@ -85,10 +85,7 @@ pub fn run(args: Args) -> Result<()> {
     };
     let curves: Vec<Vec<f64>> = entropy.episodes.iter().map(|e| e.entropy.clone()).collect();
     let segs = crate::stages::segment_all(&curves, &config)?;
-    let rule = serde_json::to_value(args.rule)?
-        .as_str()
-        .unwrap_or_default()
-        .to_string();
+    let rule = super::kebab_name(args.rule);
     std::fs::create_dir_all(args.run.join("plots"))?;
     let pb = crate::progress::bar(segs.len() as u64, "plots");
     let mut f1s = Vec::new();

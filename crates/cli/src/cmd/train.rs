@@ -218,9 +218,7 @@ pub fn run(args: Args) -> Result<()> {
         &args.out.join("plots/loss.png"),
         &format!(
             "ACT ({} preset, K = {chunk}){}",
-            serde_json::to_value(args.preset)?
-                .as_str()
-                .unwrap_or_default(),
+            super::kebab_name(args.preset),
             if args.plan.is_some() {
                 ", accelerated"
             } else {
@@ -252,7 +250,7 @@ pub fn run(args: Args) -> Result<()> {
     )?;
     println!(
         "train: ACT {} ({params} parameters, K = {chunk}{}) {} steps in {secs:.0} s ({:.1} steps/s); loss {} (val {}, best {} at step {}) → {}",
-        serde_json::to_value(args.preset)?.as_str().unwrap_or_default(),
+        super::kebab_name(args.preset),
         if use_env { ", env state" } else { "" },
         steps_run,
         steps_run as f64 / secs.max(1e-9),
@@ -287,11 +285,10 @@ struct TrainToml {
 
 impl From<&Args> for TrainToml {
     fn from(a: &Args) -> Self {
-        let name = |v: serde_json::Value| v.as_str().unwrap_or_default().to_string();
         Self {
             dataset: a.dataset.clone(),
             plan: a.plan.clone(),
-            preset: name(serde_json::to_value(a.preset).unwrap_or_default()),
+            preset: super::kebab_name(a.preset),
             chunk: a.chunk,
             kl_weight: a.kl_weight,
             steps: a.steps,
@@ -301,7 +298,7 @@ impl From<&Args> for TrainToml {
             val_fraction: a.val_fraction,
             val_every: a.val_every,
             checkpoint_every: a.checkpoint_every,
-            action_norm: name(serde_json::to_value(a.action_norm).unwrap_or_default()),
+            action_norm: super::kebab_name(a.action_norm),
             no_env_state: a.no_env_state,
             seed: a.seed,
         }

@@ -409,6 +409,3 @@ impl Act {
         }
     }
 }
-
-/// Parameters that are not trained (LeRobot's buffers).
-pub const BUFFERS: [&str; 1] = ["model.vae_encoder_pos_enc"];
