@@ -136,6 +136,68 @@ impl CameraStream {
         }
     }
 
+    /// Every frame this stream shows, `len × height × width × 3` bytes (a raw HDF5 camera is
+    /// read in one go). Frames of another size than the stream's are an error.
+    pub fn read_all(&self) -> Result<Vec<u8>, DataError> {
+        let n = self.height * self.width * 3;
+        let map = |src: &[u8]| -> Vec<u8> {
+            match &self.frame_map {
+                Some(m) => m
+                    .iter()
+                    .flat_map(|&r| &src[r * n..(r + 1) * n])
+                    .copied()
+                    .collect(),
+                None => src[..self.frames * n].to_vec(),
+            }
+        };
+        match &self.source {
+            CameraSource::Hdf5Raw { file, dataset } => {
+                if let Some(&bad) = self.frame_map.iter().flatten().find(|&&r| r >= self.frames) {
+                    return Err(self.out_of_range(bad));
+                }
+                let f =
+                    hdf5::File::open(file).map_err(|e| DataError::corrupt(file, "HDF5 file", e))?;
+                let ds = f
+                    .dataset(dataset)
+                    .map_err(|e| DataError::corrupt(file, dataset.clone(), e))?;
+                let arr = ds
+                    .read_raw::<u8>()
+                    .map_err(|e| DataError::corrupt(file, dataset.clone(), e))?;
+                if arr.len() != self.frames * n {
+                    return Err(DataError::invalid(
+                        file,
+                        dataset.clone(),
+                        format!("{} × {}×{}×3 bytes", self.frames, self.height, self.width),
+                        format!("{} bytes", arr.len()),
+                    ));
+                }
+                Ok(map(&arr))
+            }
+            CameraSource::Memory { pixels } if pixels.len() >= self.frames * n => Ok(map(pixels)),
+            _ => {
+                let mut out = Vec::with_capacity(self.len() * n);
+                for t in 0..self.len() {
+                    let img = self.frame(t)?;
+                    if (img.height, img.width) != (self.height, self.width) {
+                        let file = match &self.source {
+                            CameraSource::Hdf5Jpeg { file, .. }
+                            | CameraSource::Video { file, .. } => file.clone(),
+                            _ => PathBuf::from("<memory>"),
+                        };
+                        return Err(DataError::invalid(
+                            &file,
+                            format!("{}[{t}]", self.name),
+                            format!("a {}×{} image", self.height, self.width),
+                            format!("{}×{}", img.height, img.width),
+                        ));
+                    }
+                    out.extend(img.data);
+                }
+                Ok(out)
+            }
+        }
+    }
+
     fn out_of_range(&self, t: usize) -> DataError {
         let memory = PathBuf::from("<memory>");
         let file = match &self.source {

@@ -60,11 +60,7 @@ fn main() {
     };
     let norm = Normalizer::from_dataset(&ds, true, ActionNorm::Std).expect("stats");
     let data = TrainingData::new(&ds, &norm, 50, None).expect("data");
-    let spec = ActSpec {
-        state_dim: 14,
-        env_state_dim: 7,
-        action_dim: 14,
-    };
+    let spec = ActSpec::state(14, 7, 14);
     let mut vs = tch::nn::VarStore::new(tch::Device::Cpu);
     let act = Act::new(vs.root() / "model", &ActConfig::preset(preset), spec).expect("model");
     let n: i64 = vs

@@ -15,6 +15,7 @@ pub mod checkpoint;
 pub mod error;
 pub mod nn;
 pub mod normalize;
+pub mod resnet;
 pub mod run;
 pub mod sample;
 pub mod train;

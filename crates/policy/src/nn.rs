@@ -54,7 +54,7 @@ impl Dropout {
 }
 
 /// PyTorch's `nn.Linear` default: weight and bias ~ U(±1/√fan_in) (kaiming-uniform with a = √5).
-fn torch_default(fan_in: i64) -> Init {
+pub fn torch_default(fan_in: i64) -> Init {
     let b = 1.0 / (fan_in as f64).sqrt();
     Init::Uniform { lo: -b, up: b }
 }

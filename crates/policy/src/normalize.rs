@@ -77,6 +77,53 @@ pub struct Normalizer {
     pub action: Affine,
     /// Which action scale.
     pub action_norm: ActionNorm,
+    /// The cameras the policy sees, when it sees any.
+    #[serde(default)]
+    pub images: Option<ImageNorm>,
+}
+
+/// ImageNet's per-channel RGB mean (torchvision), the statistics ACT's backbone expects.
+pub const IMAGENET_MEAN: [f32; 3] = [0.485, 0.456, 0.406];
+/// ImageNet's per-channel RGB std.
+pub const IMAGENET_STD: [f32; 3] = [0.229, 0.224, 0.225];
+
+/// Camera inputs: which cameras, their size, and `(x/255 − mean) / std` per channel.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ImageNorm {
+    /// Camera names in input order (e.g. `top`).
+    pub cameras: Vec<String>,
+    /// Image rows.
+    pub height: usize,
+    /// Image columns.
+    pub width: usize,
+    /// Per-channel mean of x/255 (ImageNet's).
+    pub mean: [f32; 3],
+    /// Per-channel std of x/255 (ImageNet's).
+    pub std: [f32; 3],
+}
+
+impl ImageNorm {
+    /// Bytes of one frame of every camera (`n · H · W · 3`).
+    pub fn frame_bytes(&self) -> usize {
+        self.cameras.len() * self.height * self.width * 3
+    }
+
+    /// `b` frames of every camera, `[b, n, H, W, 3]` RGB bytes → `[b, n, 3, H, W]` normalised.
+    pub fn tensor(&self, pixels: &[u8], b: usize) -> tch::Tensor {
+        let (n, h, w) = (
+            self.cameras.len() as i64,
+            self.height as i64,
+            self.width as i64,
+        );
+        let mean = tch::Tensor::from_slice(&self.mean).view([1, 1, 3, 1, 1]);
+        let std = tch::Tensor::from_slice(&self.std).view([1, 1, 3, 1, 1]);
+        let x = tch::Tensor::from_slice(pixels)
+            .view([b as i64, n, h, w, 3])
+            .permute([0, 1, 4, 2, 3])
+            .to_kind(tch::Kind::Float)
+            / 255.0;
+        ((x - mean) / std).contiguous()
+    }
 }
 
 /// An episode's environment-state matrix, if it has one.
@@ -116,7 +163,54 @@ impl Normalizer {
             env_state,
             action: Affine::from_stats(&stats.action, factor),
             action_norm,
+            images: None,
         })
+    }
+
+    /// Adds camera inputs: every episode of `ds` must have each of `cameras`, all of one size.
+    pub fn with_cameras(mut self, ds: &Dataset, cameras: &[String]) -> Result<Self, PolicyError> {
+        if cameras.is_empty() {
+            self.images = None;
+            return Ok(self);
+        }
+        let mut size = None;
+        for e in &ds.episodes {
+            for name in cameras {
+                let cam = e.cameras.iter().find(|c| &c.name == name).ok_or_else(|| {
+                    let have: Vec<&str> = e.cameras.iter().map(|c| c.name.as_str()).collect();
+                    PolicyError::file(
+                        &e.source,
+                        format!(
+                            "camera `{name}`: expected in every episode, found cameras [{}] (record with --render, or train on state only)",
+                            have.join(", ")
+                        ),
+                    )
+                })?;
+                let hw = (cam.height, cam.width);
+                match size {
+                    None => size = Some(hw),
+                    Some(s) if s != hw => {
+                        return Err(PolicyError::file(
+                            &e.source,
+                            format!(
+                                "camera `{name}`: expected {}×{} images like the first episode's, found {}×{}",
+                                s.0, s.1, hw.0, hw.1
+                            ),
+                        ))
+                    }
+                    _ => {}
+                }
+            }
+        }
+        let (height, width) = size.unwrap_or((0, 0));
+        self.images = Some(ImageNorm {
+            cameras: cameras.to_vec(),
+            height,
+            width,
+            mean: IMAGENET_MEAN,
+            std: IMAGENET_STD,
+        });
+        Ok(self)
     }
 
     /// Writes `normalization.json` (atomically).

@@ -47,22 +47,14 @@ pub fn sample_episode(
     while t0 < len {
         let t1 = (t0 + frames_per_batch).min(len);
         let f = (t1 - t0) as i64;
-        let (state, env) = data.observations(e, t0..t1);
-        let tile = |x: Tensor| {
-            let d = x.size()[1];
-            x.unsqueeze(1)
-                .expand([f, n as i64, d], false)
-                .reshape([f * n as i64, d])
-        };
+        let o = data.observations(e, t0..t1);
+        // The observation tokens (backbone included) once per frame, shared by its N latents.
+        let tokens = act.observe(&o.state, o.env_state.as_ref(), o.images.as_ref());
         let z: Vec<Tensor> = (t0..t1)
             .map(|t| normals(&mut frame_rng(seed, e, t), n, l))
             .collect();
-        let chunk = act.decode(
-            &tile(state),
-            env.map(tile).as_ref(),
-            &Tensor::cat(&z, 0),
-            false,
-        );
+        let chunk = act.decode_observed(&tokens, &Tensor::cat(&z, 0), false);
+        debug_assert_eq!(chunk.size()[0], f * n as i64);
         out.extend(Vec::<f32>::try_from(chunk.flatten(0, -1))?);
         t0 = t1;
     }

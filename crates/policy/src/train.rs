@@ -32,6 +32,10 @@ pub struct TrainConfig {
     pub batch_size: usize,
     /// AdamW learning rate (constant, as ACT).
     pub lr: f64,
+    /// Learning rate of the image backbone (`model.backbone.*`; LeRobot's
+    /// `optimizer_lr_backbone`); none = `lr`.
+    #[serde(default)]
+    pub lr_backbone: Option<f64>,
     /// AdamW decoupled weight decay (ACT: 1e-4).
     pub weight_decay: f64,
     /// Global gradient-norm clip (LeRobot: 10; 0 = off).
@@ -54,6 +58,7 @@ impl Default for TrainConfig {
             steps: 4000,
             batch_size: 32,
             lr: 3e-4,
+            lr_backbone: None,
             weight_decay: 1e-4,
             grad_clip_norm: 10.0,
             val_fraction: 0.2,
@@ -65,22 +70,37 @@ impl Default for TrainConfig {
     }
 }
 
-/// One episode, normalised.
+/// One episode, normalised (images stay bytes until a batch needs them).
 #[derive(Debug)]
 struct Prepared {
     len: usize,
     state: Vec<f32>,
     env_state: Option<Vec<f32>>,
     action: Vec<f32>,
+    /// `[T, n_cameras, H, W, 3]` RGB bytes.
+    images: Option<Vec<u8>>,
 }
 
-/// A batch of training pairs.
+/// What the policy sees for a batch of frames.
 #[derive(Debug)]
-pub struct Batch {
+pub struct Obs {
     /// `[B, S]`.
     pub state: Tensor,
     /// `[B, E]`.
     pub env_state: Option<Tensor>,
+    /// `[B, n_cameras, 3, H, W]`, normalised.
+    pub images: Option<Tensor>,
+}
+
+/// The most image bytes a training set may hold in memory (ACT trains on every frame of every
+/// camera; 50 episodes of 400 frames at 480×640 are 18 GB).
+pub const MAX_IMAGE_BYTES: usize = 12 << 30;
+
+/// A batch of training pairs.
+#[derive(Debug)]
+pub struct Batch {
+    /// The observations.
+    pub obs: Obs,
     /// `[B, K, A]` targets.
     pub action: Tensor,
     /// `[B, K]` bool, true where a target is padding.
@@ -94,6 +114,7 @@ pub struct TrainingData {
     plans: Option<Vec<EpisodePlan>>,
     chunk: usize,
     dims: (usize, usize, usize),
+    images: Option<crate::normalize::ImageNorm>,
 }
 
 impl TrainingData {
@@ -117,6 +138,24 @@ impl TrainingData {
                 )));
             }
         }
+        if let Some(img) = &norm.images {
+            let bytes: usize = ds
+                .episodes
+                .iter()
+                .map(|e| e.len() * img.frame_bytes())
+                .sum();
+            if bytes > MAX_IMAGE_BYTES {
+                return Err(PolicyError::file(
+                    &ds.root,
+                    format!(
+                        "cameras [{}]: the images take {:.1} GiB in memory, more than {} GiB; record smaller images (record --width/--height) or fewer episodes",
+                        img.cameras.join(", "),
+                        bytes as f64 / (1u64 << 30) as f64,
+                        MAX_IMAGE_BYTES >> 30
+                    ),
+                ));
+            }
+        }
         let mut episodes = Vec::with_capacity(ds.episodes.len());
         for (i, e) in ds.episodes.iter().enumerate() {
             if let Some(p) = plans.as_ref().map(|p| &p[i]) {
@@ -135,11 +174,16 @@ impl TrainingData {
                 })?)),
                 None => None,
             };
+            let images = match &norm.images {
+                Some(img) => Some(episode_images(e, img)?),
+                None => None,
+            };
             episodes.push(Prepared {
                 len: e.len(),
                 state: norm.state.apply(&e.state),
                 env_state,
                 action: norm.action.apply(&e.action),
+                images,
             });
         }
         let env_dim = norm.env_state.as_ref().map_or(0, |n| n.mean.len());
@@ -148,6 +192,7 @@ impl TrainingData {
             episodes,
             plans,
             chunk,
+            images: norm.images.clone(),
         })
     }
 
@@ -180,22 +225,38 @@ impl TrainingData {
         }
     }
 
-    /// Observations of frames `range` of episode `e`: `[F, S]` and `[F, E]`.
-    pub fn observations(
-        &self,
-        e: usize,
-        range: std::ops::Range<usize>,
-    ) -> (Tensor, Option<Tensor>) {
+    /// Observations of frames `range` of episode `e`.
+    pub fn observations(&self, e: usize, range: std::ops::Range<usize>) -> Obs {
+        let frames: Vec<(usize, usize)> = range.map(|t| (e, t)).collect();
+        self.obs(&frames)
+    }
+
+    /// Observations of the given (episode, t) frames.
+    fn obs(&self, frames: &[(usize, usize)]) -> Obs {
         let (s, en, _) = self.dims;
-        let ep = &self.episodes[e];
-        let f = range.len() as i64;
-        let state =
-            Tensor::from_slice(&ep.state[range.start * s..range.end * s]).view([f, s as i64]);
-        let env = ep
-            .env_state
-            .as_ref()
-            .map(|v| Tensor::from_slice(&v[range.start * en..range.end * en]).view([f, en as i64]));
-        (state, env)
+        let b = frames.len();
+        let gather = |d: usize, pick: &dyn Fn(&Prepared) -> Option<&Vec<f32>>| -> Option<Tensor> {
+            let mut v = Vec::with_capacity(b * d);
+            for &(e, t) in frames {
+                v.extend_from_slice(&pick(&self.episodes[e])?[t * d..(t + 1) * d]);
+            }
+            (d > 0).then(|| Tensor::from_slice(&v).view([b as i64, d as i64]))
+        };
+        let images = self.images.as_ref().map(|img| {
+            let n = img.frame_bytes();
+            let mut px = Vec::with_capacity(b * n);
+            for &(e, t) in frames {
+                if let Some(v) = &self.episodes[e].images {
+                    px.extend_from_slice(&v[t * n..(t + 1) * n]);
+                }
+            }
+            img.tensor(&px, b)
+        });
+        Obs {
+            state: gather(s, &|p| Some(&p.state)).expect("a state per frame"),
+            env_state: gather(en, &|p| p.env_state.as_ref()),
+            images,
+        }
     }
 
     /// Frames of episode `e`.
@@ -205,21 +266,12 @@ impl TrainingData {
 
     /// Assembles a batch.
     pub fn batch(&self, frames: &[(usize, usize)]) -> Batch {
-        let (s, en, a) = self.dims;
+        let (_, _, a) = self.dims;
         let k = self.chunk;
         let b = frames.len();
-        let (mut state, mut env, mut action, mut pad) = (
-            Vec::with_capacity(b * s),
-            Vec::with_capacity(b * en),
-            Vec::with_capacity(b * k * a),
-            Vec::with_capacity(b * k),
-        );
+        let (mut action, mut pad) = (Vec::with_capacity(b * k * a), Vec::with_capacity(b * k));
         for &(e, t) in frames {
             let ep = &self.episodes[e];
-            state.extend_from_slice(&ep.state[t * s..(t + 1) * s]);
-            if let Some(v) = &ep.env_state {
-                env.extend_from_slice(&v[t * en..(t + 1) * en]);
-            }
             let (idx, p) = self.targets(e, t);
             for &i in &idx {
                 action.extend_from_slice(&ep.action[i * a..(i + 1) * a]);
@@ -228,14 +280,52 @@ impl TrainingData {
         }
         let b = b as i64;
         Batch {
-            state: Tensor::from_slice(&state).view([b, s as i64]),
-            env_state: (en > 0).then(|| Tensor::from_slice(&env).view([b, en as i64])),
+            obs: self.obs(frames),
             action: Tensor::from_slice(&action).view([b, k as i64, a as i64]),
             action_is_pad: Tensor::from_slice(&pad)
                 .view([b, k as i64])
                 .to_kind(Kind::Bool),
         }
     }
+}
+
+/// `[T, n, H, W, 3]` bytes of the normaliser's cameras for one episode.
+fn episode_images(
+    e: &demospeedup_data::Episode,
+    img: &crate::normalize::ImageNorm,
+) -> Result<Vec<u8>, PolicyError> {
+    let per = img.height * img.width * 3;
+    let mut streams = Vec::with_capacity(img.cameras.len());
+    for name in &img.cameras {
+        let cam = e.cameras.iter().find(|c| &c.name == name).ok_or_else(|| {
+            PolicyError::file(
+                &e.source,
+                format!("camera `{name}`: expected (the policy sees it), not found"),
+            )
+        })?;
+        if (cam.height, cam.width, cam.len()) != (img.height, img.width, e.len()) {
+            return Err(PolicyError::file(
+                &e.source,
+                format!(
+                    "camera `{name}`: expected {} frames of {}×{}, found {} of {}×{}",
+                    e.len(),
+                    img.height,
+                    img.width,
+                    cam.len(),
+                    cam.height,
+                    cam.width
+                ),
+            ));
+        }
+        streams.push(cam.read_all()?);
+    }
+    let mut out = Vec::with_capacity(e.len() * per * streams.len());
+    for t in 0..e.len() {
+        for s in &streams {
+            out.extend_from_slice(&s[t * per..(t + 1) * per]);
+        }
+    }
+    Ok(out)
 }
 
 /// Seeded episode split: (train, validation), each sorted. With one episode, no validation.
@@ -362,12 +452,13 @@ impl AdamW {
         norm
     }
 
-    fn update(&mut self, lr: f64, wd: f64) {
+    /// One step: `lr_backbone` for the image backbone's parameters, `lr` for the rest.
+    fn update(&mut self, lr: f64, lr_backbone: f64, wd: f64) {
         let _g = tch::no_grad_guard();
         self.step += 1;
         let bc1 = 1.0 - BETA1.powi(self.step as i32);
         let bc2 = 1.0 - BETA2.powi(self.step as i32);
-        for ((_, p), (m, v)) in self
+        for ((name, p), (m, v)) in self
             .params
             .iter_mut()
             .zip(self.m.iter_mut().zip(self.v.iter_mut()))
@@ -376,6 +467,11 @@ impl AdamW {
             if !g.defined() {
                 continue;
             }
+            let lr = if name.starts_with("model.backbone.") {
+                lr_backbone
+            } else {
+                lr
+            };
             let _ = p.g_mul_scalar_(1.0 - lr * wd);
             let _ = m.g_mul_scalar_(BETA1);
             let _ = m.g_add_(&(&g * (1.0 - BETA1)));
@@ -482,8 +578,9 @@ fn write_last(
 /// The loss of one batch (`noise`: the CVAE's ε; `train` switches dropout).
 fn batch_loss(act: &Act, b: &Batch, noise: &Tensor, train: bool) -> ActLoss {
     let out = act.forward(
-        &b.state,
-        b.env_state.as_ref(),
+        &b.obs.state,
+        b.obs.env_state.as_ref(),
+        b.obs.images.as_ref(),
         &b.action,
         &b.action_is_pad,
         noise,
@@ -579,7 +676,7 @@ pub fn train(
         opt.zero_grad();
         l.loss.backward();
         opt.clip(cfg.grad_clip_norm);
-        opt.update(cfg.lr, cfg.weight_decay);
+        opt.update(cfg.lr, cfg.lr_backbone.unwrap_or(cfg.lr), cfg.weight_decay);
         let lv = l.loss.double_value(&[]);
         if !lv.is_finite() {
             return Err(PolicyError::Input(format!(

@@ -33,14 +33,9 @@ fn lerobot_config() -> (ActConfig, ActSpec) {
         use_vae: true,
         latent_dim: 8,
         dropout: 0.0,
-        kl_weight: 10.0,
+        ..ActConfig::preset(Preset::Cpu)
     };
-    let s = ActSpec {
-        state_dim: 14,
-        env_state_dim: 7,
-        action_dim: 14,
-    };
-    (c, s)
+    (c, ActSpec::state(14, 7, 14))
 }
 
 fn max_diff(a: &Tensor, b: &Tensor) -> f64 {
@@ -78,7 +73,7 @@ fn forward_matches_lerobot() {
     tch::no_grad(|| {
         // Eval mode: latent 0.
         let z = act.zero_latent(3, Device::Cpu);
-        let chunk = act.decode(&t("state"), Some(&t("env_state")), &z, false);
+        let chunk = act.decode(&t("state"), Some(&t("env_state")), None, &z, false);
         assert_eq!(chunk.size(), vec![3, 6, 14]);
         assert!(
             max_diff(&chunk, &t("chunk_eval")) < 1e-5,
@@ -89,6 +84,7 @@ fn forward_matches_lerobot() {
         let out = act.forward(
             &t("state"),
             Some(&t("env_state")),
+            None,
             &t("action"),
             &pad,
             &t("eps"),
@@ -191,11 +187,7 @@ fn tiny_train(dir: &Path, steps: usize, resume: bool) -> (VarStore, Act, Vec<f64
     let ds = toy_dataset(4, 30);
     let norm = Normalizer::from_dataset(&ds, true, ActionNorm::Std).unwrap();
     let data = TrainingData::new(&ds, &norm, 4, None).unwrap();
-    let spec = ActSpec {
-        state_dim: 3,
-        env_state_dim: 2,
-        action_dim: 2,
-    };
+    let spec = ActSpec::state(3, 2, 2);
     let mut vs = VarStore::new(Device::Cpu);
     let act = Act::new(vs.root() / "model", &tiny_config(), spec).unwrap();
     let cfg = TrainConfig {
@@ -257,8 +249,8 @@ fn checkpoint_round_trip_gives_identical_outputs_and_samples_follow_z() {
     let e = Tensor::randn([5, 2], (Kind::Float, Device::Cpu));
     let z = Tensor::randn([5, 4], (Kind::Float, Device::Cpu));
     tch::no_grad(|| {
-        let a = act.decode(&s, Some(&e), &z, false);
-        let b = act2.decode(&s, Some(&e), &z, false);
+        let a = act.decode(&s, Some(&e), None, &z, false);
+        let b = act2.decode(&s, Some(&e), None, &z, false);
         assert!(a.equal(&b));
     });
     // Samples: different across z, identical for the same seed, independent of batching.

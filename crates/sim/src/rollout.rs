@@ -1,7 +1,7 @@
 //! The evaluation runner: M seeded rollouts in parallel (one `MjData` per rollout, one shared
 //! model), the official metrics, and the `replay` policy that proves the runner.
 
-use demospeedup_core::policy::{Observation as PolicyObservation, Policy};
+use demospeedup_core::policy::{CameraImage, Observation as PolicyObservation, Policy};
 use demospeedup_data::Episode;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -68,7 +68,20 @@ pub(crate) fn to_policy_observation(o: &Observation, step: usize) -> PolicyObser
         qpos: o.qpos.to_vec(),
         qvel: o.qvel.to_vec(),
         env_state: o.env_state.clone(),
+        images: Vec::new(),
     }
+}
+
+/// The camera an image policy observes through: the `top` camera at the training images' size
+/// and the recording's quality.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CameraSpec {
+    /// Image columns.
+    pub width: usize,
+    /// Image rows.
+    pub height: usize,
+    /// Rendering quality (as recorded).
+    pub quality: crate::render::Quality,
 }
 
 /// Rolls out one episode: reset to `pose`, act until reward 4 (stop early, as the official
@@ -80,20 +93,22 @@ pub fn rollout(
     pose: &[f64],
     max_steps: usize,
 ) -> Result<EpisodeResult, SimError> {
-    Ok(run_episode(model, policy, episode, pose, max_steps, None)?.0)
+    Ok(run_episode(model, policy, episode, pose, max_steps, None, None)?.0)
 }
 
-/// [`rollout`] that also renders every step (the observation each action was taken from, and the
-/// final state): frames of `height × width × 3` bytes, for videos of chosen rollouts.
-pub fn rollout_frames(
+/// [`rollout`] with cameras: `observe` renders the `top` image the policy sees at every step;
+/// `video` renders frames for a video (every observation and the final state), returned as
+/// `height × width × 3` bytes.
+pub fn rollout_rendered(
     model: &AlohaModel,
     policy: &mut dyn Policy,
     episode: usize,
     pose: &[f64],
     max_steps: usize,
-    camera: &mut crate::render::Camera,
+    observe: Option<&mut crate::render::Camera>,
+    video: Option<&mut crate::render::Camera>,
 ) -> Result<(EpisodeResult, Vec<Vec<u8>>), SimError> {
-    run_episode(model, policy, episode, pose, max_steps, Some(camera))
+    run_episode(model, policy, episode, pose, max_steps, observe, video)
 }
 
 fn run_episode(
@@ -102,7 +117,8 @@ fn run_episode(
     episode: usize,
     pose: &[f64],
     max_steps: usize,
-    mut camera: Option<&mut crate::render::Camera>,
+    mut observe: Option<&mut crate::render::Camera>,
+    mut video: Option<&mut crate::render::Camera>,
 ) -> Result<(EpisodeResult, Vec<Vec<u8>>), SimError> {
     let mut env = model.env();
     let mut obs = env.reset(pose)?;
@@ -119,11 +135,20 @@ fn run_episode(
         max_reward: 0,
     };
     for t in 0..max_steps {
-        if let Some(c) = camera.as_deref_mut() {
+        if let Some(c) = video.as_deref_mut() {
             frames.push(c.capture(&mut env)?);
         }
+        let mut seen = to_policy_observation(&obs, t);
+        if let Some(c) = observe.as_deref_mut() {
+            seen.images.push(CameraImage {
+                name: "top".into(),
+                height: c.height(),
+                width: c.width(),
+                rgb: c.capture(&mut env)?,
+            });
+        }
         let action = policy
-            .act(&to_policy_observation(&obs, t))
+            .act(&seen)
             .map_err(|e| SimError::Input(format!("policy {} at step {t}: {e}", policy.name())))?;
         let step = env.step(&action)?;
         max_reward = max_reward.max(step.reward);
@@ -138,7 +163,7 @@ fn run_episode(
             break;
         }
     }
-    if let Some(c) = camera {
+    if let Some(c) = video {
         frames.push(c.capture(&mut env)?);
     }
     Ok((
@@ -151,19 +176,36 @@ fn run_episode(
 }
 
 /// Evaluates a policy on the given poses, rollouts in parallel; `make_policy` builds one policy
-/// per rollout (policies carry per-episode state).
+/// per rollout (policies carry per-episode state). With `camera`, every rollout renders the
+/// `top` image the policy observes through its own offscreen camera.
 pub fn evaluate<'p>(
     model: &AlohaModel,
     make_policy: &(dyn Fn(usize) -> Result<Box<dyn Policy + 'p>, String> + Sync),
     poses: &[Vec<f64>],
     max_steps: usize,
+    camera: Option<CameraSpec>,
 ) -> Result<Vec<EpisodeResult>, SimError> {
     poses
         .par_iter()
         .enumerate()
         .map(|(i, pose)| {
             let mut policy = make_policy(i).map_err(SimError::Input)?;
-            rollout(model, policy.as_mut(), i, pose, max_steps)
+            let mut cam = match camera {
+                Some(c) => Some(crate::render::Camera::top(
+                    model, c.width, c.height, c.quality,
+                )?),
+                None => None,
+            };
+            Ok(run_episode(
+                model,
+                policy.as_mut(),
+                i,
+                pose,
+                max_steps,
+                cam.as_mut(),
+                None,
+            )?
+            .0)
         })
         .collect()
 }

@@ -169,7 +169,7 @@ fn replaying_recorded_demonstrations_succeeds() {
     let m = metrics(
         Task::TransferCube,
         "replay",
-        evaluate(&model, &make, &poses, 400).unwrap(),
+        evaluate(&model, &make, &poses, 400, None).unwrap(),
     );
     assert_eq!(m.success_rate, 1.0, "{:?}", m.per_episode);
 }

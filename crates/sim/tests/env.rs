@@ -181,7 +181,7 @@ fn runner_is_parallel_deterministic_and_reports_failures() {
     let make = |_: usize| -> Result<Box<dyn demospeedup_core::policy::Policy>, String> {
         Ok(Box::new(Hold))
     };
-    let results = demospeedup_sim::evaluate(&model, &make, &poses, 40).unwrap();
+    let results = demospeedup_sim::evaluate(&model, &make, &poses, 40, None).unwrap();
     let sequential: Vec<_> = poses
         .iter()
         .enumerate()

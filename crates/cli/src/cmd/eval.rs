@@ -6,7 +6,7 @@ use demospeedup_data::read_any;
 use demospeedup_policy::act::{ActPolicy, Execution};
 use demospeedup_policy::run::{load, read_policy_file, Which};
 use demospeedup_sim::render::{Camera, Quality};
-use demospeedup_sim::rollout::{evaluate, metrics, object_poses, rollout_frames};
+use demospeedup_sim::rollout::{evaluate, metrics, object_poses, rollout_rendered, CameraSpec};
 use demospeedup_sim::scripted::{Plan, ScriptedPolicy};
 use demospeedup_sim::{AlohaModel, ReplayPolicy, Task};
 
@@ -55,6 +55,10 @@ pub struct Args {
     /// Video frame size, "WxH".
     #[arg(long, default_value = "320x240")]
     pub video_size: String,
+    /// Image policies: rendering quality of the observed `top` camera, `scene` or `fast` (as the
+    /// demonstrations were recorded).
+    #[arg(long, default_value = "scene", value_parser = |s: &str| super::parse_kebab::<Quality>(s, &["scene", "fast"]))]
+    pub quality: Quality,
     /// Run directory for `metrics.json`.
     #[arg(long)]
     pub out: PathBuf,
@@ -100,8 +104,8 @@ pub fn run(args: Args) -> Result<()> {
             let make = |i: usize| -> Result<Box<dyn Policy>, String> {
                 Ok(Box::new(ReplayPolicy::new(&episodes[i])))
             };
-            write_videos(&args, &model, &make, &poses, max_steps)?;
-            (evaluate(&model, &make, &poses, max_steps)?, "replay")
+            write_videos(&args, &model, &make, &poses, max_steps, None)?;
+            (evaluate(&model, &make, &poses, max_steps, None)?, "replay")
         }
         "scripted" => {
             let poses = object_poses(args.task, args.episodes, args.seed);
@@ -111,8 +115,11 @@ pub fn run(args: Args) -> Result<()> {
                     ScriptedPolicy::new(&model, plan).ok_or("the model lacks the gripper links")?,
                 ))
             };
-            write_videos(&args, &model, &make, &poses, max_steps)?;
-            (evaluate(&model, &make, &poses, max_steps)?, "scripted")
+            write_videos(&args, &model, &make, &poses, max_steps, None)?;
+            (
+                evaluate(&model, &make, &poses, max_steps, None)?,
+                "scripted",
+            )
         }
         dir => {
             let file = policy_file.as_ref().context("policy.json")?;
@@ -142,11 +149,17 @@ pub fn run(args: Args) -> Result<()> {
                     name.into(),
                 )))
             };
-            write_videos(&args, &model, &make, &poses, max_steps)?;
+            let spec = file.spec;
+            let camera = (spec.n_cameras > 0).then_some(CameraSpec {
+                width: spec.image_width,
+                height: spec.image_height,
+                quality: args.quality,
+            });
+            write_videos(&args, &model, &make, &poses, max_steps, camera)?;
             // One libtorch thread per rollout: rollouts already run in parallel.
             let threads = tch::get_num_threads();
             tch::set_num_threads(1);
-            let r = evaluate(&model, &make, &poses, max_steps);
+            let r = evaluate(&model, &make, &poses, max_steps, camera);
             tch::set_num_threads(threads);
             (r?, name)
         }
@@ -190,6 +203,7 @@ fn write_videos<'p>(
     make: &(dyn Fn(usize) -> Result<Box<dyn Policy + 'p>, String> + Sync),
     poses: &[Vec<f64>],
     max_steps: usize,
+    observe: Option<CameraSpec>,
 ) -> Result<()> {
     if args.video == 0 {
         return Ok(());
@@ -203,12 +217,23 @@ fn write_videos<'p>(
             anyhow::anyhow!("--video-size: expected WxH, found `{}`", args.video_size)
         })?;
     let mut camera = Camera::top(model, w, h, Quality::Fast)?;
+    let mut seen = match observe {
+        Some(c) => Some(Camera::top(model, c.width, c.height, c.quality)?),
+        None => None,
+    };
     let dir = args.out.join("videos");
     std::fs::create_dir_all(&dir)?;
     for (i, pose) in poses.iter().enumerate().take(args.video) {
         let mut policy = make(i).map_err(|e| anyhow::anyhow!(e))?;
-        let (result, frames) =
-            rollout_frames(model, policy.as_mut(), i, pose, max_steps, &mut camera)?;
+        let (result, frames) = rollout_rendered(
+            model,
+            policy.as_mut(),
+            i,
+            pose,
+            max_steps,
+            seen.as_mut(),
+            Some(&mut camera),
+        )?;
         let path = dir.join(format!("episode_{i}.gif"));
         let tmp = dir.join(format!(".episode_{i}.gif.tmp"));
         {

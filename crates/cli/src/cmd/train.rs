@@ -64,6 +64,17 @@ pub struct Args {
     /// Do not feed the environment (object) state even if the dataset has one.
     #[arg(long)]
     pub no_env_state: bool,
+    /// A camera the policy sees through the ResNet18 backbone (repeat for several; e.g. `top`
+    /// from `record --render`). Default: state observations only.
+    #[arg(long = "camera")]
+    pub cameras: Vec<String>,
+    /// Start the backbone from these torchvision `resnet18` weights (safetensors of its state
+    /// dict); default: from scratch.
+    #[arg(long)]
+    pub backbone_weights: Option<PathBuf>,
+    /// Learning rate of the backbone (LeRobot's `optimizer_lr_backbone`; default: --lr).
+    #[arg(long)]
+    pub lr_backbone: Option<f64>,
     /// Continue from `OUT/checkpoints/last` (after a kill).
     #[arg(long)]
     pub resume: bool,
@@ -110,19 +121,28 @@ pub fn run(args: Args) -> Result<()> {
             .episodes
             .first()
             .is_some_and(|e| env_state_of(e).is_some());
-    let norm = Normalizer::from_dataset(&ds, use_env, args.action_norm)?;
+    let norm = Normalizer::from_dataset(&ds, use_env, args.action_norm)?
+        .with_cameras(&ds, &args.cameras)?;
+    if args.backbone_weights.is_some() && args.cameras.is_empty() {
+        bail!("--backbone-weights: the policy has no cameras (add --camera NAME)");
+    }
     let mut config = ActConfig {
         chunk_size: chunk,
+        pretrained_backbone_weights: args.backbone_weights.clone(),
         ..ActConfig::preset(args.preset)
     };
     if let Some(w) = args.kl_weight {
         config.kl_weight = w;
     }
-    let spec = ActSpec {
-        state_dim: ds.state_dim(),
-        env_state_dim: norm.env_state.as_ref().map_or(0, |n| n.mean.len()),
-        action_dim: ds.action_dim(),
-    };
+    let mut spec = ActSpec::state(
+        ds.state_dim(),
+        norm.env_state.as_ref().map_or(0, |n| n.mean.len()),
+        ds.action_dim(),
+    );
+    if let Some(img) = &norm.images {
+        (spec.n_cameras, spec.image_height, spec.image_width) =
+            (img.cameras.len(), img.height, img.width);
+    }
     let plan_vec = plans
         .as_ref()
         .map(|p| p.episodes.iter().map(|e| e.to_plan(p.chunk)).collect());
@@ -131,6 +151,7 @@ pub fn run(args: Args) -> Result<()> {
         steps: args.steps,
         batch_size: args.batch_size,
         lr: args.lr,
+        lr_backbone: args.lr_backbone,
         weight_decay: args.weight_decay,
         val_fraction: args.val_fraction,
         val_every: args.val_every,
@@ -173,6 +194,9 @@ pub fn run(args: Args) -> Result<()> {
     tch::manual_seed(args.seed as i64);
     let mut vs = VarStore::new(Device::Cpu);
     let act = Act::new(vs.root() / "model", &config, spec)?;
+    if let Some(w) = &config.pretrained_backbone_weights {
+        act.load_pretrained_backbone(w)?;
+    }
     let params: i64 = vs
         .trainable_variables()
         .iter()
@@ -249,9 +273,15 @@ pub fn run(args: Args) -> Result<()> {
         }),
     )?;
     println!(
-        "train: ACT {} ({params} parameters, K = {chunk}{}) {} steps in {secs:.0} s ({:.1} steps/s); loss {} (val {}, best {} at step {}) → {}",
+        "train: ACT {} ({params} parameters, K = {chunk}{}{}) {} steps in {secs:.0} s ({:.1} steps/s); loss {} (val {}, best {} at step {}) → {}",
         super::kebab_name(args.preset),
         if use_env { ", env state" } else { "" },
+        norm.images.as_ref().map_or(String::new(), |i| format!(
+            ", cameras [{}] {}×{}",
+            i.cameras.join(", "),
+            i.height,
+            i.width
+        )),
         steps_run,
         steps_run as f64 / secs.max(1e-9),
         last.map_or("-".into(), |p| format!("{:.4}", p.train_loss)),
@@ -280,6 +310,9 @@ struct TrainToml {
     checkpoint_every: usize,
     action_norm: String,
     no_env_state: bool,
+    cameras: Vec<String>,
+    backbone_weights: Option<PathBuf>,
+    lr_backbone: Option<f64>,
     seed: u64,
 }
 
@@ -300,6 +333,9 @@ impl From<&Args> for TrainToml {
             checkpoint_every: a.checkpoint_every,
             action_norm: super::kebab_name(a.action_norm),
             no_env_state: a.no_env_state,
+            cameras: a.cameras.clone(),
+            backbone_weights: a.backbone_weights.clone(),
+            lr_backbone: a.lr_backbone,
             seed: a.seed,
         }
     }

@@ -53,6 +53,21 @@ pub struct ActConfig {
     pub dropout: f64,
     /// Weight of the KL term of the loss.
     pub kl_weight: f64,
+    /// Image backbone (only `resnet18` is built).
+    #[serde(default = "resnet18")]
+    pub vision_backbone: String,
+    /// torchvision's dilated last stage; ResNet18's blocks have no dilation (torchvision raises
+    /// too), so it must stay false.
+    #[serde(default)]
+    pub replace_final_stride_with_dilation: bool,
+    /// The torchvision `resnet18` weights (safetensors) the backbone started from; none = from
+    /// scratch. Read once when training starts; the checkpoint holds the trained weights.
+    #[serde(default)]
+    pub pretrained_backbone_weights: Option<std::path::PathBuf>,
+}
+
+fn resnet18() -> String {
+    "resnet18".into()
 }
 
 impl ActConfig {
@@ -72,6 +87,9 @@ impl ActConfig {
                 latent_dim: 32,
                 dropout: 0.1,
                 kl_weight: 10.0,
+                vision_backbone: resnet18(),
+                replace_final_stride_with_dilation: false,
+                pretrained_backbone_weights: None,
             },
             // The encoder sees only 2–3 tokens, so its 4 layers cost little; the decoder (K
             // queries) and the CVAE encoder (K + 2 tokens) dominate, so they get one layer each
@@ -124,6 +142,20 @@ impl ActConfig {
         if !(0.0..1.0).contains(&self.dropout) {
             return bad("dropout", self.dropout.to_string(), "in [0, 1)");
         }
+        if self.vision_backbone != "resnet18" {
+            return bad(
+                "vision_backbone",
+                self.vision_backbone.clone(),
+                "`resnet18`",
+            );
+        }
+        if self.replace_final_stride_with_dilation {
+            return bad(
+                "replace_final_stride_with_dilation",
+                "true".into(),
+                "false (ResNet18's BasicBlock has no dilation)",
+            );
+        }
         Ok(())
     }
 }
@@ -137,4 +169,27 @@ pub struct ActSpec {
     pub env_state_dim: usize,
     /// Action width.
     pub action_dim: usize,
+    /// Cameras (each `[3, image_height, image_width]` through the ResNet18 backbone; 0: none).
+    #[serde(default)]
+    pub n_cameras: usize,
+    /// Image rows of every camera.
+    #[serde(default)]
+    pub image_height: usize,
+    /// Image columns of every camera.
+    #[serde(default)]
+    pub image_width: usize,
+}
+
+impl ActSpec {
+    /// A state-only policy.
+    pub fn state(state_dim: usize, env_state_dim: usize, action_dim: usize) -> Self {
+        Self {
+            state_dim,
+            env_state_dim,
+            action_dim,
+            n_cameras: 0,
+            image_height: 0,
+            image_width: 0,
+        }
+    }
 }

@@ -1,12 +1,14 @@
 //! ACT — Action Chunking with Transformers (Zhao et al., RSS 2023), as LeRobot implements it
 //! (`lerobot/policies/act/modeling_act.py`, lerobot 0.4.4): the same modules, parameter names,
 //! initialisation and post-norm layers, so a LeRobot ACT `model.safetensors` of the same
-//! configuration loads (`fixtures/act_lerobot`, checked by the parity test). State inputs only
-//! (robot state and, optionally, the environment state); camera inputs are not built yet.
+//! configuration loads (`fixtures/act_lerobot`, `fixtures/act_lerobot_image`, checked by the
+//! parity tests). Inputs: the robot state, optionally the environment state, optionally cameras
+//! through a ResNet18 backbone (one token per feature-map pixel).
 //!
 //! ```text
 //!  training only:  [CLS, state, a_1..a_K] → CVAE encoder → CLS → (μ, 2 log σ) → z = μ + σ·ε
-//!  always:         [proj(z), proj(state), proj(env_state)] + learned 1-D pos → encoder → memory
+//!  always:         [proj(z), proj(state), proj(env_state), proj(ResNet18(image)) per pixel]
+//!                  + learned 1-D pos / fixed 2-D sinusoidal pos → encoder → memory
 //!                  K zero queries + learned pos → decoder (self-attn, cross-attn on memory) → head → â_1..â_K
 //! ```
 //! At inference z is 0 (LeRobot) or drawn from the prior N(0, I) (DemoSpeedup's proxy samples).
@@ -17,9 +19,10 @@ use tch::{Device, Kind, Tensor};
 use super::config::{ActConfig, ActSpec, Activation};
 use crate::error::PolicyError;
 use crate::nn::{
-    activation, dropout_rng, embedding, sinusoidal_table, xavier, Dropout, LayerNorm, Linear,
-    MultiheadAttention,
+    activation, dropout_rng, embedding, sinusoidal_table, torch_default, xavier, Dropout,
+    LayerNorm, Linear, MultiheadAttention,
 };
+use crate::resnet::{self, ResNet18};
 
 /// One post-norm encoder layer (LeRobot's `ACTEncoderLayer`, `pre_norm = False`).
 #[derive(Debug)]
@@ -168,9 +171,21 @@ pub struct Act {
     encoder_env_state_input_proj: Option<Linear>,
     encoder_latent_input_proj: Linear,
     encoder_1d_feature_pos_embed: Tensor,
+    cameras: Option<Cameras>,
     decoder_pos_embed: Tensor,
     action_head: Linear,
     dropout_rng: DropRng,
+}
+
+/// The image path: backbone, 1×1 projection to the model width, and the fixed 2-D positions.
+#[derive(Debug)]
+struct Cameras {
+    backbone: ResNet18,
+    /// `encoder_img_feat_input_proj`, a 1×1 convolution `[D, 512, 1, 1]` with bias.
+    proj_weight: Tensor,
+    proj_bias: Tensor,
+    /// `[n_cameras · h · w, D]`: every camera's pixels carry the same table.
+    pos: Tensor,
 }
 
 /// What one forward pass returns.
@@ -232,7 +247,36 @@ impl Act {
             }
         });
         let n1d = 2 + (spec.env_state_dim > 0) as i64;
+        let cameras = if spec.n_cameras > 0 {
+            let (h, w) = resnet::feature_size(spec.image_height, spec.image_width);
+            if spec.image_height < 1 || spec.image_width < 1 {
+                return Err(PolicyError::Config {
+                    field: "image_height / image_width".into(),
+                    value: format!("{} / {}", spec.image_height, spec.image_width),
+                    expected: "≥ 1 each with cameras".into(),
+                });
+            }
+            let table = resnet::sinusoidal_2d(h, w, c.dim_model);
+            let fan_in = resnet::CHANNELS;
+            Some(Cameras {
+                backbone: ResNet18::new(&p / "backbone"),
+                proj_weight: (&p / "encoder_img_feat_input_proj").var(
+                    "weight",
+                    &[d, fan_in, 1, 1],
+                    torch_default(fan_in),
+                ),
+                proj_bias: (&p / "encoder_img_feat_input_proj").var(
+                    "bias",
+                    &[d],
+                    torch_default(fan_in),
+                ),
+                pos: table.repeat([spec.n_cameras as i64, 1]),
+            })
+        } else {
+            None
+        };
         Ok(Self {
+            cameras,
             vae,
             encoder: (0..c.n_encoder_layers)
                 .map(|i| EncoderLayer::new(&p / "encoder" / "layers" / i, c, true, &rng))
@@ -307,31 +351,83 @@ impl Act {
         Some((params.narrow(1, 0, l), params.narrow(1, l, l)))
     }
 
+    /// The observation's encoder tokens, without the latent: `[B, T_obs, D]` = [state,
+    /// env_state?, camera pixels…]. They do not depend on z, so labelling computes them once per
+    /// frame for all N samples.
+    ///
+    /// # Shapes
+    /// `state` `[B, S]`, `env_state` `[B, E]` (when the spec has one), `images` `[B, n_cameras,
+    /// 3, H, W]` normalised (when the spec has cameras).
+    ///
+    /// # Panics
+    /// When the spec has cameras and `images` is none.
+    pub fn observe(
+        &self,
+        state: &Tensor,
+        env_state: Option<&Tensor>,
+        images: Option<&Tensor>,
+    ) -> Tensor {
+        let mut tokens = vec![self
+            .encoder_robot_state_input_proj
+            .forward(state)
+            .unsqueeze(1)];
+        if let (Some(proj), Some(e)) = (&self.encoder_env_state_input_proj, env_state) {
+            tokens.push(proj.forward(e).unsqueeze(1));
+        }
+        if let Some(cams) = &self.cameras {
+            let img = images.expect("a policy with cameras needs images");
+            let b = img.size()[0];
+            let feat = cams.backbone.forward(&img.flatten(0, 1));
+            let feat = feat.conv2d(
+                &cams.proj_weight,
+                Some(&cams.proj_bias),
+                [1, 1],
+                [0, 0],
+                [1, 1],
+                1,
+            );
+            // [B·n, D, h, w] → [B, n·h·w, D], cameras in order, pixels row-major (LeRobot's order).
+            let d = feat.size()[1];
+            tokens.push(feat.flatten(2, 3).transpose(1, 2).reshape([b, -1, d]));
+        }
+        Tensor::cat(&tokens, 1)
+    }
+
     /// The chunk for given latents.
     ///
     /// # Shapes
-    /// `state` `[B, S]`, `env_state` `[B, E]` (when the spec has one), `latent` `[B, latent]`
-    /// → `[B, K, A]`.
+    /// `state` `[B, S]`, `env_state` `[B, E]`, `images` `[B, n_cameras, 3, H, W]` (as the spec
+    /// says), `latent` `[B, latent]` → `[B, K, A]`.
     pub fn decode(
         &self,
         state: &Tensor,
         env_state: Option<&Tensor>,
+        images: Option<&Tensor>,
         latent: &Tensor,
         train: bool,
     ) -> Tensor {
-        let mut tokens = vec![
-            self.encoder_latent_input_proj.forward(latent),
-            self.encoder_robot_state_input_proj.forward(state),
-        ];
-        if let (Some(proj), Some(e)) = (&self.encoder_env_state_input_proj, env_state) {
-            tokens.push(proj.forward(e));
+        self.decode_observed(&self.observe(state, env_state, images), latent, train)
+    }
+
+    /// The chunks for `[B·n, latent]` latents from `[B, T_obs, D]` observation tokens
+    /// ([`Act::observe`]): rows `i·n .. (i+1)·n` of the latents share observation `i`.
+    pub fn decode_observed(&self, obs: &Tensor, latent: &Tensor, train: bool) -> Tensor {
+        let (b_obs, b) = (obs.size()[0], latent.size()[0]);
+        let obs = if b == b_obs {
+            obs.shallow_clone()
+        } else {
+            obs.repeat_interleave_self_int(b / b_obs, 0, None)
+        };
+        let z = self.encoder_latent_input_proj.forward(latent).unsqueeze(1);
+        let mut mem = Tensor::cat(&[z, obs], 1);
+        let pos = match &self.cameras {
+            Some(c) => Tensor::cat(&[&self.encoder_1d_feature_pos_embed, &c.pos], 0),
+            None => self.encoder_1d_feature_pos_embed.shallow_clone(),
         }
-        let pos = self.encoder_1d_feature_pos_embed.unsqueeze(0);
-        let mut mem = Tensor::stack(&tokens, 1);
+        .unsqueeze(0);
         for layer in &self.encoder {
             mem = layer.forward(&mem, &pos, None, train);
         }
-        let b = state.size()[0];
         let (k, d) = (self.config.chunk_size as i64, self.config.dim_model as i64);
         let dpos = self.decoder_pos_embed.unsqueeze(0);
         // The decoder's input is zeros, so at inference (no dropout) everything before the
@@ -339,19 +435,33 @@ impl Act {
         // one that broadcasts at the cross-attention (~40 % of a 1-layer decoder's work). In
         // training, dropout masks must differ per row, so the batch is materialised.
         let rows = if train { b } else { 1 };
-        let mut x = Tensor::zeros([rows, k, d], (Kind::Float, state.device()));
+        let mut x = Tensor::zeros([rows, k, d], (Kind::Float, latent.device()));
         for layer in &self.decoder {
             x = layer.forward(&x, &mem, &dpos, &pos, train);
         }
         self.action_head.forward(&self.decoder_norm.forward(&x))
     }
 
+    /// Loads torchvision `resnet18` weights into the backbone (see
+    /// [`ResNet18::load_torchvision`]).
+    pub fn load_pretrained_backbone(&self, path: &std::path::Path) -> Result<(), PolicyError> {
+        match &self.cameras {
+            Some(c) => c.backbone.load_torchvision(path),
+            None => Err(PolicyError::Input(format!(
+                "backbone weights {}: this policy has no cameras",
+                path.display()
+            ))),
+        }
+    }
+
     /// Training/validation pass: with the CVAE, z = μ + σ·`noise` (`noise` ~ N(0, I), `[B,
     /// latent]`); without it, z = 0. `train` switches dropout.
+    #[allow(clippy::too_many_arguments)]
     pub fn forward(
         &self,
         state: &Tensor,
         env_state: Option<&Tensor>,
+        images: Option<&Tensor>,
         action: &Tensor,
         action_is_pad: &Tensor,
         noise: &Tensor,
@@ -361,7 +471,7 @@ impl Act {
             Some((mu, ls)) => {
                 let z = &mu + (&ls / 2.0).exp() * noise;
                 ActOutput {
-                    chunk: self.decode(state, env_state, &z, train),
+                    chunk: self.decode(state, env_state, images, &z, train),
                     mu: Some(mu),
                     log_sigma_x2: Some(ls),
                 }
@@ -370,6 +480,7 @@ impl Act {
                 chunk: self.decode(
                     state,
                     env_state,
+                    images,
                     &self.zero_latent(state.size()[0], state.device()),
                     train,
                 ),

@@ -144,9 +144,31 @@ impl ActPolicy {
             }
             None => None,
         };
+        let images = match &self.norm.images {
+            Some(img) => {
+                let mut px = Vec::with_capacity(img.frame_bytes());
+                for name in &img.cameras {
+                    let cam = obs.images.iter().find(|c| &c.name == name).ok_or_else(|| {
+                        format!("observation: expected an image of camera `{name}` (the policy sees it), found none — the runner must render it")
+                    })?;
+                    if (cam.height, cam.width) != (img.height, img.width)
+                        || cam.rgb.len() != img.height * img.width * 3
+                    {
+                        return Err(format!(
+                            "observation camera `{name}`: expected a {}×{} RGB image (the training size), found {}×{}",
+                            img.height, img.width, cam.height, cam.width
+                        ));
+                    }
+                    px.extend_from_slice(&cam.rgb);
+                }
+                Some(img.tensor(&px, 1))
+            }
+            None => None,
+        };
         let chunk = tch::no_grad(|| {
             let z = self.act.zero_latent(1, Device::Cpu);
-            self.act.decode(&state, env.as_ref(), &z, false)
+            self.act
+                .decode(&state, env.as_ref(), images.as_ref(), &z, false)
         });
         Vec::<f32>::try_from(chunk.flatten(0, -1)).map_err(|e| e.to_string())
     }
