@@ -485,3 +485,75 @@ fn act_train_label_eval_and_run_are_deterministic() {
     );
     assert!(tmp.path().join("run_a/report.html").is_file());
 }
+
+/// The main job on the `top` camera (ResNet18 from scratch, tiny): record with rendering, train
+/// on images, label, train the fast policy, evaluate with a camera rendering every step; labels
+/// from the image proxy are reproduced exactly.
+#[test]
+fn image_run_end_to_end() {
+    let tmp = tempfile::tempdir().unwrap();
+    let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../third_party/aloha-assets");
+    let out = tmp.path().join("run");
+    let o = run_ok(
+        &[
+            "run",
+            "--image-size",
+            "64x48",
+            "--episodes",
+            "3",
+            "--style",
+            "scripted",
+            "--chunk",
+            "10",
+            "--proxy-steps",
+            "10",
+            "--fast-steps",
+            "10",
+            "--batch-size",
+            "4",
+            "--samples",
+            "2",
+            "--eval-episodes",
+            "2",
+        ],
+        &[("--assets", &assets), ("--out", &out)],
+    );
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("on the top camera (64x48)"), "{stdout}");
+    for policy in ["proxy", "fast"] {
+        let pf = read_json(&out.join(policy).join("policy.json"));
+        assert_eq!(
+            (
+                &pf["spec"]["n_cameras"],
+                &pf["spec"]["image_height"],
+                &pf["spec"]["image_width"]
+            ),
+            (&1.into(), &48.into(), &64.into()),
+            "{policy}"
+        );
+        assert_eq!(
+            pf["spec"]["env_state_dim"], 0,
+            "the paper's observation: qpos + camera"
+        );
+        let norm = read_json(&out.join(policy).join("normalization.json"));
+        assert_eq!(norm["images"]["cameras"][0], "top");
+    }
+    for eval in ["eval_origin", "eval_demospeedup"] {
+        let m = read_json(&out.join(eval).join("metrics.json"));
+        assert_eq!(m["per_episode"].as_array().unwrap().len(), 2, "{eval}");
+    }
+    // Labelling again from the image proxy gives the same entropy, bit for bit.
+    let again = tmp.path().join("label_again");
+    run_ok(
+        &["label", "--samples", "2"],
+        &[
+            ("--proxy", &out.join("proxy")),
+            ("--dataset", &out.join("demos")),
+            ("--out", &again),
+        ],
+    );
+    assert_eq!(
+        read_json(&again.join("entropy.json"))["episodes"],
+        read_json(&out.join("label/entropy.json"))["episodes"]
+    );
+}

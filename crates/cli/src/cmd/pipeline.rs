@@ -81,6 +81,14 @@ pub struct Args {
     /// Gripper gain of the DemoSpeedup policy's evaluation (`true`: kp 400 as the paper).
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub high_gain_gripper: bool,
+    /// Observe the `top` camera at this size, "WxH", through ResNet18 (with qpos, without the
+    /// object state — the paper's observation) instead of state only. Slow on CPU: ~0.9 GFLOP
+    /// per 128×96 image, 22 GFLOP at 640×480.
+    #[arg(long)]
+    pub image_size: Option<String>,
+    /// Rendering quality of the images (`fast` or `scene`), recorded and evaluated alike.
+    #[arg(long, default_value = "fast", value_parser = |s: &str| super::parse_kebab::<demospeedup_sim::render::Quality>(s, &["scene", "fast"]))]
+    pub quality: demospeedup_sim::render::Quality,
     /// Seed of everything else (demonstrations, initialisation, batches, samples).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -141,22 +149,41 @@ pub fn run(args: Args) -> Result<()> {
         timings.insert(name.into(), Value::from(t.elapsed().as_secs_f64()));
     };
 
+    let image = image_size(&args)?;
     let t = Instant::now();
     if !done(&demos, "record") {
-        super::record::run(stage_args(vec![
-            "--task".into(),
-            args.task.name().into(),
-            "--episodes".into(),
-            args.episodes.to_string(),
-            "--style".into(),
-            super::kebab_name(args.style),
-            "--seed".into(),
-            seed.clone(),
-            "--out".into(),
-            s(&demos),
-            "--assets".into(),
-            s(&args.assets),
-        ])?)?;
+        let mut render = Vec::new();
+        if let Some((w, h)) = image {
+            render = vec![
+                "--render".into(),
+                "--width".into(),
+                w.to_string(),
+                "--height".into(),
+                h.to_string(),
+                "--quality".into(),
+                super::kebab_name(args.quality),
+            ];
+        }
+        super::record::run(stage_args(
+            [
+                vec![
+                    "--task".into(),
+                    args.task.name().into(),
+                    "--episodes".into(),
+                    args.episodes.to_string(),
+                    "--style".into(),
+                    super::kebab_name(args.style),
+                    "--seed".into(),
+                    seed.clone(),
+                    "--out".into(),
+                    s(&demos),
+                    "--assets".into(),
+                    s(&args.assets),
+                ],
+                render,
+            ]
+            .concat(),
+        )?)?;
     }
     lap("record", t);
 
@@ -180,6 +207,9 @@ pub fn run(args: Args) -> Result<()> {
             seed.clone(),
             "--resume".into(),
         ];
+        if image.is_some() {
+            v.extend(["--camera".into(), "top".into(), "--no-env-state".into()]);
+        }
         match plan {
             Some(p) => v.extend(["--plan".into(), s(p)]),
             None => v.extend(["--chunk".into(), args.chunk.to_string()]),
@@ -265,6 +295,8 @@ pub fn run(args: Args) -> Result<()> {
             s(dir),
             "--assets".into(),
             s(&args.assets),
+            "--quality".into(),
+            super::kebab_name(args.quality),
         ]
     };
     let t = Instant::now();
@@ -335,11 +367,14 @@ pub fn table(
         )
     };
     let mut t = format!(
-        "{} · {} demonstrations ({}) · ACT {} · {} rollouts each · seed {}\n",
+        "{} · {} demonstrations ({}) · ACT {}{} · {} rollouts each · seed {}\n",
         args.task.name(),
         args.episodes,
         super::kebab_name(args.style),
         super::kebab_name(args.preset),
+        args.image_size
+            .as_ref()
+            .map_or(String::new(), |s| format!(" on the top camera ({s})")),
         args.eval_episodes,
         args.seed
     );
@@ -382,6 +417,8 @@ struct RunToml {
     eval_episodes: usize,
     eval_seed: u64,
     high_gain_gripper: bool,
+    image_size: Option<String>,
+    quality: String,
     seed: u64,
 }
 
@@ -407,13 +444,28 @@ impl From<&Args> for RunToml {
             eval_episodes: a.eval_episodes,
             eval_seed: a.eval_seed,
             high_gain_gripper: a.high_gain_gripper,
+            image_size: a.image_size.clone(),
+            quality: super::kebab_name(a.quality),
             seed: a.seed,
         }
     }
 }
 
+/// `--image-size WxH` as (width, height).
+fn image_size(args: &Args) -> Result<Option<(usize, usize)>> {
+    let Some(text) = &args.image_size else {
+        return Ok(None);
+    };
+    text.split_once('x')
+        .and_then(|(w, h)| Some((w.parse::<usize>().ok()?, h.parse::<usize>().ok()?)))
+        .filter(|&(w, h)| (1..=4096).contains(&w) && (1..=4096).contains(&h))
+        .map(Some)
+        .with_context(|| format!("--image-size: expected WxH (e.g. 128x96), found `{text}`"))
+}
+
 /// Refuses flags that cannot work before any stage starts.
 pub fn check(args: &Args) -> Result<()> {
+    image_size(args)?;
     if args.episodes < 2 {
         bail!(
             "--episodes: expected ≥ 2 (one is held out for validation), found {}",
