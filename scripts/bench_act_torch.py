@@ -1,11 +1,12 @@
 """Training steps/s of LeRobot's ACT in PyTorch, for comparison with ours (not a test).
 
-    .venv-lerobot/bin/python scripts/bench_act_torch.py [--preset cpu|paper] [--batch 32] [--steps 30]
-    cargo run --release -p demospeedup-policy --example bench_train -- --preset cpu --batch 32 --steps 30
+    .venv-lerobot/bin/python scripts/bench_act_torch.py [--preset cpu|paper] [--batch 32] [--steps 30] [--image 96x128]
+    cargo run --release -p demospeedup-policy --example bench_train -- --preset cpu --batch 32 --steps 30 [--image 96x128]
 
 Same network (LeRobot's ACTPolicy with our preset's sizes: state 14, env state 7, action 14,
 K 50), same loss (L1 + 10·KL), AdamW (lr 1e-4, weight decay 1e-4), grad-norm clip 10, dropout 0.1,
-random normalised data, all CPU threads. Reports the median of 3 timed rounds after 3 warm-up steps.
+random normalised data, all CPU threads. With `--image HxW`, one `top` camera of that size through
+ResNet18 (from scratch, FrozenBatchNorm2d) and no environment state. Reports the median of 3 timed rounds after 3 warm-up steps.
 """
 
 import argparse
@@ -30,27 +31,31 @@ def main():
     ap.add_argument("--preset", default="cpu", choices=PRESETS)
     ap.add_argument("--batch", type=int, default=32)
     ap.add_argument("--steps", type=int, default=30)
+    ap.add_argument("--image", default=None, help="HxW: train on one camera of this size")
     a = ap.parse_args()
     torch.set_num_threads(os.cpu_count() or 1)
     torch.manual_seed(0)
+    b = a.batch
+    features = {"observation.state": PolicyFeature(type=FeatureType.STATE, shape=(14,))}
+    batch = {"observation.state": torch.randn(b, 14)}
+    if a.image:
+        h, w = (int(v) for v in a.image.split("x"))
+        features["observation.images.top"] = PolicyFeature(type=FeatureType.VISUAL, shape=(3, h, w))
+        batch["observation.images.top"] = torch.randn(b, 3, h, w)
+    else:
+        features["observation.environment_state"] = PolicyFeature(type=FeatureType.ENV, shape=(7,))
+        batch["observation.environment_state"] = torch.randn(b, 7)
+    batch["action"] = torch.randn(b, 50, 14)
+    batch["action_is_pad"] = torch.zeros(b, 50, dtype=torch.bool)
     cfg = ACTConfig(
-        input_features={
-            "observation.state": PolicyFeature(type=FeatureType.STATE, shape=(14,)),
-            "observation.environment_state": PolicyFeature(type=FeatureType.ENV, shape=(7,)),
-        },
+        input_features=features,
+        pretrained_backbone_weights=None,
         output_features={"action": PolicyFeature(type=FeatureType.ACTION, shape=(14,))},
         chunk_size=50, n_action_steps=50, latent_dim=32, dropout=0.1, kl_weight=10.0, **PRESETS[a.preset],
     )
     policy = ACTPolicy(cfg)
     policy.train()
     opt = torch.optim.AdamW(policy.parameters(), lr=1e-4, weight_decay=1e-4)
-    b = a.batch
-    batch = {
-        "observation.state": torch.randn(b, 14),
-        "observation.environment_state": torch.randn(b, 7),
-        "action": torch.randn(b, 50, 14),
-        "action_is_pad": torch.zeros(b, 50, dtype=torch.bool),
-    }
 
     def step():
         loss, _ = policy.forward(batch)
@@ -68,7 +73,7 @@ def main():
             step()
         rates.append(a.steps / (time.perf_counter() - t))
     n = sum(p.numel() for p in policy.parameters())
-    print(f"pytorch {torch.__version__} ({torch.get_num_threads()} threads) ACT {a.preset}: {n} parameters, batch {b}: "
+    print(f"pytorch {torch.__version__} ({torch.get_num_threads()} threads) ACT {a.preset}{' image ' + a.image if a.image else ''}: {n} parameters, batch {b}: "
           f"{statistics.median(rates):.2f} steps/s (rounds {', '.join(f'{r:.2f}' for r in rates)})")
 
 

@@ -131,7 +131,7 @@ impl CameraStream {
             CameraSource::Video { file, .. } => Err(DataError::unsupported(
                 file,
                 format!("decoding video frames of `{}`", self.name),
-                "this version reads LeRobot video features as paths and timestamps only; frame decoding (AV1/h264) comes with the image-policy work — use state observations for now",
+                "this version reads LeRobot video features as paths and timestamps only (no AV1/h264 decoder is built in); train on state observations, or convert the dataset to ACT/ALOHA HDF5 images",
             )),
         }
     }

@@ -1,12 +1,13 @@
 //! Training steps/s of our ACT through the real training loop (batch assembly, AdamW, clipping),
-//! on random data shaped as ALOHA's (state 14, env state 7, action 14, K 50) — compare with
+//! on random data shaped as ALOHA's (state 14, env state 7, action 14, K 50; with `--image HxW`
+//! one `top` camera of that size instead of the env state) — compare with
 //! `scripts/bench_act_torch.py` (BENCHMARKS.md).
 //!
-//!     cargo run --release -p demospeedup-policy --example bench_train -- --preset cpu --batch 32 --steps 30
+//!     cargo run --release -p demospeedup-policy --example bench_train -- --preset cpu --batch 32 --steps 30 [--image 96x128]
 
 use std::time::Instant;
 
-use demospeedup_data::{Dataset, Episode, Feature, Format, Matrix};
+use demospeedup_data::{CameraSource, CameraStream, Dataset, Episode, Feature, Format, Matrix};
 use demospeedup_policy::act::{Act, ActConfig, ActSpec, Preset};
 use demospeedup_policy::normalize::{ActionNorm, Normalizer};
 use demospeedup_policy::train::{train, CheckpointDir, TrainConfig, TrainingData};
@@ -27,6 +28,12 @@ fn main() {
     };
     let batch: usize = get("--batch", "32").parse().unwrap_or(32);
     let steps: usize = get("--steps", "30").parse().unwrap_or(30);
+    let image: Option<(usize, usize)> = argv
+        .iter()
+        .position(|a| a == "--image")
+        .and_then(|i| argv.get(i + 1))
+        .and_then(|s| s.split_once('x'))
+        .and_then(|(h, w)| Some((h.parse().ok()?, w.parse().ok()?)));
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     let mut m = |rows: usize, cols: usize| {
         Matrix::new(
@@ -35,6 +42,26 @@ fn main() {
             (0..rows * cols).map(|_| rng.gen::<f32>()).collect(),
         )
     };
+    let mut pixel_rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let mut pixels = |n: usize| -> std::sync::Arc<Vec<u8>> {
+        let mut v = vec![0u8; n];
+        pixel_rng.fill(&mut v[..]);
+        std::sync::Arc::new(v)
+    };
+    let cameras = |px: std::sync::Arc<Vec<u8>>| match image {
+        Some((h, w)) => vec![CameraStream {
+            name: "top".into(),
+            height: h,
+            width: w,
+            frames: 400,
+            source: CameraSource::Memory { pixels: px },
+            frame_map: None,
+        }],
+        None => vec![],
+    };
+    let px: Vec<_> = (0..10)
+        .map(|_| pixels(image.map_or(0, |(h, w)| 400 * h * w * 3)))
+        .collect();
     let episodes = (0..10)
         .map(|i| Episode {
             index: i,
@@ -44,7 +71,7 @@ fn main() {
                 name: "env_state".into(),
                 values: m(400, 7),
             }],
-            cameras: vec![],
+            cameras: cameras(px[i].clone()),
             phases: None,
             source: "random".into(),
             provenance: None,
@@ -58,9 +85,15 @@ fn main() {
         tasks: vec![],
         episodes,
     };
-    let norm = Normalizer::from_dataset(&ds, true, ActionNorm::Std).expect("stats");
+    let cams: Vec<String> = image.iter().map(|_| "top".to_string()).collect();
+    let norm = Normalizer::from_dataset(&ds, image.is_none(), ActionNorm::Std)
+        .and_then(|n| n.with_cameras(&ds, &cams))
+        .expect("stats");
     let data = TrainingData::new(&ds, &norm, 50, None).expect("data");
-    let spec = ActSpec::state(14, 7, 14);
+    let mut spec = ActSpec::state(14, if image.is_some() { 0 } else { 7 }, 14);
+    if let Some((h, w)) = image {
+        (spec.n_cameras, spec.image_height, spec.image_width) = (1, h, w);
+    }
     let mut vs = tch::nn::VarStore::new(tch::Device::Cpu);
     let act = Act::new(vs.root() / "model", &ActConfig::preset(preset), spec).expect("model");
     let n: i64 = vs
@@ -108,9 +141,10 @@ fn main() {
     }
     rates.sort_by(f64::total_cmp);
     println!(
-        "tch {} threads ACT {:?}: {n} parameters, batch {batch}: {:.2} steps/s (rounds {})",
+        "tch {} threads ACT {:?}{}: {n} parameters, batch {batch}: {:.2} steps/s (rounds {})",
         tch::get_num_threads(),
         preset,
+        image.map_or(String::new(), |(h, w)| format!(" image {h}x{w}")),
         rates[rates.len() / 2],
         rates
             .iter()

@@ -21,7 +21,8 @@ fn frame_rng(seed: u64, episode: usize, t: usize) -> ChaCha8Rng {
 }
 
 /// `[T, N, K, A]` samples for episode `e` of `data`, decoding `frames_per_batch` frames × `n`
-/// samples per forward pass.
+/// samples per forward pass, in the model's precision ([`Act::kind`]: f32, or bf16 for a proxy
+/// cast with `VarStore::bfloat16`); the samples are returned as f32 either way.
 pub fn sample_episode(
     act: &Act,
     data: &TrainingData,
@@ -48,12 +49,20 @@ pub fn sample_episode(
         let t1 = (t0 + frames_per_batch).min(len);
         let f = (t1 - t0) as i64;
         let o = data.observations(e, t0..t1);
+        let kind = act.kind();
+        let cast = |x: Option<&Tensor>| x.map(|x| x.to_kind(kind));
         // The observation tokens (backbone included) once per frame, shared by its N latents.
-        let tokens = act.observe(&o.state, o.env_state.as_ref(), o.images.as_ref());
+        let tokens = act.observe(
+            &o.state.to_kind(kind),
+            cast(o.env_state.as_ref()).as_ref(),
+            cast(o.images.as_ref()).as_ref(),
+        );
         let z: Vec<Tensor> = (t0..t1)
             .map(|t| normals(&mut frame_rng(seed, e, t), n, l))
             .collect();
-        let chunk = act.decode_observed(&tokens, &Tensor::cat(&z, 0), false);
+        let chunk = act
+            .decode_observed(&tokens, &Tensor::cat(&z, 0).to_kind(kind), false)
+            .to_kind(tch::Kind::Float);
         debug_assert_eq!(chunk.size()[0], f * n as i64);
         out.extend(Vec::<f32>::try_from(chunk.flatten(0, -1))?);
         t0 = t1;

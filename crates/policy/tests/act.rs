@@ -273,6 +273,30 @@ fn checkpoint_round_trip_gives_identical_outputs_and_samples_follow_z() {
         first, second,
         "two samples of one frame must differ (different z)"
     );
+    // In bf16 (label --precision bf16): the same latents, samples within bf16 rounding of f32's,
+    // reproduced exactly.
+    let mut vs_bf = VarStore::new(Device::Cpu);
+    let act_bf = Act::new(vs_bf.root() / "model", act.config(), act.spec()).unwrap();
+    load_weights(&mut vs_bf, &path).unwrap();
+    vs_bf.bfloat16();
+    assert_eq!(act_bf.kind(), Kind::BFloat16);
+    let h = sample_episode(&act_bf, &data, 1, 5, 4, 7).unwrap();
+    assert_eq!(
+        h.as_slice(),
+        sample_episode(&act_bf, &data, 1, 5, 3, 7)
+            .unwrap()
+            .as_slice()
+    );
+    let scale = a.as_slice().iter().fold(0f32, |m, v| m.max(v.abs()));
+    let worst = a
+        .as_slice()
+        .iter()
+        .zip(h.as_slice())
+        .fold(0f32, |m, (x, y)| m.max((x - y).abs()));
+    assert!(
+        worst > 0.0 && worst < 0.05 * scale,
+        "bf16 off by {worst} (scale {scale})"
+    );
 }
 
 #[test]

@@ -55,6 +55,11 @@ pub struct Args {
     pub min_samples: usize,
     #[command(flatten)]
     pub plan: super::plan::Options,
+    /// Arithmetic of the proxy's forward passes: `f32` (exact, the default) or `bf16` (weights and
+    /// activations in bfloat16: several times faster on CPUs with AMX / AVX-512 BF16, samples
+    /// rounded to ~3 significant digits — BENCHMARKS.md measures what that does to the labels).
+    #[arg(long, default_value = "f32", value_parser = ["f32", "bf16"])]
+    pub precision: String,
     /// Threads for libtorch (default: all cores).
     #[arg(long)]
     pub threads: Option<i32>,
@@ -70,7 +75,10 @@ pub fn run(args: Args) -> Result<()> {
             args.out.display()
         );
     }
-    let proxy = load(&args.proxy, args.checkpoint)?;
+    let mut proxy = load(&args.proxy, args.checkpoint)?;
+    if args.precision == "bf16" {
+        proxy.vs.bfloat16();
+    }
     let dataset = args
         .dataset
         .clone()
@@ -149,6 +157,7 @@ pub fn run(args: Args) -> Result<()> {
         "label",
         serde_json::json!({
             "episodes": ds.episodes.len(), "frames": frames, "N": args.samples, "K": k,
+            "precision": args.precision,
             "sampling_seconds": sample_s, "entropy_seconds": entropy_s,
             "frames_per_second": frames as f64 / (sample_s + entropy_s).max(1e-9),
             "sample_chunks_per_second": (frames * args.samples) as f64 / sample_s.max(1e-9),
@@ -186,6 +195,7 @@ struct LabelToml<'a> {
     samples: usize,
     checkpoint: String,
     frames_per_batch: usize,
+    precision: &'a str,
     seed: u64,
     estimator: &'a str,
     bandwidth: f64,
@@ -199,6 +209,7 @@ impl<'a> LabelToml<'a> {
             samples: a.samples,
             checkpoint: super::kebab_name(a.checkpoint),
             frames_per_batch: a.frames_per_batch,
+            precision: &a.precision,
             seed: a.seed,
             estimator,
             bandwidth: a.bandwidth,

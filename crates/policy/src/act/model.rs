@@ -313,6 +313,12 @@ impl Act {
             <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed);
     }
 
+    /// The element type of its weights (`Float`, or `BFloat16` after `VarStore::bfloat16`):
+    /// inputs must come in this kind.
+    pub fn kind(&self) -> Kind {
+        self.action_head.weight.kind()
+    }
+
     /// The configuration it was built from.
     pub fn config(&self) -> &ActConfig {
         &self.config
@@ -421,7 +427,13 @@ impl Act {
         let z = self.encoder_latent_input_proj.forward(latent).unsqueeze(1);
         let mut mem = Tensor::cat(&[z, obs], 1);
         let pos = match &self.cameras {
-            Some(c) => Tensor::cat(&[&self.encoder_1d_feature_pos_embed, &c.pos], 0),
+            Some(c) => Tensor::cat(
+                &[
+                    self.encoder_1d_feature_pos_embed.shallow_clone(),
+                    c.pos.to_kind(latent.kind()),
+                ],
+                0,
+            ),
             None => self.encoder_1d_feature_pos_embed.shallow_clone(),
         }
         .unsqueeze(0);
@@ -435,7 +447,7 @@ impl Act {
         // one that broadcasts at the cross-attention (~40 % of a 1-layer decoder's work). In
         // training, dropout masks must differ per row, so the batch is materialised.
         let rows = if train { b } else { 1 };
-        let mut x = Tensor::zeros([rows, k, d], (Kind::Float, latent.device()));
+        let mut x = Tensor::zeros([rows, k, d], (latent.kind(), latent.device()));
         for layer in &self.decoder {
             x = layer.forward(&x, &mem, &dpos, &pos, train);
         }
