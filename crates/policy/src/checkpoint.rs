@@ -51,24 +51,38 @@ pub fn read_tensors(path: &Path) -> Result<HashMap<String, Tensor>, PolicyError>
 pub fn load_weights(vs: &mut VarStore, path: &Path) -> Result<(), PolicyError> {
     let file = read_tensors(path)?;
     let _guard = tch::no_grad_guard();
-    for (name, mut var) in named_variables(vs) {
-        let src = file.get(&name).ok_or_else(|| {
-            PolicyError::file(
-                path,
-                format!("tensor `{name}`: expected by the model's configuration, not in the file"),
-            )
-        })?;
-        if src.size() != var.size() {
-            return Err(PolicyError::file(
-                path,
-                format!(
-                    "tensor `{name}`: expected shape {:?}, found {:?}",
-                    var.size(),
-                    src.size()
-                ),
-            ));
-        }
-        var.copy_(&src.to_kind(var.kind()));
+    for (name, var) in named_variables(vs) {
+        copy_checked(
+            path,
+            &name,
+            &var,
+            file.get(&name),
+            "expected by the model's configuration, not in the file",
+        )?;
     }
+    Ok(())
+}
+
+/// Copies `src` (tensor `name` of file `path`) into `dst` after checking its shape; `missing`
+/// says what was expected when the file lacks it. Callers hold a no-grad guard.
+pub(crate) fn copy_checked(
+    path: &Path,
+    name: &str,
+    dst: &Tensor,
+    src: Option<&Tensor>,
+    missing: &str,
+) -> Result<(), PolicyError> {
+    let src = src.ok_or_else(|| PolicyError::file(path, format!("tensor `{name}`: {missing}")))?;
+    if src.size() != dst.size() {
+        return Err(PolicyError::file(
+            path,
+            format!(
+                "tensor `{name}`: expected shape {:?}, found {:?}",
+                dst.size(),
+                src.size()
+            ),
+        ));
+    }
+    dst.shallow_clone().copy_(&src.to_kind(dst.kind()));
     Ok(())
 }

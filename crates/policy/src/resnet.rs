@@ -11,7 +11,7 @@ use std::path::Path as FsPath;
 use tch::nn::{Init, Path};
 use tch::Tensor;
 
-use crate::checkpoint::read_tensors;
+use crate::checkpoint::{copy_checked, read_tensors};
 use crate::error::PolicyError;
 
 /// Channels of `layer4`'s feature map (torchvision's `fc.in_features`).
@@ -234,24 +234,8 @@ impl ResNet18 {
         for (name, t) in &self.named {
             let found = ["", "model.backbone.", "backbone."]
                 .iter()
-                .find_map(|pre| file.get(&format!("{pre}{name}")))
-                .ok_or_else(|| {
-                    PolicyError::file(
-                        path,
-                        format!("tensor `{name}`: expected a torchvision resnet18 weight (state-dict names, e.g. `conv1.weight`, `layer1.0.bn1.running_mean`), not found"),
-                    )
-                })?;
-            if found.size() != t.size() {
-                return Err(PolicyError::file(
-                    path,
-                    format!(
-                        "tensor `{name}`: expected shape {:?}, found {:?}",
-                        t.size(),
-                        found.size()
-                    ),
-                ));
-            }
-            t.shallow_clone().copy_(&found.to_kind(tch::Kind::Float));
+                .find_map(|pre| file.get(&format!("{pre}{name}")));
+            copy_checked(path, name, t, found, "expected a torchvision resnet18 weight (state-dict names, e.g. `conv1.weight`, `layer1.0.bn1.running_mean`), not found")?;
         }
         Ok(())
     }

@@ -5,12 +5,14 @@
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
-use demospeedup_data::{Dataset, Episode, Feature, Format, Matrix};
+use demospeedup_data::{Dataset, Episode, Feature, Matrix};
 use demospeedup_policy::act::{Act, ActConfig, ActSpec, Activation, Preset};
 use demospeedup_policy::checkpoint::{load_weights, named_variables, read_tensors, save_weights};
 use demospeedup_policy::normalize::{ActionNorm, Normalizer};
 use demospeedup_policy::sample::sample_episode;
 use demospeedup_policy::train::{train, CheckpointDir, TrainConfig, TrainingData};
+mod common;
+use common::{max_diff, torch_rng};
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
@@ -36,10 +38,6 @@ fn lerobot_config() -> (ActConfig, ActSpec) {
         ..ActConfig::preset(Preset::Cpu)
     };
     (c, ActSpec::state(14, 7, 14))
-}
-
-fn max_diff(a: &Tensor, b: &Tensor) -> f64 {
-    (a - b).abs().max().double_value(&[])
 }
 
 #[test]
@@ -149,14 +147,7 @@ fn toy_dataset(episodes: usize, len: usize) -> Dataset {
             }
         })
         .collect();
-    Dataset {
-        root: "toy".into(),
-        format: Format::ActHdf5,
-        fps: 50.0,
-        robot: None,
-        tasks: vec![],
-        episodes: eps,
-    }
+    common::dataset(eps)
 }
 
 fn tiny_config() -> ActConfig {
@@ -171,14 +162,6 @@ fn tiny_config() -> ActConfig {
         latent_dim: 4,
         ..ActConfig::preset(Preset::Cpu)
     }
-}
-
-/// libtorch's generator (initialisation, dropout) is process-global and tests run on threads:
-/// whatever draws from it holds this lock.
-static TORCH_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-fn torch_rng() -> std::sync::MutexGuard<'static, ()> {
-    TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// Callers hold `torch_rng()`.

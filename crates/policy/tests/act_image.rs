@@ -6,20 +6,17 @@ use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use demospeedup_data::{CameraSource, CameraStream, Dataset, Episode, Format, Matrix};
+use demospeedup_data::{CameraSource, CameraStream, Dataset, Episode, Matrix};
 use demospeedup_policy::act::{Act, ActConfig, ActSpec, Preset};
 use demospeedup_policy::checkpoint::{load_weights, named_variables, read_tensors, save_tensors};
 use demospeedup_policy::normalize::{ActionNorm, Normalizer};
 use demospeedup_policy::resnet::ResNet18;
 use demospeedup_policy::sample::sample_episode;
 use demospeedup_policy::train::{train, CheckpointDir, TrainConfig, TrainingData};
+mod common;
+use common::{max_diff, torch_rng};
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
-
-static TORCH_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
-fn torch_rng() -> std::sync::MutexGuard<'static, ()> {
-    TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner())
-}
 
 fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -81,10 +78,6 @@ fn backbone_value(name: &str, shape: &[i64], k: u64) -> Tensor {
         })
         .collect();
     Tensor::from_slice(&v).view(shape)
-}
-
-fn max_diff(a: &Tensor, b: &Tensor) -> f64 {
-    (a - b).abs().max().double_value(&[])
 }
 
 #[test]
@@ -271,14 +264,7 @@ fn image_dataset(episodes: usize, len: usize) -> Dataset {
             }
         })
         .collect();
-    Dataset {
-        root: "toy".into(),
-        format: Format::ActHdf5,
-        fps: 50.0,
-        robot: None,
-        tasks: vec![],
-        episodes: eps,
-    }
+    common::dataset(eps)
 }
 
 #[test]
