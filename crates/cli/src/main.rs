@@ -53,6 +53,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    demospeedup_policy::keep_freed_memory();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Inspect(a) => cmd::inspect::run(a),

@@ -14,6 +14,8 @@ use demospeedup_policy::train::{train, CheckpointDir, TrainConfig, TrainingData}
 use rand::{Rng, SeedableRng};
 
 fn main() {
+    // As the binary does (allocator settings).
+    demospeedup_policy::keep_freed_memory();
     let argv: Vec<String> = std::env::args().collect();
     let get = |k: &str, d: &str| -> String {
         argv.iter()

@@ -21,3 +21,18 @@ pub mod sample;
 pub mod train;
 
 pub use error::PolicyError;
+
+/// Lets freed memory stay in the process heap for reuse (glibc). libtorch allocates every
+/// activation afresh; blocks above glibc's mmap threshold become a new mapping each time, whose
+/// pages fault in on first touch — about a quarter of a labelling pass (32 frames × 10 samples:
+/// 32 MB feed-forward activations). The threshold goes to its maximum (32 MiB) and trimming
+/// off, so such blocks are recycled; the process keeps its peak heap until it exits.
+/// Process-wide: the binary calls it once at start.
+pub fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets allocator parameters; called before any threads allocate.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
+    }
+}
