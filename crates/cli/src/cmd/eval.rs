@@ -176,6 +176,7 @@ pub fn run(args: Args) -> Result<()> {
             episodes: args.episodes,
             high_gain_gripper: high_gain,
             max_steps,
+            quality: super::kebab_name(args.quality),
         },
     )?;
     crate::run::write_json(&args.out.join("metrics.json"), &m)?;
@@ -265,4 +266,6 @@ struct EvalToml<'a> {
     episodes: usize,
     high_gain_gripper: bool,
     max_steps: usize,
+    /// Rendering quality of an image policy's camera.
+    quality: String,
 }
