@@ -209,14 +209,7 @@ fn write_videos<'p>(
     if args.video == 0 {
         return Ok(());
     }
-    let (w, h) = args
-        .video_size
-        .split_once('x')
-        .and_then(|(a, b)| Some((a.parse::<usize>().ok()?, b.parse::<usize>().ok()?)))
-        .filter(|(a, b)| *a > 0 && *b > 0 && *a <= 4096 && *b <= 4096)
-        .ok_or_else(|| {
-            anyhow::anyhow!("--video-size: expected WxH, found `{}`", args.video_size)
-        })?;
+    let (w, h) = super::parse_size("--video-size", &args.video_size)?;
     let mut camera = Camera::top(model, w, h, Quality::Fast)?;
     let mut seen = match observe {
         Some(c) => Some(Camera::top(model, c.width, c.height, c.quality)?),

@@ -38,6 +38,14 @@ pub fn kebab_name<T: serde::Serialize>(v: T) -> String {
         .unwrap_or_default()
 }
 
+/// An image size flag, "WxH" (each 1–4096), as (width, height).
+pub fn parse_size(flag: &str, text: &str) -> anyhow::Result<(usize, usize)> {
+    text.split_once('x')
+        .and_then(|(w, h)| Some((w.parse::<usize>().ok()?, h.parse::<usize>().ok()?)))
+        .filter(|&(w, h)| (1..=4096).contains(&w) && (1..=4096).contains(&h))
+        .ok_or_else(|| anyhow::anyhow!("{flag}: expected WxH (e.g. 128x96), found `{text}`"))
+}
+
 /// `--estimator` values.
 pub const ESTIMATORS: [&str; 3] = ["paper", "official", "paper-literal"];
 /// `--rule` values.
@@ -80,5 +88,22 @@ pub fn print(text: &str) -> Result<()> {
     match std::io::stdout().lock().write_all(text.as_bytes()) {
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
         other => Ok(other?),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn sizes_parse_as_width_by_height() {
+        assert_eq!(
+            super::parse_size("--image-size", "64x48").unwrap(),
+            (64, 48)
+        );
+        for bad in ["64", "0x48", "64x", "ax48", "5000x10"] {
+            let err = super::parse_size("--image-size", bad)
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains("--image-size") && err.contains(bad), "{err}");
+        }
     }
 }

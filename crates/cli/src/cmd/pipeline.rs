@@ -453,14 +453,10 @@ impl From<&Args> for RunToml {
 
 /// `--image-size WxH` as (width, height).
 fn image_size(args: &Args) -> Result<Option<(usize, usize)>> {
-    let Some(text) = &args.image_size else {
-        return Ok(None);
-    };
-    text.split_once('x')
-        .and_then(|(w, h)| Some((w.parse::<usize>().ok()?, h.parse::<usize>().ok()?)))
-        .filter(|&(w, h)| (1..=4096).contains(&w) && (1..=4096).contains(&h))
-        .map(Some)
-        .with_context(|| format!("--image-size: expected WxH (e.g. 128x96), found `{text}`"))
+    args.image_size
+        .as_deref()
+        .map(|t| super::parse_size("--image-size", t))
+        .transpose()
 }
 
 /// Refuses flags that cannot work before any stage starts.

@@ -248,7 +248,6 @@ impl Act {
         });
         let n1d = 2 + (spec.env_state_dim > 0) as i64;
         let cameras = if spec.n_cameras > 0 {
-            let (h, w) = resnet::feature_size(spec.image_height, spec.image_width);
             if spec.image_height < 1 || spec.image_width < 1 {
                 return Err(PolicyError::Config {
                     field: "image_height / image_width".into(),
@@ -256,6 +255,7 @@ impl Act {
                     expected: "≥ 1 each with cameras".into(),
                 });
             }
+            let (h, w) = resnet::feature_size(spec.image_height, spec.image_width);
             let table = resnet::sinusoidal_2d(h, w, c.dim_model);
             let fan_in = resnet::CHANNELS;
             Some(Cameras {
