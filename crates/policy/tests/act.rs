@@ -12,7 +12,7 @@ use demospeedup_policy::normalize::{ActionNorm, Normalizer};
 use demospeedup_policy::sample::sample_episode;
 use demospeedup_policy::train::{train, CheckpointDir, TrainConfig, TrainingData};
 mod common;
-use common::{max_diff, torch_rng};
+use common::{max_diff, tiny_config, torch_rng};
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
@@ -148,20 +148,6 @@ fn toy_dataset(episodes: usize, len: usize) -> Dataset {
         })
         .collect();
     common::dataset(eps)
-}
-
-fn tiny_config() -> ActConfig {
-    ActConfig {
-        chunk_size: 4,
-        dim_model: 16,
-        n_heads: 2,
-        dim_feedforward: 32,
-        n_encoder_layers: 1,
-        n_decoder_layers: 1,
-        n_vae_encoder_layers: 1,
-        latent_dim: 4,
-        ..ActConfig::preset(Preset::Cpu)
-    }
 }
 
 /// Callers hold `torch_rng()`.

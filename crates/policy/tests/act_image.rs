@@ -14,7 +14,7 @@ use demospeedup_policy::resnet::ResNet18;
 use demospeedup_policy::sample::sample_episode;
 use demospeedup_policy::train::{train, CheckpointDir, TrainConfig, TrainingData};
 mod common;
-use common::{max_diff, torch_rng};
+use common::{max_diff, tiny_config, torch_rng};
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
@@ -305,20 +305,6 @@ fn images_are_normalised_with_imagenet_statistics() {
     );
 }
 
-fn tiny_image_config() -> ActConfig {
-    ActConfig {
-        chunk_size: 4,
-        dim_model: 16,
-        n_heads: 2,
-        dim_feedforward: 32,
-        n_encoder_layers: 1,
-        n_decoder_layers: 1,
-        n_vae_encoder_layers: 1,
-        latent_dim: 4,
-        ..ActConfig::preset(Preset::Cpu)
-    }
-}
-
 #[test]
 fn training_on_images_learns_and_samples() {
     let _rng = torch_rng();
@@ -337,7 +323,7 @@ fn training_on_images_learns_and_samples() {
     let spec = image_spec(2, 0, 2, H, W);
     tch::manual_seed(0);
     let mut vs = VarStore::new(Device::Cpu);
-    let act = Act::new(vs.root() / "model", &tiny_image_config(), spec).unwrap();
+    let act = Act::new(vs.root() / "model", &tiny_config(), spec).unwrap();
     let before: HashMap<String, Tensor> = named_variables(&vs)
         .into_iter()
         .map(|(n, t)| (n, t.detach().copy()))

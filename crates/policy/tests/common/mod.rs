@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 use demospeedup_data::{Dataset, Episode, Format};
+use demospeedup_policy::act::{ActConfig, Preset};
 use tch::Tensor;
 
 /// libtorch's generator (initialisation, dropout) is process-global and tests run on threads:
@@ -27,5 +28,20 @@ pub fn dataset(episodes: Vec<Episode>) -> Dataset {
         robot: None,
         tasks: vec![],
         episodes,
+    }
+}
+
+/// A tiny ACT (width 16, one layer each, K = 4) for training tests.
+pub fn tiny_config() -> ActConfig {
+    ActConfig {
+        chunk_size: 4,
+        dim_model: 16,
+        n_heads: 2,
+        dim_feedforward: 32,
+        n_encoder_layers: 1,
+        n_decoder_layers: 1,
+        n_vae_encoder_layers: 1,
+        latent_dim: 4,
+        ..ActConfig::preset(Preset::Cpu)
     }
 }
