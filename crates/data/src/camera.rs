@@ -179,13 +179,8 @@ impl CameraStream {
                 for t in 0..self.len() {
                     let img = self.frame(t)?;
                     if (img.height, img.width) != (self.height, self.width) {
-                        let file = match &self.source {
-                            CameraSource::Hdf5Jpeg { file, .. }
-                            | CameraSource::Video { file, .. } => file.clone(),
-                            _ => PathBuf::from("<memory>"),
-                        };
                         return Err(DataError::invalid(
-                            &file,
+                            &self.file(),
                             format!("{}[{t}]", self.name),
                             format!("a {}×{} image", self.height, self.width),
                             format!("{}×{}", img.height, img.width),
@@ -198,16 +193,19 @@ impl CameraStream {
         }
     }
 
-    fn out_of_range(&self, t: usize) -> DataError {
-        let memory = PathBuf::from("<memory>");
-        let file = match &self.source {
+    /// The file the frames come from (`<memory>` for rendered ones), for error messages.
+    fn file(&self) -> PathBuf {
+        match &self.source {
             CameraSource::Hdf5Raw { file, .. }
             | CameraSource::Hdf5Jpeg { file, .. }
-            | CameraSource::Video { file, .. } => file,
-            CameraSource::Memory { .. } => &memory,
-        };
+            | CameraSource::Video { file, .. } => file.clone(),
+            CameraSource::Memory { .. } => PathBuf::from("<memory>"),
+        }
+    }
+
+    fn out_of_range(&self, t: usize) -> DataError {
         DataError::invalid(
-            file,
+            &self.file(),
             self.name.clone(),
             format!("a frame index < {}", self.len()),
             t,

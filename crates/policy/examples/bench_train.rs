@@ -8,7 +8,7 @@
 use std::time::Instant;
 
 use demospeedup_data::{CameraSource, CameraStream, Dataset, Episode, Feature, Format, Matrix};
-use demospeedup_policy::act::{Act, ActConfig, ActSpec, Preset};
+use demospeedup_policy::act::{Act, ActConfig, Preset};
 use demospeedup_policy::normalize::{ActionNorm, Normalizer};
 use demospeedup_policy::train::{train, CheckpointDir, TrainConfig, TrainingData};
 use rand::{Rng, SeedableRng};
@@ -92,10 +92,7 @@ fn main() {
         .and_then(|n| n.with_cameras(&ds, &cams))
         .expect("stats");
     let data = TrainingData::new(&ds, &norm, 50, None).expect("data");
-    let mut spec = ActSpec::state(14, if image.is_some() { 0 } else { 7 }, 14);
-    if let Some((h, w)) = image {
-        (spec.n_cameras, spec.image_height, spec.image_width) = (1, h, w);
-    }
+    let spec = norm.spec();
     let mut vs = tch::nn::VarStore::new(tch::Device::Cpu);
     let act = Act::new(vs.root() / "model", &ActConfig::preset(preset), spec).expect("model");
     let n: i64 = vs

@@ -167,6 +167,19 @@ impl Normalizer {
         })
     }
 
+    /// The network's input and output widths, as this normalisation sees the data.
+    pub fn spec(&self) -> crate::act::ActSpec {
+        let img = self.images.as_ref();
+        crate::act::ActSpec {
+            state_dim: self.state.mean.len(),
+            env_state_dim: self.env_state.as_ref().map_or(0, |n| n.mean.len()),
+            action_dim: self.action.mean.len(),
+            n_cameras: img.map_or(0, |i| i.cameras.len()),
+            image_height: img.map_or(0, |i| i.height),
+            image_width: img.map_or(0, |i| i.width),
+        }
+    }
+
     /// Adds camera inputs: every episode of `ds` must have each of `cameras`, all of one size.
     pub fn with_cameras(mut self, ds: &Dataset, cameras: &[String]) -> Result<Self, PolicyError> {
         if cameras.is_empty() {

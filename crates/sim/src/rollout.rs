@@ -84,6 +84,13 @@ pub struct CameraSpec {
     pub quality: crate::render::Quality,
 }
 
+impl CameraSpec {
+    /// An offscreen `top` camera of this size and quality on `model`.
+    pub fn open(&self, model: &AlohaModel) -> Result<crate::render::Camera, SimError> {
+        crate::render::Camera::top(model, self.width, self.height, self.quality)
+    }
+}
+
 /// Rolls out one episode: reset to `pose`, act until reward 4 (stop early, as the official
 /// evaluation) or `max_steps`.
 pub fn rollout(
@@ -190,12 +197,7 @@ pub fn evaluate<'p>(
         .enumerate()
         .map(|(i, pose)| {
             let mut policy = make_policy(i).map_err(SimError::Input)?;
-            let mut cam = match camera {
-                Some(c) => Some(crate::render::Camera::top(
-                    model, c.width, c.height, c.quality,
-                )?),
-                None => None,
-            };
+            let mut cam = camera.map(|c| c.open(model)).transpose()?;
             Ok(run_episode(
                 model,
                 policy.as_mut(),

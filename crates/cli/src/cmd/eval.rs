@@ -211,10 +211,7 @@ fn write_videos<'p>(
     }
     let (w, h) = super::parse_size("--video-size", &args.video_size)?;
     let mut camera = Camera::top(model, w, h, Quality::Fast)?;
-    let mut seen = match observe {
-        Some(c) => Some(Camera::top(model, c.width, c.height, c.quality)?),
-        None => None,
-    };
+    let mut seen = observe.map(|c| c.open(model)).transpose()?;
     let dir = args.out.join("videos");
     std::fs::create_dir_all(&dir)?;
     for (i, pose) in poses.iter().enumerate().take(args.video) {

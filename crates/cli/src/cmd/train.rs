@@ -3,7 +3,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use demospeedup_data::read_any;
-use demospeedup_policy::act::{Act, ActConfig, ActSpec, Execution, Preset};
+use demospeedup_policy::act::{Act, ActConfig, Execution, Preset};
 use demospeedup_policy::normalize::{env_state_of, ActionNorm, Normalizer};
 use demospeedup_policy::run::{checkpoints, normalization_json, policy_json, PolicyFile};
 use demospeedup_policy::train::{train, TrainConfig, TrainingData};
@@ -134,15 +134,7 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(w) = args.kl_weight {
         config.kl_weight = w;
     }
-    let mut spec = ActSpec::state(
-        ds.state_dim(),
-        norm.env_state.as_ref().map_or(0, |n| n.mean.len()),
-        ds.action_dim(),
-    );
-    if let Some(img) = &norm.images {
-        (spec.n_cameras, spec.image_height, spec.image_width) =
-            (img.cameras.len(), img.height, img.width);
-    }
+    let spec = norm.spec();
     let plan_vec = plans
         .as_ref()
         .map(|p| p.episodes.iter().map(|e| e.to_plan(p.chunk)).collect());
