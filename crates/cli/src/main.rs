@@ -46,6 +46,8 @@ enum Command {
     Run(cmd::pipeline::Args),
     /// The pipeline without a policy, on generated data: demonstrations + proxy samples → entropy → segment → plan → export.
     Demo(cmd::demo::Args),
+    /// Which moments limit a task's speed: demonstrations replayed time-compressed per phase and stage.
+    SpeedTest(cmd::speed_test::Args),
     /// Time entropy + segment + plan on synthetic samples (BENCHMARKS.md).
     Bench(cmd::bench::Args),
     /// Time the simulator's control step, physics only (BENCHMARKS.md).
@@ -67,6 +69,7 @@ fn main() -> ExitCode {
         Command::Eval(a) => cmd::eval::run(a),
         Command::Run(a) => cmd::pipeline::check(&a).and_then(|()| cmd::pipeline::run(a)),
         Command::Demo(a) => cmd::demo::run(a),
+        Command::SpeedTest(a) => cmd::speed_test::run(a),
         Command::Bench(a) => cmd::bench::run(a),
         Command::BenchSim(a) => cmd::bench_sim::run(a),
     };

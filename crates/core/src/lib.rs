@@ -32,6 +32,7 @@ pub use entropy::{episode_entropy, Bandwidth, ChunkSamples, Estimator};
 pub use error::CoreError;
 pub use hdbscan::{hdbscan, HdbscanConfig};
 pub use outliers::IsolationForestConfig;
+pub use plan::walk_rates;
 pub use plan::{
     plan_episode, replicate_before_downsample, AcceleratedEpisode, EpisodePlan, PlanConfig,
     PlanSummary, Walk,

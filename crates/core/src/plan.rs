@@ -165,6 +165,33 @@ fn paper_walk(
     out
 }
 
+/// The executed targets of a walk from frame 0 with a stride per frame (`rates[t]` ≥ 1): from
+/// virtual position p the stride is the smallest rate among the next `rates[p]` frames, so a fast
+/// stride never jumps over a frame that asks to be slower; the last step lands on the final
+/// frame. With `r_low` on precision frames and `r_high` on casual ones (r_low ≤ r_high) this is
+/// the paper walk from frame 0; other rate maps time-compress chosen phases only (the speed test).
+pub fn walk_rates(rates: &[usize]) -> Result<Vec<usize>, CoreError> {
+    if let Some(t) = rates.iter().position(|&r| r == 0) {
+        return Err(CoreError::Config(format!(
+            "walk rates must be ≥ 1, found 0 at frame {t}"
+        )));
+    }
+    let last = match rates.len().checked_sub(1) {
+        Some(l) => l,
+        None => return Ok(Vec::new()),
+    };
+    let mut out = Vec::new();
+    let mut pos = 0;
+    while pos <= last {
+        let window = &rates[pos..(pos + rates[pos]).min(rates.len())];
+        let stride = window.iter().copied().min().unwrap_or(1);
+        let target = (pos + stride - 1).min(last);
+        out.push(target);
+        pos = target + 1;
+    }
+    Ok(out)
+}
+
 /// Python slice `v[start:end]` with negative indices counted from the end.
 fn py_slice(v: &[Phase], start: isize, end: isize) -> &[Phase] {
     let len = v.len() as isize;
@@ -374,6 +401,47 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
     use Phase::{Casual as C, Precision as P};
+
+    #[test]
+    fn rate_walk_is_the_paper_walk_for_two_rates_and_compresses_one_phase_alone() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for _ in 0..300 {
+            let n = rng.gen_range(1..60);
+            let labels: Vec<Phase> = (0..n)
+                .map(|_| if rng.gen_bool(0.5) { P } else { C })
+                .collect();
+            for (lo, hi) in [(2, 4), (1, 3), (3, 3), (2, 6)] {
+                let config = PlanConfig {
+                    r_low: lo,
+                    r_high: hi,
+                    chunk: 1,
+                    walk: Walk::Paper,
+                };
+                let rates: Vec<usize> = labels
+                    .iter()
+                    .map(|&p| if p == P { lo } else { hi })
+                    .collect();
+                assert_eq!(
+                    walk_rates(&rates).unwrap(),
+                    walk_from(&labels, 0, &config, usize::MAX)
+                );
+            }
+        }
+        // Only the middle (precision) frames at 3×: by hand, 0 1 | 2 3 4 | 5 6 7 | 8 9.
+        let rates = [1, 1, 3, 3, 3, 3, 3, 3, 1, 1];
+        assert_eq!(walk_rates(&rates).unwrap(), vec![0, 1, 4, 7, 8, 9]);
+        // A fast stride stops before a slower frame: 6× casual then 1× at frame 4.
+        assert_eq!(
+            walk_rates(&[6, 6, 6, 6, 1, 1]).unwrap(),
+            vec![0, 1, 2, 3, 4, 5]
+        );
+        assert_eq!(walk_rates(&[6, 6, 6, 6, 6, 6, 6]).unwrap(), vec![5, 6]);
+        assert!(walk_rates(&[]).unwrap().is_empty());
+        assert!(walk_rates(&[2, 0])
+            .unwrap_err()
+            .to_string()
+            .contains("frame 1"));
+    }
 
     fn pattern() -> Vec<Phase> {
         // official-code.md §5.1 example: 20 C, 10 P, 15 C, 15 P (T = 60).

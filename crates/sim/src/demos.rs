@@ -67,6 +67,9 @@ impl Default for HumanStyle {
     }
 }
 
+/// The feature holding the true object poses where the observed ones are perturbed.
+pub const TRUE_ENV_STATE: &str = "true_env_state";
+
 /// One recorded demonstration.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Demo {
@@ -76,12 +79,17 @@ pub struct Demo {
     pub qpos: Vec<[f64; 14]>,
     /// Per frame: qvel (14).
     pub qvel: Vec<[f64; 14]>,
-    /// Per frame: object poses.
+    /// Per frame: object poses as observed (the benchmark's perception: delayed, noisy).
     pub env_state: Vec<Vec<f64>>,
+    /// Per frame: the true object poses (written as `true_env_state` where they differ from the
+    /// observed ones, so replays start from the true pose).
+    pub true_env_state: Vec<Vec<f64>>,
     /// Per frame: the action taken.
     pub actions: Vec<Vec<f64>>,
     /// Per frame: ground-truth phase.
     pub phases: Vec<Phase>,
+    /// Per frame: the plan stage its action aims at (`approach`, `grasp`, …; [`Plan::stages`]).
+    pub stages: Vec<&'static str>,
     /// First step (1-based count) at which reward 4 was reached.
     pub success_step: usize,
     /// Attempts it took (failed ones are redrawn).
@@ -91,7 +99,8 @@ pub struct Demo {
 }
 
 impl Demo {
-    /// As a dataset episode: state = qpos; extras `qvel`, `env_state`; phase labels.
+    /// As a dataset episode: state = qpos; extras `qvel`, `env_state` (and `true_env_state` where
+    /// perception is perturbed); phase labels.
     pub fn to_episode(&self, index: usize) -> Episode {
         let t = self.actions.len();
         let flat = |rows: &mut dyn Iterator<Item = &[f64]>| {
@@ -99,24 +108,35 @@ impl Demo {
                 .collect::<Vec<f32>>()
         };
         let dim = self.env_state.first().map_or(0, Vec::len);
+        let mut extra = vec![
+            Feature {
+                name: "qvel".into(),
+                values: Matrix::new(t, 14, flat(&mut self.qvel.iter().map(|r| r.as_slice()))),
+            },
+            Feature {
+                name: "env_state".into(),
+                values: Matrix::new(
+                    t,
+                    dim,
+                    flat(&mut self.env_state.iter().map(|r| r.as_slice())),
+                ),
+            },
+        ];
+        if self.true_env_state != self.env_state {
+            extra.push(Feature {
+                name: TRUE_ENV_STATE.into(),
+                values: Matrix::new(
+                    t,
+                    dim,
+                    flat(&mut self.true_env_state.iter().map(|r| r.as_slice())),
+                ),
+            });
+        }
         Episode {
             index,
             state: Matrix::new(t, 14, flat(&mut self.qpos.iter().map(|r| r.as_slice()))),
             action: Matrix::new(t, 14, flat(&mut self.actions.iter().map(|r| r.as_slice()))),
-            extra: vec![
-                Feature {
-                    name: "qvel".into(),
-                    values: Matrix::new(t, 14, flat(&mut self.qvel.iter().map(|r| r.as_slice()))),
-                },
-                Feature {
-                    name: "env_state".into(),
-                    values: Matrix::new(
-                        t,
-                        dim,
-                        flat(&mut self.env_state.iter().map(|r| r.as_slice())),
-                    ),
-                },
-            ],
+            extra,
             cameras: self
                 .top
                 .iter()
@@ -271,6 +291,30 @@ pub fn record(
     )))
 }
 
+/// Records `episodes` demonstrations in parallel; demonstration i draws from `seed + i`, so the
+/// set does not depend on the thread count. `done` is called after each one (progress).
+pub fn record_many(
+    model: &AlohaModel,
+    style: Style,
+    human: &HumanStyle,
+    seed: u64,
+    episodes: usize,
+    max_attempts: usize,
+    done: &(dyn Fn() + Sync),
+) -> Result<Vec<Demo>, SimError> {
+    use rand::SeedableRng;
+    use rayon::prelude::*;
+    (0..episodes)
+        .into_par_iter()
+        .map(|i| {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed.wrapping_add(i as u64));
+            let d = record(model, style, human, &mut rng, max_attempts);
+            done();
+            d
+        })
+        .collect()
+}
+
 fn play(
     model: &AlohaModel,
     policy: &mut ScriptedPolicy,
@@ -286,8 +330,10 @@ fn play(
         qpos: Vec::new(),
         qvel: Vec::new(),
         env_state: Vec::new(),
+        true_env_state: Vec::new(),
         actions: Vec::new(),
         phases: Vec::new(),
+        stages: Vec::new(),
         success_step: 0,
         attempts: attempt,
         top: None,
@@ -298,7 +344,9 @@ fn play(
         demo.qpos.push(obs.qpos);
         demo.qvel.push(obs.qvel);
         demo.env_state.push(obs.env_state.clone());
+        demo.true_env_state.push(env.true_object_pose());
         demo.phases.push(policy.phase(step));
+        demo.stages.push(policy.stage(step));
         let s = env.step(&action)?;
         demo.actions.push(action);
         if s.reward == 4 && demo.success_step == 0 {

@@ -1,9 +1,13 @@
 //! One ALOHA environment: a shared, read-only model and per-rollout `MjData`.
 
+use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 
 use mujoco_rs::prelude::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
+use crate::benchmark::Dynamics;
 use crate::error::SimError;
 use crate::task::{reward, RewardGeoms, Task};
 
@@ -28,12 +32,14 @@ pub const START_ACTION: [f64; 14] = {
 };
 
 /// Which task and variant to load.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EnvConfig {
     /// The task.
     pub task: Task,
     /// Finger kp 400 instead of 200 (the paper's setting for accelerated policies).
     pub high_gain_gripper: bool,
+    /// Actuation and perception of the benchmark setting ([`crate::Benchmark::dynamics`]).
+    pub dynamics: Dynamics,
 }
 
 /// A loaded task model, shareable across threads (one [`AlohaEnv`] per thread).
@@ -53,6 +59,7 @@ unsafe impl Send for AlohaModel {}
 impl AlohaModel {
     /// Loads the task XML from `assets` (third_party/aloha-assets after scripts/fetch-mujoco.sh).
     pub fn load(assets: &Path, config: EnvConfig) -> Result<Self, SimError> {
+        config.dynamics.validate().map_err(SimError::Input)?;
         let path = assets.join(config.task.xml(config.high_gain_gripper));
         let model = MjModel::from_xml(&path).map_err(|e| SimError::Model {
             path: path.clone(),
@@ -132,6 +139,8 @@ impl AlohaModel {
             model: self,
             data: self.model.make_data(),
             steps: 0,
+            setpoint: [0.0; 16],
+            perception: None,
         }
     }
 }
@@ -161,6 +170,75 @@ pub struct AlohaEnv<'m> {
     model: &'m AlohaModel,
     data: MjData<&'m MjModel>,
     steps: usize,
+    /// The servos' current set-points (rate-limited actuation only).
+    setpoint: [f64; 16],
+    /// The perceived object pose's state (perturbed perception only).
+    perception: Option<Perception>,
+}
+
+/// Per-episode perception state: its own random stream, the bias, and the true poses of the
+/// last `latency + 1` steps.
+struct Perception {
+    rng: ChaCha8Rng,
+    bias: Vec<f64>,
+    history: VecDeque<Vec<f64>>,
+    seen: Vec<f64>,
+}
+
+/// A standard normal draw (Box–Muller), so the stream is ours and stable across crate versions.
+fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
+    let u1: f64 = 1.0 - rng.gen::<f64>();
+    let u2: f64 = rng.gen();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+impl Perception {
+    /// Seeded by the episode's initial object pose, so the same rollout perceives the same noise
+    /// whatever thread or order runs it.
+    fn new(d: &Dynamics, pose: &[f64]) -> Self {
+        let seed = pose.iter().fold(0x5eed_0bec_7u64, |h, v| {
+            h.rotate_left(7) ^ v.to_bits().wrapping_mul(0x9e37_79b9_7f4a_7c15)
+        });
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let bias = (0..pose.len())
+            .map(|i| {
+                if i % 7 < 3 {
+                    d.pose_bias_m * gaussian(&mut rng)
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let mut p = Self {
+            rng,
+            bias,
+            history: VecDeque::new(),
+            seen: Vec::new(),
+        };
+        p.observe(d, pose);
+        p
+    }
+
+    /// Records the true pose of this step and draws what the policy sees: the pose `latency`
+    /// steps ago (the first one before that), plus bias and noise on positions.
+    fn observe(&mut self, d: &Dynamics, truth: &[f64]) {
+        self.history.push_back(truth.to_vec());
+        while self.history.len() > d.pose_latency_steps + 1 {
+            self.history.pop_front();
+        }
+        let old = &self.history[0];
+        self.seen = old
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| {
+                if i % 7 < 3 {
+                    v + self.bias[i] + d.pose_noise_m * gaussian(&mut self.rng)
+                } else {
+                    v
+                }
+            })
+            .collect();
+    }
 }
 
 fn normalize_gripper(q: f64) -> f64 {
@@ -192,8 +270,13 @@ impl<'m> AlohaEnv<'m> {
         self.data.qpos_mut()[..16].copy_from_slice(&start);
         self.data.qpos_mut()[16..].copy_from_slice(object_pose);
         self.data.ctrl_mut().copy_from_slice(&start);
+        self.setpoint.copy_from_slice(&start);
         self.data.forward();
         self.steps = 0;
+        let d = self.model.config.dynamics;
+        self.perception = d
+            .perturbs_perception()
+            .then(|| Perception::new(&d, object_pose));
         Ok(self.observation())
     }
 
@@ -206,23 +289,56 @@ impl<'m> AlohaEnv<'m> {
                 action.len()
             )));
         }
-        let ctrl = self.data.ctrl_mut();
+        let mut target = [0.0; 16];
         for arm in 0..2 {
             let (a, c) = (
                 &action[7 * arm..7 * arm + 7],
-                &mut ctrl[8 * arm..8 * arm + 8],
+                &mut target[8 * arm..8 * arm + 8],
             );
             c[..6].copy_from_slice(&a[..6]);
             let f = unnormalize_gripper(a[6]);
             c[6] = f;
             c[7] = -f;
         }
-        self.data.step2();
-        for _ in 1..SUBSTEPS {
-            self.data.step();
+        let d = self.model.config.dynamics;
+        if d.limits_actuation() {
+            // Each physics step the set-points move toward the command by at most v·dt.
+            let dt = self.model.model.ffi().opt.timestep;
+            let arm = d.arm_velocity.map_or(f64::INFINITY, |v| v * dt);
+            let finger = d
+                .gripper_velocity
+                .map_or(f64::INFINITY, |v| v * (GRIPPER_OPEN - GRIPPER_CLOSE) * dt);
+            // First-order lag, exact for a command held over the physics step.
+            let gain = |tau: Option<f64>| tau.map_or(1.0, |t| 1.0 - (-dt / t).exp());
+            let (arm_gain, finger_gain) = (gain(d.arm_lag_s), gain(d.gripper_lag_s));
+            for sub in 0..SUBSTEPS {
+                for (j, (sp, &t)) in self.setpoint.iter_mut().zip(&target).enumerate() {
+                    let (lim, g) = if j % 8 < 6 {
+                        (arm, arm_gain)
+                    } else {
+                        (finger, finger_gain)
+                    };
+                    *sp += (g * (t - *sp)).clamp(-lim, lim);
+                }
+                self.data.ctrl_mut().copy_from_slice(&self.setpoint);
+                if sub == 0 {
+                    self.data.step2();
+                } else {
+                    self.data.step();
+                }
+            }
+        } else {
+            self.data.ctrl_mut().copy_from_slice(&target);
+            self.data.step2();
+            for _ in 1..SUBSTEPS {
+                self.data.step();
+            }
         }
         self.data.step1();
         self.steps += 1;
+        if let Some(p) = self.perception.as_mut() {
+            p.observe(&d, &self.data.qpos()[16..]);
+        }
         Ok(Step {
             observation: self.observation(),
             reward: self.reward(),
@@ -248,8 +364,17 @@ impl<'m> AlohaEnv<'m> {
         Observation {
             qpos,
             qvel,
-            env_state: q[16..].to_vec(),
+            env_state: match &self.perception {
+                Some(p) => p.seen.clone(),
+                None => q[16..].to_vec(),
+            },
         }
+    }
+
+    /// The objects' true free-joint qpos (what [`Observation::env_state`] shows only in the
+    /// `standard` setting).
+    pub fn true_object_pose(&self) -> Vec<f64> {
+        self.data.qpos()[16..].to_vec()
     }
 
     /// The contact reward of the current state.

@@ -8,6 +8,7 @@
 //! accelerated policies with. Only this crate (and the binary) link MuJoCo.
 #![deny(missing_docs)]
 
+pub mod benchmark;
 pub mod demos;
 mod env;
 mod error;
@@ -17,7 +18,8 @@ pub mod rollout;
 pub mod scripted;
 mod task;
 
-pub use demos::{record, render_demo, Demo, HumanStyle, Style};
+pub use benchmark::{Benchmark, Dynamics, BENCHMARKS};
+pub use demos::{record, record_many, render_demo, Demo, HumanStyle, Style};
 pub use env::{
     unnormalize_gripper, AlohaEnv, AlohaModel, EnvConfig, Observation, Step, CONTROL_DT,
     START_ACTION, SUBSTEPS,

@@ -264,6 +264,7 @@ pub fn metrics(task: Task, policy: &str, results: Vec<EpisodeResult>) -> EvalMet
 /// Replays an episode's recorded actions (after the last one, it holds it). With the recorded
 /// initial object pose (`env_state` of frame 0) a demonstration recorded in this simulator must
 /// succeed again: stepping is deterministic.
+#[derive(Debug, Clone)]
 pub struct ReplayPolicy {
     actions: Vec<Vec<f64>>,
 }
@@ -278,9 +279,45 @@ impl ReplayPolicy {
         }
     }
 
-    /// The recorded initial object pose: the `env_state` feature at frame 0.
+    /// From the actions to replay, one per control step.
+    pub fn from_actions(actions: Vec<Vec<f64>>) -> Self {
+        Self { actions }
+    }
+
+    /// A demonstration time-compressed by a stride per frame: the actions at the targets of
+    /// [`demospeedup_core::walk_rates`], one per control step — what a perfect imitation of the
+    /// accelerated demonstration executes.
+    pub fn time_compressed(actions: &[Vec<f64>], rates: &[usize]) -> Result<Self, SimError> {
+        if rates.len() != actions.len() {
+            return Err(SimError::Input(format!(
+                "time compression: {} rates for {} actions",
+                rates.len(),
+                actions.len()
+            )));
+        }
+        let targets =
+            demospeedup_core::walk_rates(rates).map_err(|e| SimError::Input(e.to_string()))?;
+        Ok(Self {
+            actions: targets.into_iter().map(|t| actions[t].clone()).collect(),
+        })
+    }
+
+    /// Control steps until the last action (after that it holds).
+    pub fn len(&self) -> usize {
+        self.actions.len()
+    }
+
+    /// Whether there is nothing to replay.
+    pub fn is_empty(&self) -> bool {
+        self.actions.is_empty()
+    }
+
+    /// The recorded initial object pose: the `true_env_state` feature at frame 0 where
+    /// perception was perturbed, else `env_state`.
     pub fn initial_pose(episode: &Episode) -> Option<Vec<f64>> {
-        let f = episode.extra.iter().find(|f| f.name == "env_state")?;
+        let f = [crate::demos::TRUE_ENV_STATE, "env_state"]
+            .iter()
+            .find_map(|name| episode.extra.iter().find(|f| f.name == *name))?;
         (f.values.rows > 0).then(|| f.values.row(0).iter().map(|&v| v as f64).collect())
     }
 }

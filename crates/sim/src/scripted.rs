@@ -67,6 +67,10 @@ pub struct Plan {
     pub right: Vec<Waypoint>,
     /// Precision intervals [start, end) in plan time; the rest is casual.
     pub precision: Vec<(f64, f64)>,
+    /// Named stages (start in plan time, name), in order; each lasts until the next one starts.
+    /// They refine the two phases (e.g. `descend` and `grasp` make up the first precision
+    /// interval of transfer cube), for measuring which moments limit speed.
+    pub stages: Vec<(f64, &'static str)>,
 }
 
 impl Plan {
@@ -98,6 +102,15 @@ impl Plan {
         } else {
             Phase::Casual
         }
+    }
+    /// The stage at plan time t.
+    pub fn stage(&self, t: f64) -> &'static str {
+        self.stages
+            .iter()
+            .rev()
+            .find(|&&(start, _)| t >= start)
+            .or(self.stages.first())
+            .map_or("", |&(_, name)| name)
     }
     /// Boundaries of the plan's phase segments: every waypoint time of either arm, sorted.
     pub fn breakpoints(&self) -> Vec<f64> {
@@ -187,6 +200,11 @@ impl<'m> ScriptedPolicy<'m> {
         self.plan.phase(self.plan_time(step + 1))
     }
 
+    /// The plan stage control step `step` aims at.
+    pub fn stage(&self, step: usize) -> &'static str {
+        self.plan.stage(self.plan_time(step + 1))
+    }
+
     fn plan_time(&self, step: usize) -> f64 {
         self.warp
             .get(step)
@@ -239,6 +257,15 @@ fn transfer_cube_plan(init_left: EePose, init_right: EePose, object_pose: &[f64]
         left,
         right,
         precision: vec![(40.0, 75.0), (105.0, 145.0)],
+        stages: vec![
+            (0.0, "approach"),
+            (40.0, "descend"),
+            (60.0, "grasp"),
+            (75.0, "carry"),
+            (105.0, "meet"),
+            (130.0, "handover"),
+            (145.0, "retreat"),
+        ],
     }
 }
 
@@ -289,6 +316,14 @@ fn insertion_plan(init_left: EePose, init_right: EePose, object_pose: &[f64]) ->
         left,
         right,
         precision: vec![(60.0, 110.0), (150.0, 200.0)],
+        stages: vec![
+            (0.0, "approach"),
+            (60.0, "descend"),
+            (90.0, "grasp"),
+            (110.0, "carry"),
+            (150.0, "align"),
+            (185.0, "insert"),
+        ],
     }
 }
 

@@ -15,6 +15,7 @@ fn model_of(task: Task) -> AlohaModel {
         EnvConfig {
             task,
             high_gain_gripper: false,
+            dynamics: Default::default(),
         },
     )
     .unwrap()

@@ -15,6 +15,7 @@ fn load(task: Task, high_gain_gripper: bool) -> AlohaModel {
         EnvConfig {
             task,
             high_gain_gripper,
+            dynamics: Default::default(),
         },
     )
     .unwrap()
@@ -40,6 +41,7 @@ fn both_tasks_load_with_both_gains() {
         EnvConfig {
             task: Task::TransferCube,
             high_gain_gripper: false,
+            dynamics: Default::default(),
         },
     )
     .err()

@@ -24,7 +24,7 @@ pub struct Args {
 /// Physics only: one control step = set controls, 10 substeps, observation and reward; single
 /// thread, as gym-aloha's `env.step` minus its rendering.
 pub fn run(args: Args) -> Result<()> {
-    let model = super::load_model(&args.assets, args.task, false)?;
+    let model = super::load_model(&args.assets, args.task, false, Default::default())?;
     let hold = START_ACTION.to_vec();
     let runs: Vec<(Vec<f64>, Vec<Vec<f64>>)> = match &args.dataset {
         Some(p) => read_any(p)?

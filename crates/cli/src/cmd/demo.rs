@@ -82,6 +82,8 @@ pub fn run(args: Args) -> Result<()> {
     })?;
     super::plan::run(super::plan::Args {
         run: args.out.clone(),
+        phases_from: None,
+        invert: false,
         options: super::plan::Options {
             r_low: 2,
             r_high: 4,

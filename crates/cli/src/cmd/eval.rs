@@ -62,6 +62,10 @@ pub struct Args {
     /// Run directory for `metrics.json`.
     #[arg(long)]
     pub out: PathBuf,
+    /// Benchmark setting: `standard` (the idealised simulator) or `realistic` (servo speed
+    /// limits, a delayed and noisy object pose; README "Benchmark settings").
+    #[arg(long, default_value = "standard", value_parser = |s: &str| super::parse_kebab::<demospeedup_sim::Benchmark>(s, &demospeedup_sim::BENCHMARKS))]
+    pub benchmark: demospeedup_sim::Benchmark,
     /// The task assets.
     #[arg(long, default_value = "third_party/aloha-assets")]
     pub assets: PathBuf,
@@ -81,7 +85,12 @@ pub fn run(args: Args) -> Result<()> {
     let high_gain = args
         .high_gain_gripper
         .unwrap_or(policy_file.as_ref().is_some_and(|f| f.high_gain_gripper));
-    let model = super::load_model(&args.assets, args.task, high_gain)?;
+    let model = super::load_model(
+        &args.assets,
+        args.task,
+        high_gain,
+        args.benchmark.dynamics(),
+    )?;
     let max_steps = args.max_steps.unwrap_or(args.task.episode_len());
     let (results, name) = match args.policy.as_str() {
         "replay" => {
@@ -177,6 +186,7 @@ pub fn run(args: Args) -> Result<()> {
             high_gain_gripper: high_gain,
             max_steps,
             quality: super::kebab_name(args.quality),
+            benchmark: super::kebab_name(args.benchmark),
         },
     )?;
     crate::run::write_json(&args.out.join("metrics.json"), &m)?;
@@ -258,4 +268,6 @@ struct EvalToml<'a> {
     max_steps: usize,
     /// Rendering quality of an image policy's camera.
     quality: String,
+    /// The benchmark setting the rollouts ran in.
+    benchmark: String,
 }

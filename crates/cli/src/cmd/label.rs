@@ -184,6 +184,8 @@ pub fn run(args: Args) -> Result<()> {
     })?;
     super::plan::run(super::plan::Args {
         run: args.out.clone(),
+        phases_from: None,
+        invert: false,
         options: args.plan.clone(),
     })
 }

@@ -12,6 +12,7 @@ pub mod pipeline;
 pub mod plan;
 pub mod record;
 pub mod segment;
+pub mod speed_test;
 pub mod train;
 
 use std::path::Path;
@@ -67,17 +68,20 @@ pub fn record_metrics(run: &Path, stage: &str, metrics: Value) -> Result<()> {
     crate::run::write_json(&path, &all)
 }
 
-/// Loads a task's model from the assets folder (normal or high-gain gripper).
+/// Loads a task's model from the assets folder (normal or high-gain gripper) with a benchmark
+/// setting's actuation and perception.
 pub fn load_model(
     assets: &Path,
     task: demospeedup_sim::Task,
     high_gain_gripper: bool,
+    dynamics: demospeedup_sim::Dynamics,
 ) -> Result<demospeedup_sim::AlohaModel> {
     Ok(demospeedup_sim::AlohaModel::load(
         assets,
         demospeedup_sim::EnvConfig {
             task,
             high_gain_gripper,
+            dynamics,
         },
     )?)
 }

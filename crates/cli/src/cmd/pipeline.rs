@@ -89,6 +89,9 @@ pub struct Args {
     /// Rendering quality of the images (`fast` or `scene`), recorded and evaluated alike.
     #[arg(long, default_value = "fast", value_parser = |s: &str| super::parse_kebab::<demospeedup_sim::render::Quality>(s, &["scene", "fast"]))]
     pub quality: demospeedup_sim::render::Quality,
+    /// Benchmark setting of recording and both evaluations: `standard` or `realistic`.
+    #[arg(long, default_value = "standard", value_parser = |s: &str| super::parse_kebab::<demospeedup_sim::Benchmark>(s, &demospeedup_sim::BENCHMARKS))]
+    pub benchmark: demospeedup_sim::Benchmark,
     /// Seed of everything else (demonstrations, initialisation, batches, samples).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -179,6 +182,8 @@ pub fn run(args: Args) -> Result<()> {
                     s(&demos),
                     "--assets".into(),
                     s(&args.assets),
+                    "--benchmark".into(),
+                    super::kebab_name(args.benchmark),
                 ],
                 render,
             ]
@@ -297,6 +302,8 @@ pub fn run(args: Args) -> Result<()> {
             s(&args.assets),
             "--quality".into(),
             super::kebab_name(args.quality),
+            "--benchmark".into(),
+            super::kebab_name(args.benchmark),
         ]
     };
     let t = Instant::now();
@@ -367,10 +374,11 @@ pub fn table(
         )
     };
     let mut t = format!(
-        "{} · {} demonstrations ({}) · ACT {}{} · {} rollouts each · seed {}\n",
+        "{} · {} demonstrations ({}) · benchmark {} · ACT {}{} · {} rollouts each · seed {}\n",
         args.task.name(),
         args.episodes,
         super::kebab_name(args.style),
+        super::kebab_name(args.benchmark),
         super::kebab_name(args.preset),
         args.image_size
             .as_ref()
@@ -419,6 +427,7 @@ struct RunToml {
     high_gain_gripper: bool,
     image_size: Option<String>,
     quality: String,
+    benchmark: String,
     seed: u64,
 }
 
@@ -446,6 +455,7 @@ impl From<&Args> for RunToml {
             high_gain_gripper: a.high_gain_gripper,
             image_size: a.image_size.clone(),
             quality: super::kebab_name(a.quality),
+            benchmark: super::kebab_name(a.benchmark),
             seed: a.seed,
         }
     }

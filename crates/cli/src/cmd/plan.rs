@@ -1,19 +1,29 @@
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use anyhow::Result;
-use demospeedup_core::{PlanConfig, Walk};
+use anyhow::{bail, Result};
+use demospeedup_core::{Phase, PlanConfig, Walk};
+use demospeedup_data::read_any;
 use serde::Serialize;
 
 use crate::run::{
-    read_json, require, write_config, write_json, EntropyFile, EpisodePlanJson, LabelsFile,
-    PlanFile, PlanTotals,
+    read_json, require, write_config, write_json, EntropyFile, EpisodeLabels, EpisodePlanJson,
+    LabelsFile, PlanFile, PlanTotals,
 };
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Run directory holding `labels.json`.
+    /// Run directory holding `labels.json` (with `--phases-from`: where labels.json and plan.json
+    /// are written).
     #[arg(long)]
     pub run: PathBuf,
+    /// Label with a dataset's recorded phases instead of `labels.json` (the phase oracle: what a
+    /// perfect labeller would give); needs `--proxy-chunk` unless the run has entropy.json.
+    #[arg(long)]
+    pub phases_from: Option<PathBuf>,
+    /// With `--phases-from`: swap precision and casual (the inverse oracle: the true precision
+    /// frames strided by r_high), the premise test's control.
+    #[arg(long, requires = "phases_from")]
+    pub invert: bool,
     #[command(flatten)]
     pub options: Options,
 }
@@ -38,8 +48,64 @@ pub struct Options {
     pub walk: Walk,
 }
 
+/// labels.json from a dataset's recorded phases (swapped with `invert`).
+fn recorded_phases(dataset: &Path, invert: bool) -> Result<LabelsFile> {
+    let ds = read_any(dataset)?;
+    let episodes = ds
+        .episodes
+        .iter()
+        .enumerate()
+        .map(|(i, e)| {
+            let Some(p) = &e.phases else {
+                bail!(
+                    "{}: field `phase`: expected recorded phases in episode {i}, found none",
+                    e.source.display()
+                );
+            };
+            let labels = p
+                .iter()
+                .map(|&x| match (x, invert) {
+                    (Phase::Precision, true) => Phase::Casual,
+                    (Phase::Casual, true) => Phase::Precision,
+                    (x, false) => x,
+                })
+                .collect();
+            Ok(EpisodeLabels {
+                episode: i,
+                labels,
+                outliers: Vec::new(),
+                clusters: Vec::new(),
+            })
+        })
+        .collect::<Result<_>>()?;
+    Ok(LabelsFile {
+        rule: if invert {
+            "inverse-recorded-phases"
+        } else {
+            "recorded-phases"
+        }
+        .into(),
+        outliers: false,
+        episodes,
+    })
+}
+
 pub fn run(args: Args) -> Result<()> {
-    let labels: LabelsFile = read_json(&require(&args.run, "labels.json", "segment")?)?;
+    let labels: LabelsFile = match &args.phases_from {
+        Some(d) => {
+            if args.run.join("entropy.json").exists() || args.run.join("labels.json").exists() {
+                bail!(
+                    "{}: holds a labelled run (entropy.json / labels.json); --phases-from writes its own labels into a new run directory",
+                    args.run.display()
+                );
+            }
+            if args.options.proxy_chunk.is_none() {
+                bail!("--phases-from: pass --proxy-chunk K (the K a proxy would have; there is no entropy.json to take it from)");
+            }
+            recorded_phases(d, args.invert)?
+        }
+        None => read_json(&require(&args.run, "labels.json", "segment")?)?,
+    };
     let proxy_chunk = match args.options.proxy_chunk {
         Some(k) => k,
         None => read_json::<EntropyFile>(&require(&args.run, "entropy.json", "entropy")?)?.chunk,
@@ -57,6 +123,9 @@ pub fn run(args: Args) -> Result<()> {
         ..probe
     };
     let plans = crate::stages::plan_all(&phases, &config)?;
+    if args.phases_from.is_some() {
+        write_json(&args.run.join("labels.json"), &labels)?;
+    }
     let frames: usize = plans.iter().map(|(_, s)| s.frames).sum();
     let steps: usize = plans.iter().map(|(_, s)| s.steps).sum();
     let stride_w: f64 = plans
@@ -93,6 +162,8 @@ pub fn run(args: Args) -> Result<()> {
     write_json(&args.run.join("plan.json"), &file)?;
     #[derive(Serialize)]
     struct Config<'a> {
+        phases_from: Option<&'a Path>,
+        invert: bool,
         r_low: usize,
         r_high: usize,
         chunk: usize,
@@ -103,6 +174,8 @@ pub fn run(args: Args) -> Result<()> {
         &args.run,
         "plan",
         &Config {
+            phases_from: args.phases_from.as_deref(),
+            invert: args.invert,
             r_low: args.options.r_low,
             r_high: args.options.r_high,
             chunk: config.chunk,

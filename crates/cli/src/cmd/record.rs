@@ -4,9 +4,7 @@ use anyhow::Result;
 use demospeedup_core::Phase;
 use demospeedup_data::{act_hdf5, write_atomic, Dataset, Format};
 use demospeedup_sim::render::{Camera, Quality};
-use demospeedup_sim::{record, render_demo, HumanStyle, Style, Task};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
+use demospeedup_sim::{record_many, render_demo, HumanStyle, Style, Task};
 use rayon::prelude::*;
 
 #[derive(clap::Args)]
@@ -38,6 +36,10 @@ pub struct Args {
     /// Image height.
     #[arg(long, default_value_t = 480)]
     pub height: usize,
+    /// Benchmark setting: `standard` (the idealised simulator) or `realistic` (servo speed
+    /// limits, a delayed and noisy object pose; README "Benchmark settings").
+    #[arg(long, default_value = "standard", value_parser = |s: &str| super::parse_kebab::<demospeedup_sim::Benchmark>(s, &demospeedup_sim::BENCHMARKS))]
+    pub benchmark: demospeedup_sim::Benchmark,
     /// The task assets (scripts/fetch-mujoco.sh puts them here).
     #[arg(long, default_value = "third_party/aloha-assets")]
     pub assets: PathBuf,
@@ -100,17 +102,17 @@ pub fn run(args: Args) -> Result<()> {
         detour_m,
         speed_jitter: args.speed_jitter,
     };
-    let model = super::load_model(&args.assets, args.task, false)?;
+    let model = super::load_model(&args.assets, args.task, false, args.benchmark.dynamics())?;
     let pb = crate::progress::bar(args.episodes as u64, "record");
-    let mut demos: Vec<_> = (0..args.episodes)
-        .into_par_iter()
-        .map(|i| {
-            let mut rng = ChaCha8Rng::seed_from_u64(args.seed.wrapping_add(i as u64));
-            let d = record(&model, args.style, &human, &mut rng, args.max_attempts);
-            pb.inc(1);
-            d
-        })
-        .collect::<Result<_, _>>()?;
+    let mut demos = record_many(
+        &model,
+        args.style,
+        &human,
+        args.seed,
+        args.episodes,
+        args.max_attempts,
+        &|| pb.inc(1),
+    )?;
     pb.finish_and_clear();
     let meta = Dataset {
         root: args.out.clone(),
@@ -159,6 +161,7 @@ pub fn run(args: Args) -> Result<()> {
         "success_step_mean": mean(&demos.iter().map(|d| d.success_step as f64).collect::<Vec<_>>()),
         "precision_share_mean": mean(&shares), "attempts": demos.iter().map(|d| d.attempts).sum::<usize>(),
         "human_style": human, "lengths": lengths,
+        "benchmark": args.benchmark, "dynamics": args.benchmark.dynamics(),
         "render": args.render.then(|| serde_json::json!({"camera": "top", "width": args.width, "height": args.height, "quality": args.quality})),
     });
     write_atomic(
