@@ -557,3 +557,167 @@ fn image_run_end_to_end() {
         read_json(&out.join("label/entropy.json"))["episodes"]
     );
 }
+
+/// Benchmark settings end to end: `record`/`eval --benchmark` record and apply the setting,
+/// `plan --phases-from [--invert]` builds the oracle plans from recorded phases, and
+/// `speed-test` replays time-compressed demonstrations deterministically.
+#[test]
+fn benchmark_settings_oracle_plans_and_speed_test() {
+    let tmp = tempfile::tempdir().unwrap();
+    let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../third_party/aloha-assets");
+    let data = tmp.path().join("demos");
+    let base = ["--task", "transfer_cube"];
+    run_ok(
+        &[
+            &base[..],
+            &[
+                "record",
+                "--episodes",
+                "2",
+                "--seed",
+                "3",
+                "--benchmark",
+                "realistic",
+            ],
+        ]
+        .concat(),
+        &[("--assets", &assets), ("--out", &data)],
+    );
+    let summary = read_json(&data.join("summary.json"));
+    assert_eq!(summary["benchmark"], "realistic");
+    assert_eq!(summary["dynamics"]["arm_lag_s"], 0.1);
+    assert_eq!(summary["dynamics"]["pose_latency_steps"], 3);
+    // The recorded demonstrations replay to success in their own setting.
+    let ev = tmp.path().join("eval");
+    run_ok(
+        &[
+            "eval",
+            "--task",
+            "transfer_cube",
+            "--policy",
+            "replay",
+            "--benchmark",
+            "realistic",
+        ],
+        &[("--assets", &assets), ("--dataset", &data), ("--out", &ev)],
+    );
+    assert_eq!(read_json(&ev.join("metrics.json"))["success_rate"], 1.0);
+    assert!(std::fs::read_to_string(ev.join("config.toml"))
+        .unwrap()
+        .contains("benchmark = \"realistic\""));
+
+    // Oracle plans: the recorded phases, and swapped.
+    let (oracle, inverse) = (tmp.path().join("oracle"), tmp.path().join("inverse"));
+    for (dir, extra) in [(&oracle, &[][..]), (&inverse, &["--invert"][..])] {
+        run_ok(
+            &[&["plan", "--proxy-chunk", "50"][..], extra].concat(),
+            &[("--run", dir), ("--phases-from", &data)],
+        );
+    }
+    let (lo, li) = (
+        read_json(&oracle.join("labels.json")),
+        read_json(&inverse.join("labels.json")),
+    );
+    assert_eq!(
+        (lo["rule"].as_str(), li["rule"].as_str()),
+        (Some("recorded-phases"), Some("inverse-recorded-phases"))
+    );
+    for (a, b) in lo["episodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(li["episodes"].as_array().unwrap())
+    {
+        let (a, b) = (
+            a["labels"].as_array().unwrap(),
+            b["labels"].as_array().unwrap(),
+        );
+        assert!(!a.is_empty() && a.iter().zip(b).all(|(x, y)| x != y));
+    }
+    let share = |d: &Path| {
+        read_json(&d.join("plan.json"))["summary"]["precision_share"]
+            .as_f64()
+            .unwrap()
+    };
+    assert!((share(&oracle) + share(&inverse) - 1.0).abs() < 1e-9);
+    assert!((share(&oracle) - summary["precision_share_mean"].as_f64().unwrap()).abs() < 0.05);
+    let o = bin()
+        .args(["plan", "--run"])
+        .arg(tmp.path().join("x"))
+        .arg("--phases-from")
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--proxy-chunk"));
+    let o = bin()
+        .args(["plan", "--proxy-chunk", "50", "--run"])
+        .arg(&oracle)
+        .arg("--phases-from")
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("labelled run"));
+
+    // speed-test: the uncompressed replay succeeds; same seed, same table.
+    let (s1, s2) = (tmp.path().join("s1"), tmp.path().join("s2"));
+    for s in [&s1, &s2] {
+        run_ok(
+            &[
+                &base[..],
+                &[
+                    "speed-test",
+                    "--style",
+                    "scripted",
+                    "--episodes",
+                    "2",
+                    "--rates",
+                    "3",
+                    "--benchmark",
+                    "servo-lag",
+                ],
+            ]
+            .concat(),
+            &[("--assets", &assets), ("--out", s)],
+        );
+    }
+    let speed = read_json(&s1.join("speed.json"));
+    assert_eq!(speed, read_json(&s2.join("speed.json")));
+    let rows = speed["rows"].as_array().unwrap();
+    let origin = rows.iter().find(|r| r["scope"] == "origin").unwrap();
+    assert_eq!(
+        (origin["successes"].as_u64(), origin["episodes"].as_u64()),
+        (Some(2), Some(2))
+    );
+    let scopes: Vec<&str> = rows.iter().filter_map(|r| r["scope"].as_str()).collect();
+    for s in [
+        "all",
+        "precision",
+        "casual",
+        "grasp",
+        "handover",
+        "phase-oracle",
+        "inverse-oracle",
+    ] {
+        assert!(scopes.contains(&s), "{s} missing from {scopes:?}");
+    }
+    // 3× everywhere commands a third of the steps (the last one lands on the final frame).
+    let all3 = rows
+        .iter()
+        .find(|r| r["scope"] == "all" && r["rate"] == 3)
+        .unwrap();
+    let len = origin["mean_commanded_len"].as_f64().unwrap();
+    assert!((all3["mean_commanded_len"].as_f64().unwrap() - (len / 3.0).ceil()).abs() <= 1.0);
+    assert!(std::fs::read_to_string(s1.join("speed.md"))
+        .unwrap()
+        .contains("| grasp |"));
+    let o = bin()
+        .args(["speed-test", "--task", "transfer_cube", "--out"])
+        .arg(&s1)
+        .arg("--assets")
+        .arg(&assets)
+        .output()
+        .unwrap();
+    assert!(
+        !o.status.success() && String::from_utf8_lossy(&o.stderr).contains("does not exist yet")
+    );
+}

@@ -2,14 +2,15 @@
 //!
 //! The tasks' rewards, budgets and assets never change; a setting only adds what a real robot has
 //! and the idealised simulator lacks:
-//! - **actuation**: the servos' position set-point moves toward the commanded target at a limited
-//!   speed (a Dynamixel's profile velocity), per arm joint and for the gripper, so a rushed command
-//!   is executed late;
+//! - **actuation**: the servos' position set-points follow the command through a first-order lag
+//!   (a position servo's finite bandwidth) and, optionally, at a limited speed (a Dynamixel's
+//!   profile velocity), per arm joint and for the gripper, updated every physics step;
 //! - **perception**: the object pose the policy observes is a few control steps old, biased per
 //!   episode (calibration) and noisy per step (pose estimation), as a camera pipeline delivers it.
 //!
 //! `standard` is the idealised simulator every earlier result used (exact, instant pose;
-//! set-points jump), bit for bit.
+//! set-points jump to the command), bit for bit. Which setting is discriminative, and why, is
+//! measured by `demospeedup speed-test` (BENCHMARKS.md).
 
 use serde::{Deserialize, Serialize};
 

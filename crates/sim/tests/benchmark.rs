@@ -88,6 +88,29 @@ fn set_points_move_at_the_limited_speed() {
 }
 
 #[test]
+fn servo_lag_is_a_first_order_filter_of_the_command() {
+    let model = load(Task::TransferCube, Benchmark::ServoLag.dynamics());
+    let mut env = model.env();
+    env.reset(&POSE).unwrap();
+    let mut action = START_ACTION;
+    action[0] = 1.0;
+    action[6] = 1.0;
+    env.step(&action).unwrap();
+    let ctrl = env.data_mut().ctrl().to_vec();
+    // τ = 0.1 s over one 20 ms step: 1 − e^(−0.2) of the way; the gripper is not lagged.
+    assert!(
+        (ctrl[0] - (1.0 - (-0.2f64).exp())).abs() < 1e-12,
+        "{}",
+        ctrl[0]
+    );
+    assert!((ctrl[6] - 0.05800).abs() < 1e-12, "{}", ctrl[6]);
+    for _ in 0..9 {
+        env.step(&action).unwrap();
+    }
+    assert!((env.data_mut().ctrl()[0] - (1.0 - (-2.0f64).exp())).abs() < 1e-12);
+}
+
+#[test]
 fn perceived_pose_is_delayed_biased_noisy_and_seeded() {
     let d = Dynamics {
         pose_noise_m: 0.002,
@@ -99,6 +122,7 @@ fn perceived_pose_is_delayed_biased_noisy_and_seeded() {
     let run = || {
         let mut env = model.env();
         let mut seen = vec![env.reset(&POSE).unwrap().env_state];
+        let mut truth = vec![env.true_object_pose()];
         for t in 1..=200 {
             if t == 100 {
                 // Move the cube by 10 cm: the policy sees it 3 steps later.
@@ -107,13 +131,16 @@ fn perceived_pose_is_delayed_biased_noisy_and_seeded() {
                 env.place_objects(&p).unwrap();
             }
             seen.push(env.step(&START_ACTION).unwrap().observation.env_state);
+            truth.push(env.true_object_pose());
         }
-        (seen, env.true_object_pose())
+        (seen, truth)
     };
     let (seen, truth) = run();
     assert_eq!(run().0, seen, "same pose, same perception");
-    // Orientation is exact; positions carry bias + noise.
-    assert!(seen.iter().all(|s| s[3..] == truth[3..]));
+    // Orientation is the true one 3 steps ago, exactly; positions carry bias + noise.
+    for t in 0..seen.len() {
+        assert_eq!(seen[t][3..], truth[t.saturating_sub(3)][3..], "step {t}");
+    }
     let x: Vec<f64> = seen.iter().map(|s| s[0]).collect();
     let before = &x[20..100];
     let mean = before.iter().sum::<f64>() / before.len() as f64;
