@@ -587,20 +587,14 @@ fn benchmark_settings_oracle_plans_and_speed_test() {
     assert_eq!(summary["benchmark"], "realistic");
     assert_eq!(summary["dynamics"]["arm_lag_s"], 0.1);
     assert_eq!(summary["dynamics"]["pose_latency_steps"], 3);
-    // The recorded demonstrations replay to success in their own setting.
+    // The recorded demonstrations replay to success in their own setting, which `eval` takes
+    // from the dataset's summary.json when --benchmark is not given.
     let ev = tmp.path().join("eval");
-    run_ok(
-        &[
-            "eval",
-            "--task",
-            "transfer_cube",
-            "--policy",
-            "replay",
-            "--benchmark",
-            "realistic",
-        ],
+    let o = run_ok(
+        &["eval", "--task", "transfer_cube", "--policy", "replay"],
         &[("--assets", &assets), ("--dataset", &data), ("--out", &ev)],
     );
+    assert!(String::from_utf8_lossy(&o.stdout).contains("(realistic)"));
     assert_eq!(read_json(&ev.join("metrics.json"))["success_rate"], 1.0);
     assert!(std::fs::read_to_string(ev.join("config.toml"))
         .unwrap()

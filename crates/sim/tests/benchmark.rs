@@ -1,15 +1,9 @@
 //! Benchmark settings: the actuation limits and the perceived object pose are applied exactly as
-//! documented, are deterministic, leave `standard` untouched, and demonstrations recorded in a
-//! setting replay to success at their own speed.
+//! documented, are deterministic and leave `standard` untouched (replays in a setting: demos.rs).
 
 use std::path::PathBuf;
 
-use demospeedup_core::policy::Policy;
-use demospeedup_sim::rollout::{evaluate, metrics};
-use demospeedup_sim::{
-    record_many, AlohaModel, Benchmark, Dynamics, EnvConfig, HumanStyle, ReplayPolicy, Style, Task,
-    START_ACTION,
-};
+use demospeedup_sim::{AlohaModel, Benchmark, Dynamics, EnvConfig, Task, START_ACTION};
 
 fn load(task: Task, dynamics: Dynamics) -> AlohaModel {
     let assets = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../third_party/aloha-assets");
@@ -168,47 +162,4 @@ fn perceived_pose_is_delayed_biased_noisy_and_seeded() {
     other[1] = 0.55;
     let o = env.reset(&other).unwrap().env_state;
     assert!(((o[0] - 0.1) - (seen[0][0] - 0.1)).abs() > 1e-6);
-}
-
-#[test]
-fn realistic_demonstrations_replay_at_their_own_speed() {
-    for task in [Task::TransferCube, Task::Insertion] {
-        let model = load(task, Benchmark::Realistic.dynamics());
-        let demos = record_many(
-            &model,
-            Style::Human,
-            &HumanStyle::default(),
-            7,
-            3,
-            20,
-            &|| (),
-        )
-        .unwrap();
-        let episodes: Vec<_> = demos
-            .iter()
-            .enumerate()
-            .map(|(i, d)| d.to_episode(i))
-            .collect();
-        let poses: Vec<Vec<f64>> = episodes
-            .iter()
-            .map(|e| ReplayPolicy::initial_pose(e).unwrap())
-            .collect();
-        for (e, d) in episodes.iter().zip(&demos) {
-            // The observed pose is perturbed; the replay starts from the true one.
-            assert!(e.extra.iter().any(|f| f.name == "true_env_state"));
-            assert_ne!(d.env_state[0], d.object_pose);
-            assert_eq!(d.true_env_state[0], d.object_pose);
-        }
-        let make = |i: usize| -> Result<Box<dyn Policy>, String> {
-            Ok(Box::new(ReplayPolicy::new(&episodes[i])))
-        };
-        let m = metrics(
-            task,
-            "replay",
-            evaluate(&model, &make, &poses, task.episode_len(), None).unwrap(),
-        );
-        assert_eq!(m.success_rate, 1.0, "{task:?}: {:?}", m.per_episode);
-        // Stages cover every frame and refine the phases.
-        assert!(demos.iter().all(|d| d.stages.len() == d.actions.len()));
-    }
 }

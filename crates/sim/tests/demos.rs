@@ -4,14 +4,21 @@
 use std::path::PathBuf;
 
 use demospeedup_core::Phase;
-use demospeedup_sim::rollout::{evaluate, metrics};
-use demospeedup_sim::{record, AlohaModel, Demo, EnvConfig, HumanStyle, ReplayPolicy, Style, Task};
+use demospeedup_data::Episode;
+use demospeedup_sim::rollout::{evaluate, metrics, EvalMetrics};
+use demospeedup_sim::{
+    record, record_many, AlohaModel, Benchmark, Demo, EnvConfig, HumanStyle, ReplayPolicy, Style,
+    Task,
+};
 use rand::SeedableRng;
 
+fn assets() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../third_party/aloha-assets")
+}
+
 fn model_of(task: Task) -> AlohaModel {
-    let assets = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../third_party/aloha-assets");
     AlohaModel::load(
-        &assets,
+        &assets(),
         EnvConfig {
             task,
             high_gain_gripper: false,
@@ -143,11 +150,9 @@ fn check_styles(model: &AlohaModel, task: Task) {
     );
 }
 
-#[test]
-fn replaying_recorded_demonstrations_succeeds() {
-    let model = model();
-    let recorded = demos(&model, Style::Human, 3);
-    let episodes: Vec<_> = recorded
+/// The demonstrations as dataset episodes, replayed from their recorded initial poses.
+fn replay(model: &AlohaModel, task: Task, recorded: &[Demo]) -> (Vec<Episode>, EvalMetrics) {
+    let episodes: Vec<Episode> = recorded
         .iter()
         .enumerate()
         .map(|(i, d)| d.to_episode(i))
@@ -156,11 +161,11 @@ fn replaying_recorded_demonstrations_succeeds() {
         .iter()
         .map(|e| ReplayPolicy::initial_pose(e).unwrap())
         .collect();
-    for (p, d) in poses.iter().zip(&recorded) {
+    for (p, d) in poses.iter().zip(recorded) {
         for (a, b) in p.iter().zip(&d.object_pose) {
             assert!(
                 (a - b).abs() < 1e-6,
-                "recorded env_state differs from the drawn pose"
+                "the replay does not start from the drawn pose"
             );
         }
     }
@@ -168,9 +173,51 @@ fn replaying_recorded_demonstrations_succeeds() {
         Ok(Box::new(ReplayPolicy::new(&episodes[i])))
     };
     let m = metrics(
-        Task::TransferCube,
+        task,
         "replay",
-        evaluate(&model, &make, &poses, 400, None).unwrap(),
+        evaluate(model, &make, &poses, task.episode_len(), None).unwrap(),
     );
+    (episodes, m)
+}
+
+#[test]
+fn replaying_recorded_demonstrations_succeeds() {
+    let model = model();
+    let (_, m) = replay(&model, Task::TransferCube, &demos(&model, Style::Human, 3));
     assert_eq!(m.success_rate, 1.0, "{:?}", m.per_episode);
+}
+
+#[test]
+fn realistic_demonstrations_replay_at_their_own_speed() {
+    for task in [Task::TransferCube, Task::Insertion] {
+        let model = AlohaModel::load(
+            &assets(),
+            EnvConfig {
+                task,
+                high_gain_gripper: false,
+                dynamics: Benchmark::Realistic.dynamics(),
+            },
+        )
+        .unwrap();
+        let recorded = record_many(
+            &model,
+            Style::Human,
+            &HumanStyle::default(),
+            7,
+            3,
+            20,
+            &|| (),
+        )
+        .unwrap();
+        let (episodes, m) = replay(&model, task, &recorded);
+        assert_eq!(m.success_rate, 1.0, "{task:?}: {:?}", m.per_episode);
+        for (e, d) in episodes.iter().zip(&recorded) {
+            // The observed pose is perturbed; the replay starts from the true one.
+            assert!(e.extra.iter().any(|f| f.name == "true_env_state"));
+            assert_ne!(d.env_state[0], d.object_pose);
+            assert_eq!(d.true_env_state[0], d.object_pose);
+            // Stages cover every frame.
+            assert_eq!(d.stages.len(), d.actions.len());
+        }
+    }
 }

@@ -62,10 +62,10 @@ pub struct Args {
     /// Run directory for `metrics.json`.
     #[arg(long)]
     pub out: PathBuf,
-    /// Benchmark setting: `standard` (the idealised simulator) or `realistic` (servo speed
-    /// limits, a delayed and noisy object pose; README "Benchmark settings").
-    #[arg(long, default_value = "standard", value_parser = |s: &str| super::parse_kebab::<demospeedup_sim::Benchmark>(s, &demospeedup_sim::BENCHMARKS))]
-    pub benchmark: demospeedup_sim::Benchmark,
+    /// Benchmark setting (`standard`, `servo-lag`, `realistic`; README "Benchmark settings").
+    /// Default: the one the demonstrations were recorded in (their `summary.json`), else `standard`.
+    #[arg(long, value_parser = |s: &str| super::parse_kebab::<demospeedup_sim::Benchmark>(s, &demospeedup_sim::BENCHMARKS))]
+    pub benchmark: Option<demospeedup_sim::Benchmark>,
     /// The task assets.
     #[arg(long, default_value = "third_party/aloha-assets")]
     pub assets: PathBuf,
@@ -85,12 +85,16 @@ pub fn run(args: Args) -> Result<()> {
     let high_gain = args
         .high_gain_gripper
         .unwrap_or(policy_file.as_ref().is_some_and(|f| f.high_gain_gripper));
-    let model = super::load_model(
-        &args.assets,
-        args.task,
-        high_gain,
-        args.benchmark.dynamics(),
-    )?;
+    let recorded = match (&policy_file, &args.dataset) {
+        (Some(f), _) => super::recorded_benchmark(&f.dataset),
+        (None, Some(d)) if args.policy == "replay" => super::recorded_benchmark(d),
+        _ => None,
+    };
+    let benchmark = args
+        .benchmark
+        .or(recorded)
+        .unwrap_or(demospeedup_sim::Benchmark::Standard);
+    let model = super::load_model(&args.assets, args.task, high_gain, benchmark.dynamics())?;
     let max_steps = args.max_steps.unwrap_or(args.task.episode_len());
     let (results, name) = match args.policy.as_str() {
         "replay" => {
@@ -186,15 +190,16 @@ pub fn run(args: Args) -> Result<()> {
             high_gain_gripper: high_gain,
             max_steps,
             quality: super::kebab_name(args.quality),
-            benchmark: super::kebab_name(args.benchmark),
+            benchmark: super::kebab_name(benchmark),
         },
     )?;
     crate::run::write_json(&args.out.join("metrics.json"), &m)?;
     let fmt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.1}"));
     println!(
-        "eval: {} {}: success {:.3} [{:.3}, {:.3}] over {} episodes, mean successful length {} steps (median {}, official {}) → {}",
+        "eval: {} {} ({}): success {:.3} [{:.3}, {:.3}] over {} episodes, mean successful length {} steps (median {}, official {}) → {}",
         args.task.name(),
         name,
+        super::kebab_name(benchmark),
         m.success_rate,
         m.success_ci95[0],
         m.success_ci95[1],

@@ -86,6 +86,13 @@ pub fn load_model(
     )?)
 }
 
+/// The benchmark setting a dataset was recorded in (`summary.json` of `demospeedup record`),
+/// if it says.
+pub fn recorded_benchmark(dataset: &Path) -> Option<demospeedup_sim::Benchmark> {
+    let v: Value = crate::run::read_json(&dataset.join("summary.json")).ok()?;
+    serde_json::from_value(v.get("benchmark")?.clone()).ok()
+}
+
 /// Writes to stdout; a closed pipe (`| head`) is not an error.
 pub fn print(text: &str) -> Result<()> {
     use std::io::Write;

@@ -36,8 +36,8 @@ pub struct Args {
     /// Image height.
     #[arg(long, default_value_t = 480)]
     pub height: usize,
-    /// Benchmark setting: `standard` (the idealised simulator) or `realistic` (servo speed
-    /// limits, a delayed and noisy object pose; README "Benchmark settings").
+    /// Benchmark setting: `standard` (the idealised simulator), `servo-lag` (the arms' servos lag
+    /// 0.1 s) or `realistic` (servo lag and a delayed, noisy object pose; README "Benchmark settings").
     #[arg(long, default_value = "standard", value_parser = |s: &str| super::parse_kebab::<demospeedup_sim::Benchmark>(s, &demospeedup_sim::BENCHMARKS))]
     pub benchmark: demospeedup_sim::Benchmark,
     /// The task assets (scripts/fetch-mujoco.sh puts them here).
