@@ -196,7 +196,7 @@ impl Perception {
     /// Seeded by the episode's initial object pose, so the same rollout perceives the same noise
     /// whatever thread or order runs it.
     fn new(d: &Dynamics, pose: &[f64]) -> Self {
-        let seed = pose.iter().fold(0x5eed_0bec_7u64, |h, v| {
+        let seed = pose.iter().fold(0x0005_eed0_bec7_u64, |h, v| {
             h.rotate_left(7) ^ v.to_bits().wrapping_mul(0x9e37_79b9_7f4a_7c15)
         });
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
