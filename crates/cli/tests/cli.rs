@@ -566,21 +566,18 @@ fn benchmark_settings_oracle_plans_and_speed_test() {
     let tmp = tempfile::tempdir().unwrap();
     let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../third_party/aloha-assets");
     let data = tmp.path().join("demos");
-    let base = ["--task", "transfer_cube"];
     run_ok(
         &[
-            &base[..],
-            &[
-                "record",
-                "--episodes",
-                "2",
-                "--seed",
-                "3",
-                "--benchmark",
-                "realistic",
-            ],
-        ]
-        .concat(),
+            "record",
+            "--task",
+            "transfer_cube",
+            "--episodes",
+            "2",
+            "--seed",
+            "3",
+            "--benchmark",
+            "realistic",
+        ],
         &[("--assets", &assets), ("--out", &data)],
     );
     let summary = read_json(&data.join("summary.json"));
@@ -657,20 +654,18 @@ fn benchmark_settings_oracle_plans_and_speed_test() {
     for s in [&s1, &s2] {
         run_ok(
             &[
-                &base[..],
-                &[
-                    "speed-test",
-                    "--style",
-                    "scripted",
-                    "--episodes",
-                    "2",
-                    "--rates",
-                    "3",
-                    "--benchmark",
-                    "servo-lag",
-                ],
-            ]
-            .concat(),
+                "speed-test",
+                "--task",
+                "transfer_cube",
+                "--style",
+                "scripted",
+                "--episodes",
+                "2",
+                "--rates",
+                "3",
+                "--benchmark",
+                "servo-lag",
+            ],
             &[("--assets", &assets), ("--out", s)],
         );
     }
