@@ -71,7 +71,7 @@ def mcnemar(a, b):
 
 
 def criterion_tables():
-    arms = ["origin", "phase-oracle", "inverse-oracle", "constant-4x", "constant-3x"]
+    arms = ["origin", "phase-oracle", "inverse-oracle", "constant-4x", "constant-3x", "demospeedup"]
     for setting in sorted((root / "benchmark").glob("*")):
         for task in sorted(setting.glob("*"), key=lambda t: t.name != "transfer_cube"):
             seeds = [s for s in sorted(task.glob("seed*")) if any(s.glob("*.json"))]
