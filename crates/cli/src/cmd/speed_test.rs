@@ -11,7 +11,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Result};
 use demospeedup_core::policy::Policy;
 use demospeedup_core::Phase;
-use demospeedup_sim::rollout::evaluate;
+use demospeedup_sim::rollout::{evaluate, metrics};
 use demospeedup_sim::{record_many, Benchmark, Demo, HumanStyle, ReplayPolicy, Style, Task};
 use serde::Serialize;
 
@@ -196,20 +196,18 @@ pub fn run(args: Args) -> Result<()> {
         for (gain, model) in [(false, &normal), (true, &high)] {
             let make =
                 |i: usize| -> Result<Box<dyn Policy>, String> { Ok(Box::new(replays[i].clone())) };
-            let results = evaluate(model, &make, &poses, budget, None)?;
-            let lens: Vec<f64> = results
-                .iter()
-                .filter_map(|r| r.steps_to_success)
-                .map(|s| s as f64)
-                .collect();
+            let m = metrics(
+                args.task,
+                scope,
+                evaluate(model, &make, &poses, budget, None)?,
+            );
             rows.push(Row {
                 scope: scope.clone(),
                 rate: *rate,
                 high_gain_gripper: gain,
-                successes: lens.len(),
-                episodes: results.len(),
-                mean_success_len: (!lens.is_empty())
-                    .then(|| lens.iter().sum::<f64>() / lens.len() as f64),
+                successes: m.per_episode.iter().filter(|r| r.success).count(),
+                episodes: m.episodes,
+                mean_success_len: m.mean_success_len,
                 mean_commanded_len: commanded,
             });
             pb.inc(1);
