@@ -22,7 +22,7 @@ train=(--preset cpu --steps 4000 --batch-size 32 --lr 3e-4 --seed "$seed" --resu
 $B train --dataset "$dir/demos" --out "$dir/origin" --chunk 50 "${train[@]}"
 plan() { # name, plan flags
   local name=$1; shift
-  [ -f "$dir/plan_$name/plan.json" ] || $B plan --run "$dir/plan_$name" --phases-from "$dir/demos" --proxy-chunk 50 "$@"
+  [ -f "$dir/plan_$name/plan.json" ] || { rm -rf "$dir/plan_$name"; $B plan --run "$dir/plan_$name" --phases-from "$dir/demos" --proxy-chunk 50 "$@"; }
   $B train --dataset "$dir/demos" --out "$dir/$name" --plan "$dir/plan_$name" "${train[@]}"
 }
 plan phase-oracle --r-low 2 --r-high 4

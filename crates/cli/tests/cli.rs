@@ -647,7 +647,7 @@ fn benchmark_settings_oracle_plans_and_speed_test() {
         .arg(&data)
         .output()
         .unwrap();
-    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("labelled run"));
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("not empty"));
 
     // speed-test: the uncompressed replay succeeds; same seed, same table.
     let (s1, s2) = (tmp.path().join("s1"), tmp.path().join("s2"));

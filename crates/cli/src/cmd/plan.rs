@@ -93,9 +93,10 @@ fn recorded_phases(dataset: &Path, invert: bool) -> Result<LabelsFile> {
 pub fn run(args: Args) -> Result<()> {
     let labels: LabelsFile = match &args.phases_from {
         Some(d) => {
-            if args.run.join("entropy.json").exists() || args.run.join("labels.json").exists() {
+            let occupied = std::fs::read_dir(&args.run).is_ok_and(|mut d| d.next().is_some());
+            if occupied {
                 bail!(
-                    "{}: holds a labelled run (entropy.json / labels.json); --phases-from writes its own labels into a new run directory",
+                    "{}: not empty; --phases-from writes its own labels.json and plan.json into a new run directory",
                     args.run.display()
                 );
             }
