@@ -78,8 +78,8 @@ def criterion_tables():
             if not seeds:
                 continue
             print(f"\n#### {task.name} · `{setting.name}` · closed loop, ACT cpu, 50 rollouts per seed\n")
-            print("| arm | " + " | ".join(s.name for s in seeds) + " | pooled success [95 % CI] | mean successful length | McNemar p vs origin |")
-            print("|---|" + "---|" * len(seeds) + "---|---|---|")
+            print("| arm | " + " | ".join(s.name for s in seeds) + " | pooled success [95 % CI] | mean successful length | McNemar p vs origin | vs phase-oracle |")
+            print("|---|" + "---|" * len(seeds) + "---|---|---|---|")
             pooled, outcomes = {}, {}
             for arm in arms:
                 ms = [json.loads((s / f"{arm}.json").read_text()) if (s / f"{arm}.json").exists() else None for s in seeds]
@@ -94,11 +94,12 @@ def criterion_tables():
                 # Paired by (seed, rollout): every arm runs on the same poses as Origin.
                 outcomes[arm] = {(s.name, e["episode"]): e["success"] for s, m in zip(seeds, ms) if m for e in m["per_episode"]}
                 pooled[arm] = k / n
-                p = "-"
-                if arm != "origin" and "origin" in outcomes:
-                    keys = sorted(set(outcomes[arm]) & set(outcomes["origin"]))
-                    p = f"{mcnemar([outcomes['origin'][x] for x in keys], [outcomes[arm][x] for x in keys]):.2g}"
-                print(f"| {arm} | " + " | ".join(cells) + f" | {k / n:.2f} [{lo:.2f}, {hi:.2f}] ({k}/{n}) | {mean} | {p} |")
+                def paired(ref):
+                    if arm == ref or ref not in outcomes:
+                        return "-"
+                    keys = sorted(set(outcomes[arm]) & set(outcomes[ref]))
+                    return f"{mcnemar([outcomes[ref][x] for x in keys], [outcomes[arm][x] for x in keys]):.2g}"
+                print(f"| {arm} | " + " | ".join(cells) + f" | {k / n:.2f} [{lo:.2f}, {hi:.2f}] ({k}/{n}) | {mean} | {paired('origin')} | {paired('phase-oracle')} |")
             if "origin" in pooled:
                 p0 = pooled["origin"]
                 need = 0.20 if p0 >= 0.40 else p0 / 2
