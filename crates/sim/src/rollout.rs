@@ -279,11 +279,6 @@ impl ReplayPolicy {
         }
     }
 
-    /// From the actions to replay, one per control step.
-    pub fn from_actions(actions: Vec<Vec<f64>>) -> Self {
-        Self { actions }
-    }
-
     /// A demonstration time-compressed by a stride per frame: the actions at the targets of
     /// [`demospeedup_core::walk_rates`], one per control step — what a perfect imitation of the
     /// accelerated demonstration executes.
