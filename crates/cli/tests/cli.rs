@@ -7,6 +7,11 @@ fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_demospeedup"))
 }
 
+/// The task assets (scripts/fetch-mujoco.sh puts them in third_party/).
+fn assets() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../third_party/aloha-assets")
+}
+
 fn fixtures() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures")
 }
@@ -205,7 +210,7 @@ fn inspect_reads_every_fixture_format() {
 #[test]
 fn record_then_replay_succeeds() {
     let tmp = tempfile::tempdir().unwrap();
-    let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../third_party/aloha-assets");
+    let assets = assets();
     let data = tmp.path().join("demos");
     let o = bin()
         .args([
@@ -335,7 +340,7 @@ fn run_ok(args: &[&str], paths: &[(&str, &Path)]) -> std::process::Output {
 #[test]
 fn act_train_label_eval_and_run_are_deterministic() {
     let tmp = tempfile::tempdir().unwrap();
-    let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../third_party/aloha-assets");
+    let assets = assets();
     let data = tmp.path().join("demos");
     run_ok(
         &[
@@ -492,7 +497,7 @@ fn act_train_label_eval_and_run_are_deterministic() {
 #[test]
 fn image_run_end_to_end() {
     let tmp = tempfile::tempdir().unwrap();
-    let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../third_party/aloha-assets");
+    let assets = assets();
     let out = tmp.path().join("run");
     let o = run_ok(
         &[
@@ -564,7 +569,7 @@ fn image_run_end_to_end() {
 #[test]
 fn benchmark_settings_oracle_plans_and_speed_test() {
     let tmp = tempfile::tempdir().unwrap();
-    let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../third_party/aloha-assets");
+    let assets = assets();
     let data = tmp.path().join("demos");
     run_ok(
         &[

@@ -89,7 +89,8 @@ pub struct Args {
     /// Rendering quality of the images (`fast` or `scene`), recorded and evaluated alike.
     #[arg(long, default_value = "fast", value_parser = |s: &str| super::parse_kebab::<demospeedup_sim::render::Quality>(s, &["scene", "fast"]))]
     pub quality: demospeedup_sim::render::Quality,
-    /// Benchmark setting of recording and both evaluations: `standard` or `realistic`.
+    /// Benchmark setting of recording and both evaluations: `standard`, `servo-lag` or
+    /// `realistic` (README "Benchmark settings").
     #[arg(long, default_value = "standard", value_parser = |s: &str| super::parse_kebab::<demospeedup_sim::Benchmark>(s, &demospeedup_sim::BENCHMARKS))]
     pub benchmark: demospeedup_sim::Benchmark,
     /// Seed of everything else (demonstrations, initialisation, batches, samples).

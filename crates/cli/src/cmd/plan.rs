@@ -17,7 +17,7 @@ pub struct Args {
     #[arg(long)]
     pub run: PathBuf,
     /// Label with a dataset's recorded phases instead of `labels.json` (the phase oracle: what a
-    /// perfect labeller would give); needs `--proxy-chunk` unless the run has entropy.json.
+    /// perfect labeller would give), into a new or empty run directory; needs `--proxy-chunk`.
     #[arg(long)]
     pub phases_from: Option<PathBuf>,
     /// With `--phases-from`: swap precision and casual (the inverse oracle: the true precision

@@ -172,8 +172,13 @@ pub fn run(args: Args) -> Result<()> {
         }
         v
     };
+    // The compressed scopes, in table order: every frame, each phase, each plan stage.
+    let scopes: Vec<&str> = ["all", "precision", "casual"]
+        .into_iter()
+        .chain(stages.iter().copied())
+        .collect();
     let mut configs: Vec<(String, usize)> = vec![("origin".into(), 1)];
-    for scope in ["all", "precision", "casual"].iter().chain(&stages) {
+    for scope in &scopes {
         configs.extend(strides.iter().map(|&r| (scope.to_string(), r)));
     }
     configs.push(("phase-oracle".into(), 0));
@@ -214,7 +219,7 @@ pub fn run(args: Args) -> Result<()> {
         }
     }
     pb.finish_and_clear();
-    let table = markdown(&args, &rows, &strides, &dynamics, overridden);
+    let table = markdown(&args, &rows, &scopes, &strides, &dynamics, overridden);
     crate::run::write_config(
         dir.path(),
         "speed-test",
@@ -262,6 +267,7 @@ struct Config {
 fn markdown(
     args: &Args,
     rows: &[Row],
+    scopes: &[&str],
     strides: &[usize],
     dynamics: &demospeedup_sim::Dynamics,
     overridden: bool,
@@ -294,13 +300,7 @@ fn markdown(
     s.push_str("\n|---|");
     s.push_str(&"---|".repeat(strides.len()));
     s.push('\n');
-    let mut scopes: Vec<&str> = Vec::new();
-    for r in rows.iter().filter(|r| r.rate > 1) {
-        if !scopes.contains(&r.scope.as_str()) {
-            scopes.push(&r.scope);
-        }
-    }
-    for scope in scopes {
+    for &scope in scopes {
         s.push_str(&format!("| {scope} |"));
         for &r in strides {
             s.push_str(&format!(
