@@ -1,7 +1,18 @@
 //! The binary links libmujoco (through demospeedup-sim) and libtorch (through demospeedup-policy)
 //! dynamically from `third_party/`; rpaths let it start without LD_LIBRARY_PATH (the same rules
-//! as crates/sim/build.rs and crates/policy/build.rs).
+//! as crates/sim/build.rs and crates/policy/build.rs). It also records the commit the binary is
+//! built from, for the result files `compare` writes.
 fn main() {
+    let commit = std::process::Command::new("git")
+        .args(["rev-parse", "--short=12", "HEAD"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_else(|| "unknown".into());
+    println!("cargo::rustc-env=DEMOSPEEDUP_COMMIT={commit}");
+    println!("cargo::rerun-if-changed=../../.git/HEAD");
+    println!("cargo::rerun-if-changed=../../.git/refs/heads");
     for (var, lib, fetch) in [
         ("MUJOCO_DYNAMIC_LINK_DIR", "libmujoco.so", "MuJoCo 3.17.0"),
         ("LIBTORCH", "lib/libtorch_cpu.so", "libtorch 2.13.0"),

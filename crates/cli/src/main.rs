@@ -2,6 +2,7 @@
 //! The binary only parses arguments and calls one `cmd::<name>::run`; the method lives in
 //! `demospeedup-core`, the formats in `demospeedup-data`.
 
+mod cells;
 mod cmd;
 mod plot;
 mod progress;
@@ -34,6 +35,8 @@ enum Command {
     Plan(cmd::plan::Args),
     /// Write the accelerated dataset (replicate-before-downsample) as ACT HDF5 or LeRobot v3.0.
     Export(cmd::export::Args),
+    /// The paper's comparison: baselines, oracles and ablations over seeds, with paired statistics.
+    Compare(cmd::compare::Args),
     /// Record ALOHA demonstrations (human-style or scripted) with ground-truth phases.
     Record(cmd::record::Args),
     /// Train ACT on demonstrations (the proxy), or on a plan's accelerated chunks (the fast policy).
@@ -68,6 +71,7 @@ fn main() -> ExitCode {
         Command::Label(a) => cmd::label::run(a),
         Command::Eval(a) => cmd::eval::run(a),
         Command::Run(a) => cmd::pipeline::check(&a).and_then(|()| cmd::pipeline::run(a)),
+        Command::Compare(a) => cmd::compare::run(a),
         Command::Demo(a) => cmd::demo::run(a),
         Command::SpeedTest(a) => cmd::speed_test::run(a),
         Command::Bench(a) => cmd::bench::run(a),

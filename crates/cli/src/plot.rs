@@ -193,3 +193,69 @@ pub fn loss_plot(path: &Path, title: &str, points: &[(usize, f64, Option<f64>)])
     std::fs::rename(&tmp, path)?;
     Ok(())
 }
+
+/// Success against mean successful length, one point per arm (pooled over seeds), with the
+/// success rate's 95 % interval as a bar: up-left is better.
+pub fn pareto_plot(path: &Path, title: &str, pooled: &[crate::cmd::compare::Pooled]) -> Result<()> {
+    font();
+    let tmp = path.with_extension("tmp.png");
+    {
+        let root = BitMapBackend::new(&tmp, (900, 600)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+        let points: Vec<_> = pooled
+            .iter()
+            .filter(|p| p.checkpoint == "last")
+            .filter_map(|p| {
+                Some((
+                    p.arm.as_str(),
+                    p.mean_success_len?,
+                    p.success_rate,
+                    p.success_ci95,
+                ))
+            })
+            .collect();
+        let x_max = points.iter().map(|p| p.1).fold(1.0, f64::max) * 1.15;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 20))
+            .margin(15)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0f64..x_max, 0f64..1.05)
+            .map_err(|e| anyhow!("{e}"))?;
+        chart
+            .configure_mesh()
+            .x_desc("mean successful episode length (control steps)")
+            .y_desc("success rate (95 % CI)")
+            .light_line_style(WHITE)
+            .draw()
+            .map_err(|e| anyhow!("{e}"))?;
+        for &(arm, len, rate, [lo, hi]) in &points {
+            let color = if arm == "demospeedup" {
+                PRECISION
+            } else if arm.starts_with("origin") {
+                BLUE
+            } else {
+                CASUAL
+            };
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(len, lo), (len, hi)],
+                    color.stroke_width(2),
+                )))
+                .map_err(|e| anyhow!("{e}"))?;
+            chart
+                .draw_series(std::iter::once(Circle::new((len, rate), 5, color.filled())))
+                .map_err(|e| anyhow!("{e}"))?;
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    arm.to_string(),
+                    (len + x_max * 0.01, rate + 0.015),
+                    ("sans-serif", 15),
+                )))
+                .map_err(|e| anyhow!("{e}"))?;
+        }
+        root.present().map_err(|e| anyhow!("{e}"))?;
+    }
+    std::fs::rename(&tmp, path)?;
+    Ok(())
+}

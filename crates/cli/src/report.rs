@@ -100,3 +100,48 @@ pre {{ background: #f5f5f5; padding: 8px; }}
     write_atomic(&run.join("report.html"), html.as_bytes())?;
     Ok(())
 }
+
+/// Writes `<comparison>/report.html`: the pooled table, the Pareto plot and the GIFs of the
+/// filmed arms on the same evaluation poses, side by side.
+pub fn write_compare(dir: &Path, table_md: &str, gifs: &[(String, Vec<String>)]) -> Result<()> {
+    let mut videos = String::new();
+    let n = gifs.iter().map(|(_, g)| g.len()).max().unwrap_or(0);
+    for i in 0..n {
+        videos.push_str(&format!(
+            "<h3>Evaluation pose {i}</h3>\n<div class=\"row\">\n"
+        ));
+        for (arm, files) in gifs {
+            if let Some(f) = files.get(i) {
+                videos.push_str(&format!(
+                    "<figure><img src=\"{f}\" alt=\"{arm}, pose {i}\"><figcaption>{arm}</figcaption></figure>\n"
+                ));
+            }
+        }
+        videos.push_str("</div>\n");
+    }
+    if videos.is_empty() {
+        videos = "<p>No videos (run with <code>--videos N</code> and the arms origin, constant-3x, demospeedup).</p>".into();
+    }
+    let html = format!(
+        r#"<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>DemoSpeedup — comparison</title>
+<style>
+body {{ font-family: sans-serif; max-width: 1100px; margin: 2em auto; color: #222; }}
+pre {{ background: #f5f5f5; padding: 8px; white-space: pre-wrap; }} img {{ max-width: 100%; }}
+.row {{ display: flex; gap: 12px; }} .row figure {{ margin: 0; }}
+</style></head><body>
+<h1>DemoSpeedup — the comparison</h1>
+<p>Every arm is evaluated on the same poses as Origin; pooled rows pair (seed, pose) with Origin's
+<code>last</code> checkpoint. Numbers in <a href="table.json">table.json</a>.</p>
+<pre>{table}</pre>
+<h2>Success against speed</h2>
+<img src="pareto.png" alt="Pareto plot">
+<h2>The same poses, side by side (first seed)</h2>
+{videos}
+</body></html>
+"#,
+        table = esc(table_md),
+    );
+    write_atomic(&dir.join("report.html"), html.as_bytes())?;
+    Ok(())
+}

@@ -715,3 +715,124 @@ fn benchmark_settings_oracle_plans_and_speed_test() {
         !o.status.success() && String::from_utf8_lossy(&o.stderr).contains("does not exist yet")
     );
 }
+
+/// `compare` at tiny size: every arm's row (origin and demospeedup at both checkpoints), pooled
+/// statistics, the plot, the report with its GIFs, result files that `--report` turns back into
+/// the same table, a re-run that only reads, and clear errors for arms that do not exist.
+#[test]
+fn compare_every_arm_tiny_resumes_and_reports() {
+    let tmp = tempfile::tempdir().unwrap();
+    let assets = assets();
+    let out = tmp.path().join("cmp");
+    let tiny = [
+        "compare",
+        "--episodes",
+        "3",
+        "--style",
+        "scripted",
+        "--chunk",
+        "10",
+        "--proxy-steps",
+        "12",
+        "--fast-steps",
+        "12",
+        "--batch-size",
+        "8",
+        "--samples",
+        "3",
+        "--eval-episodes",
+        "2",
+        "--videos",
+        "1",
+    ];
+    let first = run_ok(&tiny, &[("--assets", &assets), ("--out", &out)]);
+    let table = read_json(&out.join("table.json"));
+    let rows = table["rows"].as_array().unwrap();
+    let arms = [
+        "origin",
+        "origin-high-gain",
+        "constant-2x",
+        "constant-3x",
+        "constant-4x",
+        "phase-oracle",
+        "inverse-oracle",
+        "demospeedup",
+        "no-geometric",
+        "no-high-gain",
+    ];
+    for arm in arms {
+        let r: Vec<_> = rows.iter().filter(|r| r["arm"] == arm).collect();
+        let want = if arm == "origin" || arm == "demospeedup" {
+            2
+        } else {
+            1
+        };
+        assert_eq!(r.len(), want, "{arm}");
+        assert_eq!(r[0]["checkpoint"], "last");
+        assert_eq!(r[0]["lengths"].as_array().unwrap().len(), 2, "{arm}");
+        assert_eq!(r[0]["benchmark"], "servo-lag", "compare's default setting");
+    }
+    assert_eq!(rows.len(), 12);
+    // A constant rate k realises about k× on the plan (replicate-before-downsample keeps every
+    // observation; only an episode's last frames walk less).
+    for (arm, k) in [
+        ("constant-2x", 2.0),
+        ("constant-3x", 3.0),
+        ("constant-4x", 4.0),
+    ] {
+        let r = rows.iter().find(|r| r["arm"] == arm).unwrap();
+        let s = r["plan_speedup"].as_f64().unwrap();
+        assert!(s > k - 0.2 && s <= k + 1e-9, "{arm}: {s}");
+    }
+    // Arms that share a policy share its cell.
+    let dir_of = |arm: &str| rows.iter().find(|r| r["arm"] == arm).unwrap()["policy_dir"].clone();
+    assert_eq!(dir_of("origin"), dir_of("origin-high-gain"));
+    assert_eq!(dir_of("demospeedup"), dir_of("no-high-gain"));
+    assert_ne!(dir_of("demospeedup"), dir_of("no-geometric"));
+    let pooled = table["pooled"].as_array().unwrap();
+    assert_eq!(pooled.len(), 12);
+    assert!(pooled.iter().all(
+        |p| p["mcnemar_p_vs_origin"].is_number() && p["mcnemar_p_vs_phase_oracle"].is_number()
+    ));
+    assert!(out.join("pareto.png").is_file());
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    for arm in ["origin", "constant-3x", "demospeedup"] {
+        let gif = format!("videos/{arm}/videos/episode_0.gif");
+        assert!(html.contains(&gif) && out.join(&gif).is_file(), "{gif}");
+    }
+    // The result files give back the same table.
+    let md = std::fs::read_to_string(out.join("table.md")).unwrap();
+    let report = run_ok(&["compare"], &[("--report", &out.join("results"))]);
+    assert_eq!(String::from_utf8_lossy(&report.stdout).trim(), md.trim());
+    // A re-run finds every cell done and writes the same table.
+    let again = run_ok(&tiny, &[("--assets", &assets), ("--out", &out)]);
+    let stdout = String::from_utf8_lossy(&again.stdout);
+    let cells = stdout
+        .lines()
+        .filter(|l| l.starts_with("compare: cell "))
+        .count();
+    let done = stdout
+        .lines()
+        .filter(|l| l.starts_with("compare: cell ") && l.contains("(done)"))
+        .count();
+    assert!(cells > 20 && done == cells, "{stdout}");
+    assert_eq!(read_json(&out.join("table.json")), table);
+    assert!(String::from_utf8_lossy(&first.stdout).contains("Premise test: the phase oracle"));
+    for (arms, msg) in [
+        ("awe", "not built yet"),
+        ("origin,nope", "unknown arm `nope`"),
+    ] {
+        let o = bin()
+            .args(["compare", "--arms", arms])
+            .arg("--out")
+            .arg(tmp.path().join("bad"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(msg), "{err}");
+        assert!(
+            !tmp.path().join("bad").exists(),
+            "nothing written on a refused argument"
+        );
+    }
+}

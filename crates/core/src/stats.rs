@@ -27,6 +27,26 @@ pub fn percentile(values: &[f64], q: f64) -> f64 {
     sorted[lo] + (sorted[hi] - sorted[lo]) * frac
 }
 
+/// Exact two-sided McNemar test of paired binary outcomes: `b` pairs where only the first
+/// succeeded, `c` where only the second did. The p-value of the binomial test of b against
+/// Binomial(b + c, ½), doubled and capped at 1 (no discordant pair: p = 1).
+pub fn mcnemar_exact(b: usize, c: usize) -> f64 {
+    let n = b + c;
+    if n == 0 {
+        return 1.0;
+    }
+    // Σ_{i ≤ min(b, c)} C(n, i) / 2^n, in logs so that n in the thousands stays finite.
+    let ln_choose = |k: usize| ln_factorial(n) - ln_factorial(k) - ln_factorial(n - k);
+    let tail: f64 = (0..=b.min(c))
+        .map(|i| (ln_choose(i) - n as f64 * std::f64::consts::LN_2).exp())
+        .sum();
+    (2.0 * tail).min(1.0)
+}
+
+fn ln_factorial(n: usize) -> f64 {
+    (2..=n).map(|i| (i as f64).ln()).sum()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -46,5 +66,18 @@ mod tests {
         assert!((percentile(&v, 10.0) - 1.4).abs() < 1e-12);
         assert_eq!(percentile(&v, 50.0), 3.0);
         assert!((percentile(&v, 95.0) - 8.8).abs() < 1e-12);
+    }
+
+    #[test]
+    fn mcnemar_against_hand_values() {
+        // b 1, c 9: 2 · (C(10,0) + C(10,1)) / 2^10 = 22/1024.
+        assert!((mcnemar_exact(1, 9) - 22.0 / 1024.0).abs() < 1e-12);
+        assert!((mcnemar_exact(9, 1) - 22.0 / 1024.0).abs() < 1e-12);
+        // b 0, c 5: 2 / 32; equal counts give 1; no discordant pair gives 1.
+        assert!((mcnemar_exact(0, 5) - 0.0625).abs() < 1e-12);
+        assert_eq!(mcnemar_exact(3, 3), 1.0);
+        assert_eq!(mcnemar_exact(0, 0), 1.0);
+        // 2 · Σ_{i ≤ 10} C(40, i) / 2^40 = 0.0022214337732… (exact integer sum).
+        assert!((mcnemar_exact(10, 30) - 0.002_221_433_773_229_364).abs() < 1e-12);
     }
 }

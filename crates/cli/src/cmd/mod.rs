@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod bench_sim;
+pub mod compare;
 pub mod demo;
 pub mod entropy;
 pub mod eval;

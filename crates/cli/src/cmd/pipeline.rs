@@ -5,7 +5,6 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use clap::Parser;
 use demospeedup_core::{Estimator, PrecisionRule};
 use demospeedup_policy::act::Preset;
 use demospeedup_policy::normalize::ActionNorm;
@@ -14,6 +13,7 @@ use demospeedup_sim::{Style, Task};
 use serde::Serialize;
 use serde_json::Value;
 
+use crate::cells;
 use crate::run::{read_json, write_json, PlanFile};
 
 #[derive(clap::Args, Clone)]
@@ -24,28 +24,44 @@ pub struct Args {
     /// `transfer_cube` or `insertion`.
     #[arg(long, default_value = "transfer_cube", value_parser = |s: &str| super::parse_kebab::<Task>(s, &super::TASKS))]
     pub task: Task,
+    /// K of the fast policy (default: from the plan, geometric consistency).
+    #[arg(long)]
+    pub fast_chunk: Option<usize>,
+    /// Gripper gain of the DemoSpeedup policy's evaluation (`true`: kp 400 as the paper).
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pub high_gain_gripper: bool,
+    /// Seed of everything else (demonstrations, initialisation, batches, samples).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[command(flatten)]
+    pub stages: Stages,
+}
+
+/// The stage settings `run` and `compare` share.
+#[derive(clap::Args, Clone)]
+pub struct Stages {
     /// Demonstration style: `human` (slow, varied) or `scripted`.
     #[arg(long, default_value = "human", value_parser = |s: &str| super::parse_kebab::<Style>(s, &["human", "scripted"]))]
     pub style: Style,
     /// Demonstrations to record.
     #[arg(long, default_value_t = 50)]
     pub episodes: usize,
-    /// ACT preset of both policies: `cpu` or `paper`.
+    /// ACT preset of every policy: `cpu` or `paper`.
     #[arg(long, default_value = "cpu", value_parser = |s: &str| super::parse_kebab::<Preset>(s, &["cpu", "paper"]))]
     pub preset: Preset,
     /// Proxy chunk K.
     #[arg(long, default_value_t = 50)]
     pub chunk: usize,
-    /// Training steps of the proxy.
+    /// Training steps of the proxy (Origin).
     #[arg(long, default_value_t = 4000)]
     pub proxy_steps: usize,
-    /// Training steps of the fast policy.
+    /// Training steps of each fast policy.
     #[arg(long, default_value_t = 4000)]
     pub fast_steps: usize,
-    /// Batch size of both trainings.
+    /// Batch size of every training.
     #[arg(long, default_value_t = 32)]
     pub batch_size: usize,
-    /// Learning rate of both trainings.
+    /// Learning rate of every training.
     #[arg(long, default_value_t = 3e-4)]
     pub lr: f64,
     /// Action normalisation: `std` or `two-std` (official).
@@ -69,18 +85,12 @@ pub struct Args {
     /// Stride in casual phases.
     #[arg(long, default_value_t = 4)]
     pub r_high: usize,
-    /// K of the fast policy (default: from the plan, geometric consistency).
-    #[arg(long)]
-    pub fast_chunk: Option<usize>,
     /// Rollouts per policy.
     #[arg(long, default_value_t = 50)]
     pub eval_episodes: usize,
     /// Seed of the evaluation's object poses.
     #[arg(long, default_value_t = 1000)]
     pub eval_seed: u64,
-    /// Gripper gain of the DemoSpeedup policy's evaluation (`true`: kp 400 as the paper).
-    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
-    pub high_gain_gripper: bool,
     /// Observe the `top` camera at this size, "WxH", through ResNet18 (with qpos, without the
     /// object state — the paper's observation) instead of state only. Slow on CPU: ~0.9 GFLOP
     /// per 128×96 image, 22 GFLOP at 640×480.
@@ -89,57 +99,103 @@ pub struct Args {
     /// Rendering quality of the images (`fast` or `scene`), recorded and evaluated alike.
     #[arg(long, default_value = "fast", value_parser = |s: &str| super::parse_kebab::<demospeedup_sim::render::Quality>(s, &["scene", "fast"]))]
     pub quality: demospeedup_sim::render::Quality,
-    /// Benchmark setting of recording and both evaluations: `standard`, `servo-lag` or
-    /// `realistic` (README "Benchmark settings").
-    #[arg(long, default_value = "standard", value_parser = |s: &str| super::parse_kebab::<demospeedup_sim::Benchmark>(s, &demospeedup_sim::BENCHMARKS))]
+    /// Benchmark setting of recording and every evaluation: `servo-lag` (the default: a setting
+    /// where rushing the precision phases fails, as on a real arm), `standard` (the idealised
+    /// simulator) or `realistic` (README "Benchmark settings").
+    #[arg(long, default_value = "servo-lag", value_parser = |s: &str| super::parse_kebab::<demospeedup_sim::Benchmark>(s, &demospeedup_sim::BENCHMARKS))]
     pub benchmark: demospeedup_sim::Benchmark,
-    /// Seed of everything else (demonstrations, initialisation, batches, samples).
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
     /// The task assets.
     #[arg(long, default_value = "third_party/aloha-assets")]
     pub assets: PathBuf,
 }
 
-/// Parses a stage's arguments the way its command line would, so every default is the command's.
-fn stage_args<A: clap::Args>(argv: Vec<String>) -> Result<A> {
-    #[derive(Parser)]
-    struct Wrap<A: clap::Args> {
-        #[command(flatten)]
-        a: A,
+impl Stages {
+    /// Recording the demonstrations of one seed.
+    pub fn record(&self, task: Task, seed: u64) -> Result<cells::Record> {
+        Ok(cells::Record {
+            task,
+            style: self.style,
+            episodes: self.episodes,
+            seed,
+            benchmark: self.benchmark,
+            render: self.image_size()?.map(|size| (size, self.quality)),
+            assets: self.assets.clone(),
+        })
     }
-    let argv = std::iter::once("demospeedup".to_string()).chain(argv);
-    Ok(Wrap::<A>::try_parse_from(argv)?.a)
-}
 
-fn s(p: &Path) -> String {
-    p.display().to_string()
-}
-
-/// A stage's output is complete when its last file exists.
-fn done(path: &Path, stage: &str) -> bool {
-    let d = path.exists();
-    if d {
-        println!(
-            "run: {stage}: kept from an earlier run ({})",
-            path.display()
-        );
+    /// The shared training settings of one seed.
+    pub fn training(&self, seed: u64) -> Result<cells::Training> {
+        Ok(cells::Training {
+            preset: self.preset,
+            batch_size: self.batch_size,
+            lr: self.lr,
+            action_norm: self.action_norm,
+            seed,
+            camera: self.image_size()?.is_some(),
+        })
     }
-    d
-}
 
-fn trained(dir: &Path, steps: usize) -> bool {
-    let state = dir.join("checkpoints/last/state.json");
-    read_json::<Value>(&state)
-        .ok()
-        .and_then(|v| v["step"].as_u64())
-        .is_some_and(|s| s as usize >= steps)
-        && dir.join("plots/loss.png").exists()
+    /// Labelling with the proxy (fast K by geometric consistency unless `chunk`).
+    pub fn labelling(&self, seed: u64, chunk: Option<usize>) -> cells::Labelling {
+        cells::Labelling {
+            samples: self.samples,
+            seed,
+            estimator: self.estimator,
+            bandwidth: self.bandwidth,
+            rule: self.rule,
+            r_low: self.r_low,
+            r_high: self.r_high,
+            chunk,
+        }
+    }
+
+    /// Evaluating one policy.
+    pub fn eval(
+        &self,
+        task: Task,
+        policy: &Path,
+        checkpoint: Which,
+        high_gain_gripper: bool,
+    ) -> cells::Eval {
+        cells::Eval {
+            task,
+            policy: policy.to_path_buf(),
+            checkpoint,
+            high_gain_gripper,
+            episodes: self.eval_episodes,
+            seed: self.eval_seed,
+            benchmark: self.benchmark,
+            quality: self.quality,
+            video: 0,
+            assets: self.assets.clone(),
+        }
+    }
+
+    /// `--image-size WxH` as (width, height).
+    pub fn image_size(&self) -> Result<Option<(usize, usize)>> {
+        self.image_size
+            .as_deref()
+            .map(|t| super::parse_size("--image-size", t))
+            .transpose()
+    }
+
+    /// Refuses flags that cannot work before any stage starts.
+    pub fn check(&self) -> Result<()> {
+        self.image_size()?;
+        if self.episodes < 2 {
+            bail!(
+                "--episodes: expected ≥ 2 (one is held out for validation), found {}",
+                self.episodes
+            );
+        }
+        Ok(())
+    }
 }
 
 pub fn run(args: Args) -> Result<()> {
     let started = Instant::now();
     let out = &args.out;
+    let st = &args.stages;
     std::fs::create_dir_all(out)?;
     let demos = out.join("demos");
     let proxy = out.join("proxy");
@@ -147,177 +203,52 @@ pub fn run(args: Args) -> Result<()> {
     let fast = out.join("fast");
     let eval_origin = out.join("eval_origin");
     let eval_fast = out.join("eval_demospeedup");
-    let seed = args.seed.to_string();
     let mut timings = serde_json::Map::new();
     let mut lap = |name: &str, t: Instant| {
         timings.insert(name.into(), Value::from(t.elapsed().as_secs_f64()));
     };
 
-    let image = image_size(&args)?;
     let t = Instant::now();
-    if !done(&demos, "record") {
-        let mut render = Vec::new();
-        if let Some((w, h)) = image {
-            render = vec![
-                "--render".into(),
-                "--width".into(),
-                w.to_string(),
-                "--height".into(),
-                h.to_string(),
-                "--quality".into(),
-                super::kebab_name(args.quality),
-            ];
-        }
-        super::record::run(stage_args(
-            [
-                vec![
-                    "--task".into(),
-                    args.task.name().into(),
-                    "--episodes".into(),
-                    args.episodes.to_string(),
-                    "--style".into(),
-                    super::kebab_name(args.style),
-                    "--seed".into(),
-                    seed.clone(),
-                    "--out".into(),
-                    s(&demos),
-                    "--assets".into(),
-                    s(&args.assets),
-                    "--benchmark".into(),
-                    super::kebab_name(args.benchmark),
-                ],
-                render,
-            ]
-            .concat(),
-        )?)?;
-    }
+    st.record(args.task, args.seed)?.ensure(&demos)?;
     lap("record", t);
 
-    let train_args = |data: &Path, dir: &Path, steps: usize, plan: Option<&Path>| -> Vec<String> {
-        let mut v = vec![
-            "--dataset".into(),
-            s(data),
-            "--out".into(),
-            s(dir),
-            "--preset".into(),
-            super::kebab_name(args.preset),
-            "--steps".into(),
-            steps.to_string(),
-            "--batch-size".into(),
-            args.batch_size.to_string(),
-            "--lr".into(),
-            args.lr.to_string(),
-            "--action-norm".into(),
-            super::kebab_name(args.action_norm),
-            "--seed".into(),
-            seed.clone(),
-            "--resume".into(),
-        ];
-        if image.is_some() {
-            v.extend(["--camera".into(), "top".into(), "--no-env-state".into()]);
-        }
-        match plan {
-            Some(p) => v.extend(["--plan".into(), s(p)]),
-            None => v.extend(["--chunk".into(), args.chunk.to_string()]),
-        }
-        v
-    };
+    let training = st.training(args.seed)?;
     let t = Instant::now();
-    if !trained(&proxy, args.proxy_steps) {
-        super::train::run(stage_args(train_args(
-            &demos,
-            &proxy,
-            args.proxy_steps,
-            None,
-        ))?)?;
-    } else {
-        done(&proxy, "train proxy");
+    cells::Train {
+        dataset: demos.clone(),
+        plan: None,
+        chunk: Some(st.chunk),
+        steps: st.proxy_steps,
+        training,
     }
+    .ensure(&proxy, "run: train proxy")?;
     lap("train_proxy", t);
 
     let t = Instant::now();
-    if !done(&label.join("plan.json"), "label") {
-        if label.exists() {
-            // An interrupted labelling: its files are redone from the start.
-            std::fs::remove_dir_all(&label)?;
-        }
-        let mut v = vec![
-            "--proxy".into(),
-            s(&proxy),
-            "--dataset".into(),
-            s(&demos),
-            "--samples".into(),
-            args.samples.to_string(),
-            "--out".into(),
-            s(&label),
-            "--seed".into(),
-            seed.clone(),
-            "--estimator".into(),
-            super::kebab_name(args.estimator),
-            "--bandwidth".into(),
-            args.bandwidth.to_string(),
-            "--rule".into(),
-            super::kebab_name(args.rule),
-            "--r-low".into(),
-            args.r_low.to_string(),
-            "--r-high".into(),
-            args.r_high.to_string(),
-        ];
-        if let Some(k) = args.fast_chunk {
-            v.extend(["--chunk".into(), k.to_string()]);
-        }
-        super::label::run(stage_args(v)?)?;
+    cells::Label {
+        proxy: proxy.clone(),
+        dataset: demos.clone(),
+        labelling: st.labelling(args.seed, args.fast_chunk),
     }
+    .ensure(&label)?;
     lap("label", t);
 
     let t = Instant::now();
-    if !trained(&fast, args.fast_steps) {
-        super::train::run(stage_args(train_args(
-            &demos,
-            &fast,
-            args.fast_steps,
-            Some(&label),
-        ))?)?;
-    } else {
-        done(&fast, "train fast");
+    cells::Train {
+        dataset: demos.clone(),
+        plan: Some(label.clone()),
+        chunk: None,
+        steps: st.fast_steps,
+        training,
     }
+    .ensure(&fast, "run: train fast")?;
     lap("train_fast", t);
 
-    let eval_args = |policy: &Path, dir: &Path, high_gain: bool| -> Vec<String> {
-        vec![
-            "--task".into(),
-            args.task.name().into(),
-            "--policy".into(),
-            s(policy),
-            "--checkpoint".into(),
-            super::kebab_name(Which::Last),
-            "--episodes".into(),
-            args.eval_episodes.to_string(),
-            "--seed".into(),
-            args.eval_seed.to_string(),
-            "--high-gain-gripper".into(),
-            high_gain.to_string(),
-            "--out".into(),
-            s(dir),
-            "--assets".into(),
-            s(&args.assets),
-            "--quality".into(),
-            super::kebab_name(args.quality),
-            "--benchmark".into(),
-            super::kebab_name(args.benchmark),
-        ]
-    };
     let t = Instant::now();
-    if !done(&eval_origin.join("metrics.json"), "eval origin") {
-        super::eval::run(stage_args(eval_args(&proxy, &eval_origin, false))?)?;
-    }
-    if !done(&eval_fast.join("metrics.json"), "eval demospeedup") {
-        super::eval::run(stage_args(eval_args(
-            &fast,
-            &eval_fast,
-            args.high_gain_gripper,
-        ))?)?;
-    }
+    st.eval(args.task, &proxy, Which::Last, false)
+        .ensure(&eval_origin, "run: eval origin")?;
+    st.eval(args.task, &fast, Which::Last, args.high_gain_gripper)
+        .ensure(&eval_fast, "run: eval demospeedup")?;
     lap("eval", t);
 
     let origin: Value = read_json(&eval_origin.join("metrics.json"))?;
@@ -377,14 +308,15 @@ pub fn table(
     let mut t = format!(
         "{} · {} demonstrations ({}) · benchmark {} · ACT {}{} · {} rollouts each · seed {}\n",
         args.task.name(),
-        args.episodes,
-        super::kebab_name(args.style),
-        super::kebab_name(args.benchmark),
-        super::kebab_name(args.preset),
-        args.image_size
+        args.stages.episodes,
+        super::kebab_name(args.stages.style),
+        super::kebab_name(args.stages.benchmark),
+        super::kebab_name(args.stages.preset),
+        args.stages
+            .image_size
             .as_ref()
             .map_or(String::new(), |s| format!(" on the top camera ({s})")),
-        args.eval_episodes,
+        args.stages.eval_episodes,
         args.seed
     );
     t.push_str(&format!(
@@ -433,9 +365,10 @@ struct RunToml {
 }
 
 impl From<&Args> for RunToml {
-    fn from(a: &Args) -> Self {
+    fn from(args: &Args) -> Self {
+        let a = &args.stages;
         Self {
-            task: a.task.name().into(),
+            task: args.task.name().into(),
             style: super::kebab_name(a.style),
             episodes: a.episodes,
             preset: super::kebab_name(a.preset),
@@ -453,31 +386,16 @@ impl From<&Args> for RunToml {
             r_high: a.r_high,
             eval_episodes: a.eval_episodes,
             eval_seed: a.eval_seed,
-            high_gain_gripper: a.high_gain_gripper,
+            high_gain_gripper: args.high_gain_gripper,
             image_size: a.image_size.clone(),
             quality: super::kebab_name(a.quality),
             benchmark: super::kebab_name(a.benchmark),
-            seed: a.seed,
+            seed: args.seed,
         }
     }
 }
 
-/// `--image-size WxH` as (width, height).
-fn image_size(args: &Args) -> Result<Option<(usize, usize)>> {
-    args.image_size
-        .as_deref()
-        .map(|t| super::parse_size("--image-size", t))
-        .transpose()
-}
-
 /// Refuses flags that cannot work before any stage starts.
 pub fn check(args: &Args) -> Result<()> {
-    image_size(args)?;
-    if args.episodes < 2 {
-        bail!(
-            "--episodes: expected ≥ 2 (one is held out for validation), found {}",
-            args.episodes
-        );
-    }
-    Ok(())
+    args.stages.check()
 }

@@ -1,0 +1,360 @@
+//! The experiment's stages as typed requests — record, train, label, plan from the recorded
+//! phases, re-plan, evaluate — each run into a folder of its own (a *cell*). `run` gives the
+//! cells fixed names; `compare` names them by a hash of the request, so arms that need the same
+//! cell share it and a re-run skips what is finished. A request serialises its input folders by
+//! their last component (a cell's hashed name), so a hash does not change when the whole
+//! comparison folder moves.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use demospeedup_core::{Estimator, PrecisionRule};
+use demospeedup_policy::act::Preset;
+use demospeedup_policy::normalize::ActionNorm;
+use demospeedup_policy::run::Which;
+use demospeedup_sim::render::Quality;
+use demospeedup_sim::{Benchmark, Style, Task};
+use serde::{Serialize, Serializer};
+use serde_json::Value;
+
+use crate::cmd::kebab_name;
+use crate::run::read_json;
+
+/// Parses a stage's arguments the way its command line would, so every default is the command's.
+fn stage_args<A: clap::Args>(argv: Vec<String>) -> Result<A> {
+    #[derive(Parser)]
+    struct Wrap<A: clap::Args> {
+        #[command(flatten)]
+        a: A,
+    }
+    let argv = std::iter::once("demospeedup".to_string()).chain(argv);
+    Ok(Wrap::<A>::try_parse_from(argv)?.a)
+}
+
+fn s(p: &Path) -> String {
+    p.display().to_string()
+}
+
+fn leaf<S: Serializer>(p: &Path, ser: S) -> Result<S::Ok, S::Error> {
+    ser.serialize_str(
+        &p.file_name()
+            .map_or(String::new(), |n| n.to_string_lossy().into()),
+    )
+}
+
+fn leaf_opt<S: Serializer>(p: &Option<PathBuf>, ser: S) -> Result<S::Ok, S::Error> {
+    match p {
+        Some(p) => leaf(p, ser),
+        None => ser.serialize_none(),
+    }
+}
+
+/// FNV-1a (64 bit) of a request's JSON: a stable name for its cell.
+pub fn hash<T: Serialize>(request: &T) -> String {
+    let text = serde_json::to_string(request).unwrap_or_default();
+    let h = text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+    });
+    format!("{h:016x}")
+}
+
+/// A cell that is already complete says so (so a resumed run shows what it kept).
+fn kept(path: &Path, what: &str) -> bool {
+    let d = path.exists();
+    if d {
+        println!("{what}: kept from an earlier run ({})", path.display());
+    }
+    d
+}
+
+/// `demospeedup record`.
+#[derive(Serialize, Clone)]
+pub struct Record {
+    pub task: Task,
+    pub style: Style,
+    pub episodes: usize,
+    pub seed: u64,
+    pub benchmark: Benchmark,
+    /// Rendered `top` camera (width, height) and its quality.
+    pub render: Option<((usize, usize), Quality)>,
+    #[serde(skip)]
+    pub assets: PathBuf,
+}
+
+impl Record {
+    /// Complete when its folder exists (`record` writes it atomically).
+    pub fn ensure(&self, out: &Path) -> Result<()> {
+        if kept(out, "record") {
+            return Ok(());
+        }
+        let mut v = vec![
+            "--task".into(),
+            self.task.name().into(),
+            "--episodes".into(),
+            self.episodes.to_string(),
+            "--style".into(),
+            kebab_name(self.style),
+            "--seed".into(),
+            self.seed.to_string(),
+            "--out".into(),
+            s(out),
+            "--assets".into(),
+            s(&self.assets),
+            "--benchmark".into(),
+            kebab_name(self.benchmark),
+        ];
+        if let Some(((w, h), quality)) = self.render {
+            v.extend([
+                "--render".into(),
+                "--width".into(),
+                w.to_string(),
+                "--height".into(),
+                h.to_string(),
+                "--quality".into(),
+                kebab_name(quality),
+            ]);
+        }
+        crate::cmd::record::run(stage_args(v)?)
+    }
+}
+
+/// The settings every training of an experiment shares.
+#[derive(Serialize, Clone, Copy)]
+pub struct Training {
+    pub preset: Preset,
+    pub batch_size: usize,
+    pub lr: f64,
+    pub action_norm: ActionNorm,
+    pub seed: u64,
+    /// Observe the `top` camera (and qpos, without the object state).
+    pub camera: bool,
+}
+
+/// `demospeedup train`: on the demonstrations with chunk K (Origin, the proxy), or on a plan's
+/// accelerated chunks (a fast policy).
+#[derive(Serialize, Clone)]
+pub struct Train {
+    #[serde(serialize_with = "leaf")]
+    pub dataset: PathBuf,
+    #[serde(serialize_with = "leaf_opt")]
+    pub plan: Option<PathBuf>,
+    /// K without a plan (a plan carries its own).
+    pub chunk: Option<usize>,
+    pub steps: usize,
+    pub training: Training,
+}
+
+impl Train {
+    /// Complete when the last checkpoint reached the step count and the loss plot exists; an
+    /// interrupted training resumes.
+    pub fn ensure(&self, out: &Path, what: &str) -> Result<()> {
+        let step = read_json::<Value>(&out.join("checkpoints/last/state.json"))
+            .ok()
+            .and_then(|v| v["step"].as_u64());
+        if step.is_some_and(|s| s as usize >= self.steps) && out.join("plots/loss.png").exists() {
+            println!("{what}: kept from an earlier run ({})", out.display());
+            return Ok(());
+        }
+        let t = &self.training;
+        let mut v = vec![
+            "--dataset".into(),
+            s(&self.dataset),
+            "--out".into(),
+            s(out),
+            "--preset".into(),
+            kebab_name(t.preset),
+            "--steps".into(),
+            self.steps.to_string(),
+            "--batch-size".into(),
+            t.batch_size.to_string(),
+            "--lr".into(),
+            t.lr.to_string(),
+            "--action-norm".into(),
+            kebab_name(t.action_norm),
+            "--seed".into(),
+            t.seed.to_string(),
+            "--resume".into(),
+        ];
+        if t.camera {
+            v.extend(["--camera".into(), "top".into(), "--no-env-state".into()]);
+        }
+        if let Some(p) = &self.plan {
+            v.extend(["--plan".into(), s(p)]);
+        }
+        if let Some(k) = self.chunk {
+            v.extend(["--chunk".into(), k.to_string()]);
+        }
+        crate::cmd::train::run(stage_args(v)?)
+    }
+}
+
+/// How entropy becomes a plan (the `label` stage after sampling).
+#[derive(Serialize, Clone, Copy)]
+pub struct Labelling {
+    pub samples: usize,
+    pub seed: u64,
+    pub estimator: Estimator,
+    pub bandwidth: f64,
+    pub rule: PrecisionRule,
+    pub r_low: usize,
+    pub r_high: usize,
+    /// K of the fast policy (None: geometric consistency).
+    pub chunk: Option<usize>,
+}
+
+/// `demospeedup label`: the proxy's samples → entropy → labels → plan.
+#[derive(Serialize, Clone)]
+pub struct Label {
+    #[serde(serialize_with = "leaf")]
+    pub proxy: PathBuf,
+    #[serde(serialize_with = "leaf")]
+    pub dataset: PathBuf,
+    pub labelling: Labelling,
+}
+
+/// A plan stage's folder is complete when plan.json exists; an interrupted one starts over.
+fn fresh(out: &Path, what: &str) -> Result<bool> {
+    if kept(&out.join("plan.json"), what) {
+        return Ok(false);
+    }
+    if out.exists() {
+        std::fs::remove_dir_all(out).with_context(|| format!("clearing {}", out.display()))?;
+    }
+    Ok(true)
+}
+
+impl Label {
+    pub fn ensure(&self, out: &Path) -> Result<()> {
+        if !fresh(out, "label")? {
+            return Ok(());
+        }
+        let l = &self.labelling;
+        let mut v = vec![
+            "--proxy".into(),
+            s(&self.proxy),
+            "--dataset".into(),
+            s(&self.dataset),
+            "--samples".into(),
+            l.samples.to_string(),
+            "--out".into(),
+            s(out),
+            "--seed".into(),
+            l.seed.to_string(),
+            "--estimator".into(),
+            kebab_name(l.estimator),
+            "--bandwidth".into(),
+            l.bandwidth.to_string(),
+            "--rule".into(),
+            kebab_name(l.rule),
+            "--r-low".into(),
+            l.r_low.to_string(),
+            "--r-high".into(),
+            l.r_high.to_string(),
+        ];
+        if let Some(k) = l.chunk {
+            v.extend(["--chunk".into(), k.to_string()]);
+        }
+        crate::cmd::label::run(stage_args(v)?)
+    }
+}
+
+/// `demospeedup plan`: labels from a dataset's recorded phases (`--phases-from`, swapped with
+/// `invert`), or a labelled run's labels re-planned (`labels`: the folder holding labels.json).
+#[derive(Serialize, Clone)]
+pub struct Plan {
+    #[serde(serialize_with = "leaf_opt")]
+    pub phases_from: Option<PathBuf>,
+    pub invert: bool,
+    #[serde(serialize_with = "leaf_opt")]
+    pub labels: Option<PathBuf>,
+    pub r_low: usize,
+    pub r_high: usize,
+    pub proxy_chunk: usize,
+    pub chunk: Option<usize>,
+}
+
+impl Plan {
+    pub fn ensure(&self, out: &Path) -> Result<()> {
+        if !fresh(out, "plan")? {
+            return Ok(());
+        }
+        if let Some(l) = &self.labels {
+            std::fs::create_dir_all(out)?;
+            std::fs::copy(l.join("labels.json"), out.join("labels.json"))
+                .with_context(|| format!("copying {}/labels.json", l.display()))?;
+        }
+        let mut v = vec![
+            "--run".into(),
+            s(out),
+            "--r-low".into(),
+            self.r_low.to_string(),
+            "--r-high".into(),
+            self.r_high.to_string(),
+            "--proxy-chunk".into(),
+            self.proxy_chunk.to_string(),
+        ];
+        if let Some(d) = &self.phases_from {
+            v.extend(["--phases-from".into(), s(d)]);
+        }
+        if self.invert {
+            v.push("--invert".into());
+        }
+        if let Some(k) = self.chunk {
+            v.extend(["--chunk".into(), k.to_string()]);
+        }
+        crate::cmd::plan::run(stage_args(v)?)
+    }
+}
+
+/// `demospeedup eval` of a trained policy.
+#[derive(Serialize, Clone)]
+pub struct Eval {
+    pub task: Task,
+    #[serde(serialize_with = "leaf")]
+    pub policy: PathBuf,
+    pub checkpoint: Which,
+    pub high_gain_gripper: bool,
+    pub episodes: usize,
+    pub seed: u64,
+    pub benchmark: Benchmark,
+    pub quality: Quality,
+    /// GIFs of the first rollouts (0: none).
+    pub video: usize,
+    #[serde(skip)]
+    pub assets: PathBuf,
+}
+
+impl Eval {
+    pub fn ensure(&self, out: &Path, what: &str) -> Result<()> {
+        if kept(&out.join("metrics.json"), what) {
+            return Ok(());
+        }
+        let mut v = vec![
+            "--task".into(),
+            self.task.name().into(),
+            "--policy".into(),
+            s(&self.policy),
+            "--checkpoint".into(),
+            kebab_name(self.checkpoint),
+            "--episodes".into(),
+            self.episodes.to_string(),
+            "--seed".into(),
+            self.seed.to_string(),
+            "--high-gain-gripper".into(),
+            self.high_gain_gripper.to_string(),
+            "--out".into(),
+            s(out),
+            "--assets".into(),
+            s(&self.assets),
+            "--quality".into(),
+            kebab_name(self.quality),
+            "--benchmark".into(),
+            kebab_name(self.benchmark),
+        ];
+        if self.video > 0 {
+            v.extend(["--video".into(), self.video.to_string()]);
+        }
+        crate::cmd::eval::run(stage_args(v)?)
+    }
+}

@@ -1,0 +1,997 @@
+//! `demospeedup compare`: the paper's comparison — baselines, oracles and ablations of the same
+//! demonstrations, each (arm, seed) evaluated on the same poses, pooled over training seeds with
+//! paired statistics. Every stage is a cell keyed by a hash of its request (`cells.rs`), so arms
+//! share what they have in common (one Origin per seed, one label stage) and a re-run resumes.
+
+use std::collections::{BTreeMap, HashSet};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use demospeedup_core::stats::mcnemar_exact;
+use demospeedup_data::write_atomic;
+use demospeedup_policy::run::Which;
+use demospeedup_sim::rollout::wilson_ci95;
+use demospeedup_sim::Task;
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+use super::pipeline::Stages;
+use crate::cells::{self, hash};
+use crate::run::{read_json, write_json, PlanFile};
+
+/// The arms `compare` builds, by their contract names (BENCHMARKS.md "The comparison").
+pub const ARMS: [&str; 10] = [
+    "origin",
+    "origin-high-gain",
+    "constant-2x",
+    "constant-3x",
+    "constant-4x",
+    "phase-oracle",
+    "inverse-oracle",
+    "demospeedup",
+    "no-geometric",
+    "no-high-gain",
+];
+
+/// Arms of the paper's table that are specified but not built yet.
+const NOT_BUILT: [&str; 4] = ["test-time-2x", "awe", "contact-oracle", "no-rbd"];
+
+/// Arms whose GIFs the report shows side by side, when they are compared.
+const FILMED: [&str; 3] = ["origin", "constant-3x", "demospeedup"];
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Comparison folder: one sub-folder per cell, `table.json`, `table.md`, `pareto.png`,
+    /// `report.html` and `results/` (the rows as small JSON files, for the repository).
+    #[arg(long, default_value = "runs/compare")]
+    pub out: PathBuf,
+    /// `transfer_cube` or `insertion`.
+    #[arg(long, default_value = "transfer_cube", value_parser = |s: &str| super::parse_kebab::<Task>(s, &super::TASKS))]
+    pub task: Task,
+    /// Comma-separated arms (default: every built arm): origin, origin-high-gain, constant-2x,
+    /// constant-3x, constant-4x, phase-oracle, inverse-oracle, demospeedup, no-geometric,
+    /// no-high-gain.
+    #[arg(long, value_delimiter = ',')]
+    pub arms: Vec<String>,
+    /// Comma-separated training seeds (each records its own demonstrations).
+    #[arg(long, value_delimiter = ',', default_value = "0")]
+    pub seeds: Vec<u64>,
+    /// Policy family of the proxy and the fast policies (`act`; Diffusion Policy is not built).
+    #[arg(long, default_value = "act")]
+    pub policy: String,
+    /// GIFs of the first rollouts of origin, constant-3x and demospeedup (first seed) for the
+    /// report (0: none; needs EGL rendering).
+    #[arg(long, default_value_t = 2)]
+    pub videos: usize,
+    /// Regenerate the tables from a tree of result rows (a comparison's `results/`, or the
+    /// repository's) instead of running anything; prints Markdown.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// With `--report`: replace the text between `<!-- compare begin -->` and
+    /// `<!-- compare end -->` in this file.
+    #[arg(long, requires = "report")]
+    pub update: Option<PathBuf>,
+    #[command(flatten)]
+    pub stages: Stages,
+}
+
+/// How an arm's policy is made.
+#[derive(Clone, Copy)]
+enum Source {
+    /// Origin, trained on the demonstrations.
+    Origin,
+    /// A plan from the recorded phases (swapped with `invert`) at these strides.
+    Phases {
+        r_low: usize,
+        r_high: usize,
+        invert: bool,
+    },
+    /// DemoSpeedup's entropy labels (fast K by geometric consistency).
+    Entropy,
+    /// DemoSpeedup's labels with the proxy's K (no geometric consistency).
+    EntropyProxyChunk,
+}
+
+struct ArmSpec {
+    source: Source,
+    high_gain: bool,
+}
+
+fn arm_spec(name: &str, st: &Stages) -> Option<ArmSpec> {
+    let fast = |source| ArmSpec {
+        source,
+        high_gain: true,
+    };
+    let phases = |r_low, r_high, invert| Source::Phases {
+        r_low,
+        r_high,
+        invert,
+    };
+    Some(match name {
+        "origin" => ArmSpec {
+            source: Source::Origin,
+            high_gain: false,
+        },
+        "origin-high-gain" => fast(Source::Origin),
+        "constant-2x" => fast(phases(2, 2, false)),
+        "constant-3x" => fast(phases(3, 3, false)),
+        "constant-4x" => fast(phases(4, 4, false)),
+        "phase-oracle" => fast(phases(st.r_low, st.r_high, false)),
+        "inverse-oracle" => fast(phases(st.r_low, st.r_high, true)),
+        "demospeedup" => fast(Source::Entropy),
+        "no-geometric" => fast(Source::EntropyProxyChunk),
+        "no-high-gain" => ArmSpec {
+            source: Source::Entropy,
+            high_gain: false,
+        },
+        _ => return None,
+    })
+}
+
+/// One stage to run, in its hashed folder.
+enum Job {
+    Record(cells::Record),
+    Train(cells::Train),
+    Label(cells::Label),
+    Plan(cells::Plan),
+    Eval(cells::Eval),
+}
+
+struct Cell {
+    dir: PathBuf,
+    job: Job,
+    /// What the progress line says.
+    what: String,
+    /// Relative cost, for the ETA (training steps; other stages a guess in step units).
+    cost: f64,
+}
+
+impl Cell {
+    fn run(&self) -> Result<()> {
+        let what = format!("compare: {}", self.what);
+        match &self.job {
+            Job::Record(r) => r.ensure(&self.dir),
+            Job::Train(t) => t.ensure(&self.dir, &what),
+            Job::Label(l) => l.ensure(&self.dir),
+            Job::Plan(p) => p.ensure(&self.dir),
+            Job::Eval(e) => e.ensure(&self.dir, &what),
+        }
+    }
+
+    /// Whether a previous run finished it (then it costs nothing now).
+    fn finished(&self) -> bool {
+        match &self.job {
+            Job::Record(_) => self.dir.exists(),
+            Job::Train(t) => read_json::<Value>(&self.dir.join("checkpoints/last/state.json"))
+                .ok()
+                .and_then(|v| v["step"].as_u64())
+                .is_some_and(|s| s as usize >= t.steps),
+            Job::Label(_) | Job::Plan(_) => self.dir.join("plan.json").exists(),
+            Job::Eval(_) => self.dir.join("metrics.json").exists(),
+        }
+    }
+}
+
+/// The cells of a comparison, each once, in the order that finishes whole arms early.
+struct Graph {
+    root: PathBuf,
+    cells: Vec<Cell>,
+    seen: HashSet<PathBuf>,
+}
+
+impl Graph {
+    fn add<T: Serialize>(
+        &mut self,
+        kind: &str,
+        request: &T,
+        job: Job,
+        what: String,
+        cost: f64,
+    ) -> PathBuf {
+        let dir = self.root.join(format!("{kind}-{}", hash(request)));
+        if self.seen.insert(dir.clone()) {
+            self.cells.push(Cell {
+                dir: dir.clone(),
+                job,
+                what,
+                cost,
+            });
+        }
+        dir
+    }
+}
+
+/// An arm × seed × checkpoint: the evaluation cell that gives its row, and what made it.
+struct Planned {
+    arm: String,
+    seed: u64,
+    checkpoint: Which,
+    eval: PathBuf,
+    policy: PathBuf,
+    plan: Option<PathBuf>,
+    /// Every request on the way, for the result file.
+    config: Value,
+}
+
+/// Everything a comparison runs: the cells, the rows they give, and the filmed rollouts.
+struct Comparison {
+    graph: Graph,
+    planned: Vec<Planned>,
+    films: Vec<(String, cells::Eval)>,
+}
+
+fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
+    let st = &args.stages;
+    let mut g = Graph {
+        root: args.out.join("cells"),
+        cells: Vec::new(),
+        seen: HashSet::new(),
+    };
+    let mut planned = Vec::new();
+    let mut films = Vec::new();
+    let eval_cost = st.eval_episodes as f64 * 6.0;
+    for &seed in &args.seeds {
+        let record = st.record(args.task, seed)?;
+        let demos = g.add(
+            "demos",
+            &record,
+            Job::Record(record.clone()),
+            format!("record seed {seed}"),
+            50.0,
+        );
+        let training = st.training(seed)?;
+        let origin_req = cells::Train {
+            dataset: demos.clone(),
+            plan: None,
+            chunk: Some(st.chunk),
+            steps: st.proxy_steps,
+            training,
+        };
+        let mut origin_dir = None;
+        let mut label_dir = None;
+        for arm in arms {
+            let spec = arm_spec(arm, st).context("arm")?;
+            let origin = match &origin_dir {
+                Some(d) => Clone::clone(d),
+                None => {
+                    let d = g.add(
+                        "train",
+                        &origin_req,
+                        Job::Train(origin_req.clone()),
+                        format!("train origin seed {seed}"),
+                        st.proxy_steps as f64,
+                    );
+                    origin_dir = Some(d.clone());
+                    d
+                }
+            };
+            let mut label = |g: &mut Graph| {
+                label_dir
+                    .get_or_insert_with(|| {
+                        let req = cells::Label {
+                            proxy: origin.clone(),
+                            dataset: demos.clone(),
+                            labelling: st.labelling(seed, None),
+                        };
+                        g.add(
+                            "label",
+                            &req,
+                            Job::Label(req.clone()),
+                            format!("label seed {seed}"),
+                            500.0,
+                        )
+                    })
+                    .clone()
+            };
+            let plan_req = |phases_from: Option<&Path>,
+                            labels: Option<&Path>,
+                            r_low,
+                            r_high,
+                            invert,
+                            chunk| cells::Plan {
+                phases_from: phases_from.map(Path::to_path_buf),
+                invert,
+                labels: labels.map(Path::to_path_buf),
+                r_low,
+                r_high,
+                proxy_chunk: st.chunk,
+                chunk,
+            };
+            let plan = match spec.source {
+                Source::Origin => None,
+                Source::Entropy => Some(label(&mut g)),
+                Source::Phases {
+                    r_low,
+                    r_high,
+                    invert,
+                } => {
+                    let req = plan_req(Some(&demos), None, r_low, r_high, invert, None);
+                    Some(g.add(
+                        "plan",
+                        &req,
+                        Job::Plan(req.clone()),
+                        format!("plan {arm} seed {seed}"),
+                        5.0,
+                    ))
+                }
+                Source::EntropyProxyChunk => {
+                    let labels = label(&mut g);
+                    let req = plan_req(
+                        None,
+                        Some(&labels),
+                        st.r_low,
+                        st.r_high,
+                        false,
+                        Some(st.chunk),
+                    );
+                    Some(g.add(
+                        "plan",
+                        &req,
+                        Job::Plan(req.clone()),
+                        format!("plan {arm} seed {seed}"),
+                        5.0,
+                    ))
+                }
+            };
+            let policy = match &plan {
+                None => origin.clone(),
+                Some(p) => {
+                    let req = cells::Train {
+                        dataset: demos.clone(),
+                        plan: Some(p.clone()),
+                        chunk: None,
+                        steps: st.fast_steps,
+                        training,
+                    };
+                    g.add(
+                        "train",
+                        &req,
+                        Job::Train(req.clone()),
+                        format!("train {arm} seed {seed}"),
+                        st.fast_steps as f64,
+                    )
+                }
+            };
+            // The table uses `last` (the official choice); Origin and DemoSpeedup also `best`.
+            let checkpoints: &[Which] = if arm == "origin" || arm == "demospeedup" {
+                &[Which::Last, Which::Best]
+            } else {
+                &[Which::Last]
+            };
+            for &checkpoint in checkpoints {
+                let req = st.eval(args.task, &policy, checkpoint, spec.high_gain);
+                let eval = g.add(
+                    "eval",
+                    &req,
+                    Job::Eval(req.clone()),
+                    format!("eval {arm} ({}) seed {seed}", super::kebab_name(checkpoint)),
+                    eval_cost,
+                );
+                planned.push(Planned {
+                    arm: arm.clone(),
+                    seed,
+                    checkpoint,
+                    eval,
+                    policy: policy.clone(),
+                    plan: plan.clone(),
+                    config: serde_json::json!({
+                        "record": record,
+                        "origin": origin_req,
+                        "plan": plan.as_ref().and_then(|p| p.file_name()).map(|n| n.to_string_lossy().into_owned()),
+                        "eval": req,
+                    }),
+                });
+            }
+            if args.videos > 0 && seed == args.seeds[0] && FILMED.contains(&arm.as_str()) {
+                let mut req = st.eval(args.task, &policy, Which::Last, spec.high_gain);
+                req.episodes = args.videos;
+                req.video = args.videos;
+                films.push((arm.clone(), req));
+            }
+        }
+    }
+    Ok(Comparison {
+        graph: g,
+        planned,
+        films,
+    })
+}
+
+/// One row of the table: an arm, a training seed and a checkpoint on the evaluation poses.
+#[derive(Serialize, Deserialize, Clone)]
+pub struct Row {
+    pub task: String,
+    pub policy: String,
+    pub benchmark: String,
+    pub arm: String,
+    pub seed: u64,
+    /// `last` (what the table uses) or `best` (minimum validation loss).
+    pub checkpoint: String,
+    pub success_rate: f64,
+    pub success_ci95: [f64; 2],
+    pub mean_success_len: Option<f64>,
+    pub n_success: usize,
+    /// Origin's mean successful length over this arm's, same seed (ratio of means).
+    pub speedup_vs_origin: Option<f64>,
+    /// The policy's folder.
+    pub policy_dir: String,
+    /// The evaluation cell's hash (its folder name).
+    pub config_hash: String,
+    /// The plan's planned speed-up and precision share (accelerated arms).
+    pub plan_speedup: Option<f64>,
+    pub precision_share: Option<f64>,
+    /// Per evaluation pose: steps to success, `null` for a failure — what the paired tests pair.
+    pub lengths: Vec<Option<usize>>,
+}
+
+/// An arm pooled over its seeds, paired with Origin (`last`) on the same seeds and poses.
+#[derive(Serialize, Deserialize, Clone)]
+pub struct Pooled {
+    pub task: String,
+    pub policy: String,
+    pub benchmark: String,
+    pub arm: String,
+    pub checkpoint: String,
+    pub seeds: Vec<u64>,
+    pub rollouts: usize,
+    pub success_rate: f64,
+    pub success_ci95: [f64; 2],
+    pub mean_success_len: Option<f64>,
+    /// Origin's pooled mean successful length over this arm's.
+    pub speedup_ratio_of_means: Option<f64>,
+    /// The per-seed speed-ups' range.
+    pub speedup_seed_range: Option<[f64; 2]>,
+    /// Origin's mean length over this arm's on the poses where both succeeded.
+    pub paired_speedup: Option<f64>,
+    pub paired_n: usize,
+    /// Exact McNemar test of success against Origin (and against the phase oracle).
+    pub mcnemar_p_vs_origin: Option<f64>,
+    pub mcnemar_p_vs_phase_oracle: Option<f64>,
+}
+
+fn mean(v: impl Iterator<Item = f64>) -> Option<f64> {
+    let (n, s) = v.fold((0usize, 0.0), |(n, s), x| (n + 1, s + x));
+    (n > 0).then(|| s / n as f64)
+}
+
+fn ratio(a: Option<f64>, b: Option<f64>) -> Option<f64> {
+    match (a, b) {
+        (Some(a), Some(b)) if b > 0.0 => Some(a / b),
+        _ => None,
+    }
+}
+
+/// Paired over (seed, pose): the discordant counts and the lengths where both succeeded.
+struct Pairing {
+    only_reference: usize,
+    only_arm: usize,
+    both: Vec<(f64, f64)>,
+}
+
+fn pair(reference: &[&Row], arm: &[&Row]) -> Option<Pairing> {
+    let mut p = Pairing {
+        only_reference: 0,
+        only_arm: 0,
+        both: Vec::new(),
+    };
+    for r in arm {
+        let o = reference.iter().find(|o| o.seed == r.seed)?;
+        if o.lengths.len() != r.lengths.len() {
+            return None;
+        }
+        for (x, y) in o.lengths.iter().zip(&r.lengths) {
+            match (x, y) {
+                (Some(x), Some(y)) => p.both.push((*x as f64, *y as f64)),
+                (Some(_), None) => p.only_reference += 1,
+                (None, Some(_)) => p.only_arm += 1,
+                (None, None) => {}
+            }
+        }
+    }
+    Some(p)
+}
+
+impl Pairing {
+    fn mcnemar(&self) -> f64 {
+        mcnemar_exact(self.only_reference, self.only_arm)
+    }
+}
+
+/// Pools the rows of one (task, policy, benchmark), arms in the order they first appear.
+pub fn pool(rows: &[Row]) -> Vec<Pooled> {
+    let mut keys: Vec<(String, String)> = Vec::new();
+    for r in rows {
+        let k = (r.arm.clone(), r.checkpoint.clone());
+        if !keys.contains(&k) {
+            keys.push(k);
+        }
+    }
+    let select = |arm: &str, ckpt: &str| -> Vec<&Row> {
+        rows.iter()
+            .filter(|r| r.arm == arm && r.checkpoint == ckpt)
+            .collect()
+    };
+    let origin = select("origin", "last");
+    let oracle = select("phase-oracle", "last");
+    let pooled_len = |rs: &[&Row]| {
+        mean(
+            rs.iter()
+                .flat_map(|r| r.lengths.iter().flatten().map(|&l| l as f64)),
+        )
+    };
+    let origin_len = pooled_len(&origin);
+    keys.iter()
+        .map(|(arm, ckpt)| {
+            let rs = select(arm, ckpt);
+            let n: usize = rs.iter().map(|r| r.lengths.len()).sum();
+            let k: usize = rs.iter().map(|r| r.n_success).sum();
+            let len = pooled_len(&rs);
+            let per_seed: Vec<f64> = rs.iter().filter_map(|r| r.speedup_vs_origin).collect();
+            let range = (!per_seed.is_empty()).then(|| {
+                per_seed
+                    .iter()
+                    .fold([f64::INFINITY, f64::NEG_INFINITY], |[lo, hi], &x| {
+                        [lo.min(x), hi.max(x)]
+                    })
+            });
+            let vs_origin = (!origin.is_empty()).then(|| pair(&origin, &rs)).flatten();
+            let vs_oracle = (!oracle.is_empty()).then(|| pair(&oracle, &rs)).flatten();
+            let (paired_speedup, paired_n) = match vs_origin.as_ref().map(|p| &p.both) {
+                Some(both) if !both.is_empty() => (
+                    ratio(
+                        mean(both.iter().map(|p| p.0)),
+                        mean(both.iter().map(|p| p.1)),
+                    ),
+                    both.len(),
+                ),
+                _ => (None, 0),
+            };
+            Pooled {
+                task: rs[0].task.clone(),
+                policy: rs[0].policy.clone(),
+                benchmark: rs[0].benchmark.clone(),
+                arm: arm.clone(),
+                checkpoint: ckpt.clone(),
+                seeds: rs.iter().map(|r| r.seed).collect(),
+                rollouts: n,
+                success_rate: if n == 0 { 0.0 } else { k as f64 / n as f64 },
+                success_ci95: wilson_ci95(k, n),
+                mean_success_len: len,
+                speedup_ratio_of_means: ratio(origin_len, len),
+                speedup_seed_range: range,
+                paired_speedup,
+                paired_n,
+                mcnemar_p_vs_origin: vs_origin.as_ref().map(Pairing::mcnemar),
+                mcnemar_p_vs_phase_oracle: vs_oracle.as_ref().map(Pairing::mcnemar),
+            }
+        })
+        .collect()
+}
+
+fn f(v: Option<f64>, digits: usize) -> String {
+    v.map_or("–".into(), |x| format!("{x:.digits$}"))
+}
+
+fn p_value(p: Option<f64>) -> String {
+    match p {
+        None => "–".into(),
+        Some(p) if p < 1e-3 => format!("{p:.0e}"),
+        Some(p) => format!("{p:.3}"),
+    }
+}
+
+/// The premise test in words: the recorded phases as labels against their swap and against a
+/// constant rate of about the same mean (BENCHMARKS.md "A benchmark that can tell").
+fn premise(pooled: &[Pooled]) -> Option<String> {
+    let get = |a: &str| pooled.iter().find(|p| p.arm == a && p.checkpoint == "last");
+    let oracle = get("phase-oracle")?;
+    let mut s = format!(
+        "Premise test: the phase oracle {:.2} at {} steps",
+        oracle.success_rate,
+        f(oracle.mean_success_len, 0)
+    );
+    for a in ["inverse-oracle", "constant-3x", "constant-4x"] {
+        if let Some(p) = get(a) {
+            s.push_str(&format!(
+                "; {a} {:.2} at {} steps (McNemar vs the oracle p = {})",
+                p.success_rate,
+                f(p.mean_success_len, 0),
+                p_value(p.mcnemar_p_vs_phase_oracle)
+            ));
+        }
+    }
+    s.push('.');
+    Some(s)
+}
+
+/// The Markdown table of one (task, policy, benchmark).
+pub fn markdown(pooled: &[Pooled]) -> String {
+    let Some(first) = pooled.first() else {
+        return String::new();
+    };
+    let seeds = |p: &Pooled| {
+        p.seeds
+            .iter()
+            .map(u64::to_string)
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    let mut t = format!(
+        "#### {} · {} · `{}` · seeds {} · {} rollouts per seed\n\n",
+        first.task,
+        first.policy.to_uppercase(),
+        first.benchmark,
+        seeds(first),
+        first.rollouts / first.seeds.len().max(1)
+    );
+    if let Some(p) = premise(pooled) {
+        t.push_str(&p);
+        t.push_str("\n\n");
+    }
+    t.push_str("| arm | checkpoint | success [95 % CI] | mean successful length | speed-up (ratio of means) [seed range] | paired speed-up (n) | McNemar p vs origin | vs phase-oracle |\n|---|---|---|---|---|---|---|---|\n");
+    for p in pooled {
+        let range = p
+            .speedup_seed_range
+            .map_or(String::new(), |[a, b]| format!(" [{a:.2}, {b:.2}]"));
+        t.push_str(&format!(
+            "| {} | {} | {:.2} [{:.2}, {:.2}] | {} | {}×{range} | {}× ({}) | {} | {} |\n",
+            p.arm,
+            p.checkpoint,
+            p.success_rate,
+            p.success_ci95[0],
+            p.success_ci95[1],
+            f(p.mean_success_len, 1),
+            f(p.speedup_ratio_of_means, 2),
+            f(p.paired_speedup, 2),
+            p.paired_n,
+            p_value(p.mcnemar_p_vs_origin),
+            p_value(p.mcnemar_p_vs_phase_oracle),
+        ));
+    }
+    t
+}
+
+/// A result file under `results/`: one row, the requests that made it and the commit.
+#[derive(Serialize, Deserialize)]
+struct ResultFile {
+    row: Row,
+    commit: String,
+    command: String,
+    config: Value,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    if let Some(dir) = &args.report {
+        return report(dir, args.update.as_deref());
+    }
+    args.stages.check()?;
+    if args.policy != "act" {
+        bail!(
+            "--policy: expected `act` (Diffusion Policy is not built yet), found `{}`",
+            args.policy
+        );
+    }
+    let arms: Vec<String> = if args.arms.is_empty() {
+        ARMS.iter().map(|s| s.to_string()).collect()
+    } else {
+        args.arms.clone()
+    };
+    for a in &arms {
+        if NOT_BUILT.contains(&a.as_str()) {
+            bail!(
+                "--arms: `{a}` is one of the paper's arms that is not built yet; built: {}",
+                ARMS.join(", ")
+            );
+        }
+        if !ARMS.contains(&a.as_str()) {
+            bail!(
+                "--arms: unknown arm `{a}`, expected some of: {}",
+                ARMS.join(", ")
+            );
+        }
+    }
+    if args.seeds.is_empty() {
+        bail!("--seeds: expected at least one seed");
+    }
+    let started = Instant::now();
+    let Comparison {
+        graph,
+        planned,
+        films,
+    } = plan_graph(&args, &arms)?;
+    let total = graph.cells.len();
+    let todo: f64 = graph
+        .cells
+        .iter()
+        .filter(|c| !c.finished())
+        .map(|c| c.cost)
+        .sum();
+    let mut spent = 0.0;
+    for (i, cell) in graph.cells.iter().enumerate() {
+        let skip = cell.finished();
+        let elapsed = started.elapsed().as_secs_f64();
+        let eta = (spent > 0.0).then(|| elapsed / spent * (todo - spent).max(0.0));
+        println!(
+            "compare: cell {}/{total}: {}{} · {:.1} min{}",
+            i + 1,
+            cell.what,
+            if skip { " (done)" } else { "" },
+            elapsed / 60.0,
+            eta.map_or(String::new(), |e| format!(", ETA {:.1} min", e / 60.0))
+        );
+        cell.run()
+            .with_context(|| format!("compare: {} ({})", cell.what, cell.dir.display()))?;
+        if !skip {
+            spent += cell.cost;
+        }
+    }
+    let benchmark = super::kebab_name(args.stages.benchmark);
+    let mut rows = Vec::new();
+    for p in &planned {
+        let m: Value = read_json(&p.eval.join("metrics.json"))?;
+        let lengths: Vec<Option<usize>> = m["per_episode"]
+            .as_array()
+            .context("metrics.json: per_episode")?
+            .iter()
+            .map(|e| e["steps_to_success"].as_u64().map(|v| v as usize))
+            .collect();
+        let plan: Option<PlanFile> = p
+            .plan
+            .as_ref()
+            .map(|d| read_json(&d.join("plan.json")))
+            .transpose()?;
+        rows.push(Row {
+            task: args.task.name().into(),
+            policy: args.policy.clone(),
+            benchmark: benchmark.clone(),
+            arm: p.arm.clone(),
+            seed: p.seed,
+            checkpoint: super::kebab_name(p.checkpoint),
+            success_rate: m["success_rate"].as_f64().unwrap_or(0.0),
+            success_ci95: serde_json::from_value(m["success_ci95"].clone())?,
+            mean_success_len: m["mean_success_len"].as_f64(),
+            n_success: lengths.iter().flatten().count(),
+            speedup_vs_origin: None,
+            policy_dir: p.policy.display().to_string(),
+            config_hash: p
+                .eval
+                .file_name()
+                .map_or(String::new(), |n| n.to_string_lossy().into()),
+            plan_speedup: plan.as_ref().map(|p| p.summary.speedup),
+            precision_share: plan.as_ref().map(|p| p.summary.precision_share),
+            lengths,
+        });
+    }
+    set_speedups(&mut rows);
+    let pooled = pool(&rows);
+    write_json(
+        &args.out.join("table.json"),
+        &serde_json::json!({"rows": rows, "pooled": pooled}),
+    )?;
+    let md = markdown(&pooled);
+    write_atomic(&args.out.join("table.md"), md.as_bytes())?;
+    let commit = env!("DEMOSPEEDUP_COMMIT");
+    let command = std::env::args().collect::<Vec<_>>().join(" ");
+    for (r, p) in rows.iter().zip(&planned) {
+        let path = args
+            .out
+            .join("results")
+            .join(&r.benchmark)
+            .join(&r.task)
+            .join(&r.policy)
+            .join(&r.arm)
+            .join(format!("seed{}-{}.json", r.seed, r.checkpoint));
+        write_json(
+            &path,
+            &ResultFile {
+                row: r.clone(),
+                commit: commit.into(),
+                command: command.clone(),
+                config: p.config.clone(),
+            },
+        )?;
+    }
+    crate::plot::pareto_plot(
+        &args.out.join("pareto.png"),
+        &format!("{} · {}", args.task.name(), benchmark),
+        &pooled,
+    )?;
+    let mut gifs = Vec::new();
+    for (arm, req) in &films {
+        let dir = args.out.join("videos").join(arm);
+        req.ensure(&dir, &format!("compare: video {arm}"))?;
+        gifs.push((
+            arm.clone(),
+            (0..req.video)
+                .map(|i| format!("videos/{arm}/videos/episode_{i}.gif"))
+                .collect::<Vec<_>>(),
+        ));
+    }
+    crate::report::write_compare(&args.out, &md, &gifs)?;
+    super::print(&format!(
+        "{md}\ncompare: {} rows in {:.1} min → {} ({}, {})\n",
+        rows.len(),
+        started.elapsed().as_secs_f64() / 60.0,
+        args.out.join("report.html").display(),
+        args.out.join("table.json").display(),
+        args.out.join("results").display()
+    ))
+}
+
+/// Each row's speed-up against Origin (`last`) of its own seed.
+fn set_speedups(rows: &mut [Row]) {
+    let origin: BTreeMap<(String, String, String, u64), Option<f64>> = rows
+        .iter()
+        .filter(|r| r.arm == "origin" && r.checkpoint == "last")
+        .map(|r| {
+            (
+                (
+                    r.task.clone(),
+                    r.policy.clone(),
+                    r.benchmark.clone(),
+                    r.seed,
+                ),
+                r.mean_success_len,
+            )
+        })
+        .collect();
+    for r in rows.iter_mut() {
+        let o = origin
+            .get(&(
+                r.task.clone(),
+                r.policy.clone(),
+                r.benchmark.clone(),
+                r.seed,
+            ))
+            .copied()
+            .flatten();
+        r.speedup_vs_origin = ratio(o, r.mean_success_len);
+    }
+}
+
+/// `--report DIR`: every result file under DIR, grouped by (benchmark, task, policy).
+fn report(dir: &Path, update: Option<&Path>) -> Result<()> {
+    let mut files = Vec::new();
+    collect(dir, &mut files)?;
+    files.sort();
+    if files.is_empty() {
+        bail!("{}: no result files (`seed<S>-<checkpoint>.json` under <benchmark>/<task>/<policy>/<arm>/, written by `demospeedup compare` into its results/)", dir.display());
+    }
+    let mut groups: BTreeMap<(String, String, String), Vec<Row>> = BTreeMap::new();
+    for path in &files {
+        let r: ResultFile = read_json(path)?;
+        groups
+            .entry((
+                r.row.benchmark.clone(),
+                r.row.task.clone(),
+                r.row.policy.clone(),
+            ))
+            .or_default()
+            .push(r.row);
+    }
+    let mut md = String::new();
+    for rows in groups.values_mut() {
+        // Contract order of the arms, then seed and checkpoint (last first).
+        rows.sort_by_key(|r| (arm_rank(&r.arm), r.checkpoint != "last", r.seed));
+        set_speedups(rows);
+        md.push_str(&markdown(&pool(rows)));
+        md.push('\n');
+    }
+    match update {
+        None => super::print(&md),
+        Some(file) => {
+            let text = std::fs::read_to_string(file)
+                .with_context(|| format!("reading {}", file.display()))?;
+            let (begin, end) = ("<!-- compare begin -->", "<!-- compare end -->");
+            let (Some(a), Some(b)) = (text.find(begin), text.find(end)) else {
+                bail!(
+                    "{}: expected the markers `{begin}` and `{end}`",
+                    file.display()
+                );
+            };
+            let out = format!("{}{begin}\n\n{md}{}", &text[..a], &text[b..]);
+            write_atomic(file, out.as_bytes())?;
+            println!(
+                "compare: tables of {} result files → {}",
+                files.len(),
+                file.display()
+            );
+            Ok(())
+        }
+    }
+}
+
+fn arm_rank(arm: &str) -> usize {
+    ARMS.iter().position(|a| *a == arm).unwrap_or(ARMS.len())
+}
+
+fn collect(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
+    for e in std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
+        let p = e?.path();
+        if p.is_dir() {
+            collect(&p, out)?;
+        } else if p.file_name().is_some_and(|n| {
+            let n = n.to_string_lossy();
+            n.starts_with("seed") && n.ends_with(".json")
+        }) {
+            out.push(p);
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(arm: &str, seed: u64, lengths: &[Option<usize>]) -> Row {
+        let n_success = lengths.iter().flatten().count();
+        Row {
+            task: "transfer_cube".into(),
+            policy: "act".into(),
+            benchmark: "servo-lag".into(),
+            arm: arm.into(),
+            seed,
+            checkpoint: "last".into(),
+            success_rate: n_success as f64 / lengths.len() as f64,
+            success_ci95: wilson_ci95(n_success, lengths.len()),
+            mean_success_len: mean(lengths.iter().flatten().map(|&l| l as f64)),
+            n_success,
+            speedup_vs_origin: None,
+            policy_dir: String::new(),
+            config_hash: String::new(),
+            plan_speedup: None,
+            precision_share: None,
+            lengths: lengths.to_vec(),
+        }
+    }
+
+    /// Two seeds of three poses, worked by hand.
+    #[test]
+    fn pooled_statistics_by_hand() {
+        let mut rows = vec![
+            row("origin", 0, &[Some(300), Some(200), None]),
+            row("origin", 1, &[Some(400), None, None]),
+            row("fast", 0, &[Some(100), None, Some(90)]),
+            row("fast", 1, &[Some(200), Some(80), Some(70)]),
+        ];
+        set_speedups(&mut rows);
+        // Seed 0: origin mean 250, fast mean 95 → 2.63; seed 1: 400 / (350/3).
+        assert!((rows[2].speedup_vs_origin.unwrap() - 250.0 / 95.0).abs() < 1e-12);
+        assert!((rows[3].speedup_vs_origin.unwrap() - 400.0 / (350.0 / 3.0)).abs() < 1e-12);
+        let p = pool(&rows);
+        let fast = &p[1];
+        assert_eq!((fast.rollouts, fast.success_rate), (6, 5.0 / 6.0));
+        // Pooled lengths: origin (300+200+400)/3 = 300, fast 540/5 = 108.
+        assert_eq!(fast.mean_success_len, Some(108.0));
+        assert!((fast.speedup_ratio_of_means.unwrap() - 300.0 / 108.0).abs() < 1e-12);
+        // Both succeed on (0,0) 300/100 and (1,0) 400/200: paired 350 / 150.
+        assert_eq!(fast.paired_n, 2);
+        assert!((fast.paired_speedup.unwrap() - 350.0 / 150.0).abs() < 1e-12);
+        // Discordant: origin only (0,1) → b 1; fast only (0,2), (1,1), (1,2) → c 3:
+        // p = 2 · (1 + 4) / 16.
+        assert!((fast.mcnemar_p_vs_origin.unwrap() - 10.0 / 16.0).abs() < 1e-12);
+        assert_eq!(p[0].mcnemar_p_vs_origin, Some(1.0));
+        assert_eq!(fast.mcnemar_p_vs_phase_oracle, None);
+        let [lo, hi] = fast.speedup_seed_range.unwrap();
+        assert!((lo - 250.0 / 95.0).abs() < 1e-12 && (hi - 1200.0 / 350.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn cell_names_ignore_where_the_comparison_lies() {
+        let req = |root: &str| cells::Plan {
+            phases_from: Some(PathBuf::from(root).join("cells/demos-0123")),
+            invert: false,
+            labels: None,
+            r_low: 2,
+            r_high: 4,
+            proxy_chunk: 50,
+            chunk: None,
+        };
+        assert_eq!(hash(&req("runs/a")), hash(&req("/elsewhere/b")));
+        let mut other = req("runs/a");
+        other.invert = true;
+        assert_ne!(hash(&req("runs/a")), hash(&other));
+    }
+}
