@@ -144,6 +144,21 @@ fn demo_writes_the_run_directory_and_is_deterministic() {
     );
     assert!(!out.exists());
 
+    // The official BiGym walk plans whole episodes: its speed-up is the walk's, not T / 3, and
+    // the suggested K follows it (it once rounded to 1 and was refused).
+    let o = bin()
+        .args(["plan", "--walk", "official-bigym", "--run"])
+        .arg(&a)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let bigym = read_json(&a.join("plan.json"));
+    let s = bigym["summary"]["speedup"].as_f64().unwrap();
+    assert!((1.9..=4.1).contains(&s), "BiGym speed-up {s}");
+    let k = bigym["chunk"].as_u64().unwrap();
+    assert_eq!(k, bigym["suggested_chunk"].as_u64().unwrap());
+    assert_eq!(k, (12.0 / s).round() as u64, "K_proxy 12 / {s}");
+
     // The paper walk exports to LeRobot, which reads back with every source frame shown.
     let o = bin().args(["plan", "--run"]).arg(&a).output().unwrap();
     assert!(o.status.success());

@@ -136,7 +136,9 @@ pub fn walk_from(labels: &[Phase], s: usize, config: &PlanConfig, max_len: usize
     match config.walk {
         Walk::Paper => paper_walk(labels, s, config.r_low, config.r_high, max_len),
         Walk::OfficialAloha => aloha_walk(labels, s, max_len),
-        Walk::OfficialBigym => bigym_walk(labels, s, config.chunk.min(max_len.max(3))),
+        // BiGym's walk is defined by its chunk length (its last two targets are the stride-1
+        // tail); the whole-episode walk (`usize::MAX`) is the chunk that reaches the end.
+        Walk::OfficialBigym => bigym_walk(labels, s, max_len.max(3)),
     }
 }
 
@@ -245,6 +247,8 @@ fn aloha_walk(labels: &[Phase], s: usize, max_len: usize) -> Vec<usize> {
 fn bigym_walk(labels: &[Phase], s: usize, chunk: usize) -> Vec<usize> {
     let rest = &labels[s..];
     let h = rest.len() as isize;
+    // More than h + 2 targets never fit: the loop below ends at the episode's end first.
+    let chunk = chunk.min(rest.len() + 2);
     if h <= 2 {
         return Vec::new();
     }
@@ -496,6 +500,26 @@ mod tests {
             walk_from(&[P; 60], 0, &c, 12),
             vec![2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 23]
         );
+    }
+
+    /// The whole-episode BiGym walk runs to the end whatever K is (it once stopped after the
+    /// probe chunk of 3, so every speed-up read T / 3).
+    #[test]
+    fn bigym_whole_episode_walk_and_speedup() {
+        for k in [3, 12, 50] {
+            let c = cfg(Walk::OfficialBigym, k);
+            // Casual: 2, 6, …, 398 (100 targets) and the tail 399.
+            assert_eq!(walk_steps(&[C; 400], &c), 101);
+            // Precision: 2 (the official first target, a Python slice quirk), 4, …, 398 (199
+            // targets) and the tail 399.
+            assert_eq!(walk_steps(&[P; 400], &c), 200);
+        }
+        let c = cfg(Walk::OfficialBigym, 12);
+        assert_eq!(walk_from(&[C; 400], 0, &c, usize::MAX).last(), Some(&399));
+        assert_eq!(suggested_chunk(50, 400.0 / 101.0), 13);
+        // Per-frame chunks still have K targets.
+        let plan = plan_episode(&[C; 60], &c).unwrap();
+        assert_eq!(plan.chunk_of(0).0.len(), 12);
     }
 
     #[test]
