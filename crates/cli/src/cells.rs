@@ -59,6 +59,10 @@ pub fn hash<T: Serialize>(request: &T) -> String {
     format!("{h:016x}")
 }
 
+fn is_one(v: &usize) -> bool {
+    *v == 1
+}
+
 /// A cell that is already complete says so (so a resumed run shows what it kept).
 fn kept(path: &Path, what: &str) -> bool {
     let d = path.exists();
@@ -143,6 +147,10 @@ pub struct Train {
     pub chunk: Option<usize>,
     pub steps: usize,
     pub training: Training,
+    /// Train on the walk from frame 0 only (no replicate-before-downsample; not part of the
+    /// request's name when false).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub no_rbd: bool,
 }
 
 impl Train {
@@ -184,6 +192,9 @@ impl Train {
         }
         if let Some(k) = self.chunk {
             v.extend(["--chunk".into(), k.to_string()]);
+        }
+        if self.no_rbd {
+            v.push("--no-rbd".into());
         }
         crate::cmd::train::run(stage_args(v)?)
     }
@@ -319,6 +330,10 @@ pub struct Eval {
     pub seed: u64,
     pub benchmark: Benchmark,
     pub quality: Quality,
+    /// Execute every N-th action of each predicted chunk (1: as trained; not part of the
+    /// request's name then, so cells named before the option existed keep their names).
+    #[serde(skip_serializing_if = "is_one")]
+    pub test_time_stride: usize,
     /// GIFs of the first rollouts (0: none).
     pub video: usize,
     #[serde(skip)]
@@ -352,6 +367,12 @@ impl Eval {
             "--benchmark".into(),
             kebab_name(self.benchmark),
         ];
+        if self.test_time_stride > 1 {
+            v.extend([
+                "--test-time-stride".into(),
+                self.test_time_stride.to_string(),
+            ]);
+        }
         if self.video > 0 {
             v.extend(["--video".into(), self.video.to_string()]);
         }

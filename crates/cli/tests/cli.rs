@@ -766,12 +766,14 @@ fn compare_every_arm_tiny_resumes_and_reports() {
     let arms = [
         "origin",
         "origin-high-gain",
+        "test-time-2x",
         "constant-2x",
         "constant-3x",
         "constant-4x",
         "phase-oracle",
         "inverse-oracle",
         "demospeedup",
+        "no-rbd",
         "no-geometric",
         "no-high-gain",
     ];
@@ -787,7 +789,7 @@ fn compare_every_arm_tiny_resumes_and_reports() {
         assert_eq!(r[0]["lengths"].as_array().unwrap().len(), 2, "{arm}");
         assert_eq!(r[0]["benchmark"], "servo-lag", "compare's default setting");
     }
-    assert_eq!(rows.len(), 12);
+    assert_eq!(rows.len(), 14);
     // A constant rate k realises about k× on the plan (replicate-before-downsample keeps every
     // observation; only an episode's last frames walk less).
     for (arm, k) in [
@@ -802,10 +804,22 @@ fn compare_every_arm_tiny_resumes_and_reports() {
     // Arms that share a policy share its cell.
     let dir_of = |arm: &str| rows.iter().find(|r| r["arm"] == arm).unwrap()["policy_dir"].clone();
     assert_eq!(dir_of("origin"), dir_of("origin-high-gain"));
+    assert_eq!(dir_of("origin"), dir_of("test-time-2x"));
+    assert_ne!(dir_of("demospeedup"), dir_of("no-rbd"));
     assert_eq!(dir_of("demospeedup"), dir_of("no-high-gain"));
     assert_ne!(dir_of("demospeedup"), dir_of("no-geometric"));
     let pooled = table["pooled"].as_array().unwrap();
-    assert_eq!(pooled.len(), 12);
+    assert_eq!(pooled.len(), 14);
+    // No replicate-before-downsample: the policy saw one shorter episode per demonstration.
+    let no_rbd = std::path::PathBuf::from(dir_of("no-rbd").as_str().unwrap());
+    assert_eq!(read_json(&no_rbd.join("policy.json"))["no_rbd"], true);
+    let test_time = rows.iter().find(|r| r["arm"] == "test-time-2x").unwrap();
+    let cell = out
+        .join("cells")
+        .join(test_time["config_hash"].as_str().unwrap());
+    assert!(std::fs::read_to_string(cell.join("config.toml"))
+        .unwrap()
+        .contains("test_time_stride = 2"));
     assert!(pooled.iter().all(
         |p| p["mcnemar_p_vs_origin"].is_number() && p["mcnemar_p_vs_phase_oracle"].is_number()
     ));

@@ -94,6 +94,23 @@ impl EpisodePlan {
         let r = t * self.chunk..(t + 1) * self.chunk;
         (&self.indices[r.clone()], &self.pad[r])
     }
+
+    /// The observation frames of the single accelerated episode that starts at frame 0: frame
+    /// 0, then one past each first target. Training on these alone is the ablation without
+    /// replicate-before-downsample (every other observation of the source is never shown).
+    pub fn walk_observations(&self) -> Vec<usize> {
+        let mut out = Vec::new();
+        let mut obs = 0;
+        while obs < self.frames() {
+            out.push(obs);
+            let (idx, pad) = self.chunk_of(obs);
+            if pad[0] || idx[0] < obs {
+                break;
+            }
+            obs = idx[0] + 1;
+        }
+        out
+    }
 }
 
 /// Plans every frame of one episode.
@@ -520,6 +537,21 @@ mod tests {
         // Per-frame chunks still have K targets.
         let plan = plan_episode(&[C; 60], &c).unwrap();
         assert_eq!(plan.chunk_of(0).0.len(), 12);
+    }
+
+    #[test]
+    fn walk_observations_follow_the_walk_from_frame_0() {
+        let l = pattern();
+        let c = cfg(Walk::Paper, 12);
+        let plan = plan_episode(&l, &c).unwrap();
+        // The walk from 0 targets 3, 7, 11, 15, 19, 21, …; it shows 0, 4, 8, 12, 16, 20, 22, ….
+        let obs = plan.walk_observations();
+        assert_eq!(&obs[..7], &[0, 4, 8, 12, 16, 20, 22]);
+        let walk = walk_from(&l, 0, &c, usize::MAX);
+        assert_eq!(obs.len(), walk.len());
+        for (o, w) in obs.iter().skip(1).zip(&walk) {
+            assert_eq!(*o, w + 1);
+        }
     }
 
     #[test]

@@ -29,6 +29,10 @@ pub struct PolicyFile {
     pub dataset: PathBuf,
     /// The plan run it was trained on (accelerated policies).
     pub plan: Option<PathBuf>,
+    /// Trained on the plan's walk from frame 0 only, without replicate-before-downsample (the
+    /// ablation); absent from files where false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub no_rbd: bool,
     /// How `eval` executes it unless told otherwise.
     pub execution: Execution,
     /// Whether `eval` raises the gripper gain unless told otherwise (on for accelerated policies).

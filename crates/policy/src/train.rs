@@ -115,6 +115,8 @@ pub struct TrainingData {
     chunk: usize,
     dims: (usize, usize, usize),
     images: Option<crate::normalize::ImageNorm>,
+    /// Per episode, the frames trained on (None: every frame).
+    frames: Option<Vec<Vec<usize>>>,
 }
 
 impl TrainingData {
@@ -193,14 +195,43 @@ impl TrainingData {
             plans,
             chunk,
             images: norm.images.clone(),
+            frames: None,
         })
+    }
+
+    /// Trains on these frames of each episode only (the ablation without
+    /// replicate-before-downsample: the observations of the walk from frame 0).
+    pub fn with_frames(mut self, frames: Vec<Vec<usize>>) -> Result<Self, PolicyError> {
+        if frames.len() != self.episodes.len() {
+            return Err(PolicyError::Input(format!(
+                "training frames of {} episodes for a dataset of {}",
+                frames.len(),
+                self.episodes.len()
+            )));
+        }
+        for (e, f) in frames.iter().enumerate() {
+            if let Some(&t) = f.iter().find(|&&t| t >= self.episodes[e].len) {
+                return Err(PolicyError::Input(format!(
+                    "training frame {t} of episode {e}: the episode has {} frames",
+                    self.episodes[e].len
+                )));
+            }
+        }
+        self.frames = Some(frames);
+        Ok(self)
     }
 
     /// Frames of the given episodes as (episode, t).
     pub fn frames_of(&self, episodes: &[usize]) -> Vec<(usize, usize)> {
         episodes
             .iter()
-            .flat_map(|&e| (0..self.episodes[e].len).map(move |t| (e, t)))
+            .flat_map(|&e| {
+                let ts: Vec<usize> = match &self.frames {
+                    Some(f) => f[e].clone(),
+                    None => (0..self.episodes[e].len).collect(),
+                };
+                ts.into_iter().map(move |t| (e, t))
+            })
             .collect()
     }
 

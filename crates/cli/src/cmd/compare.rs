@@ -21,21 +21,23 @@ use crate::cells::{self, hash};
 use crate::run::{read_json, write_json, PlanFile};
 
 /// The arms `compare` builds, by their contract names (BENCHMARKS.md "The comparison").
-pub const ARMS: [&str; 10] = [
+pub const ARMS: [&str; 12] = [
     "origin",
     "origin-high-gain",
+    "test-time-2x",
     "constant-2x",
     "constant-3x",
     "constant-4x",
     "phase-oracle",
     "inverse-oracle",
     "demospeedup",
+    "no-rbd",
     "no-geometric",
     "no-high-gain",
 ];
 
 /// Arms of the paper's table that are specified but not built yet.
-const NOT_BUILT: [&str; 4] = ["test-time-2x", "awe", "contact-oracle", "no-rbd"];
+const NOT_BUILT: [&str; 2] = ["awe", "contact-oracle"];
 
 /// Arms whose GIFs the report shows side by side, when they are compared.
 const FILMED: [&str; 3] = ["origin", "constant-3x", "demospeedup"];
@@ -49,9 +51,9 @@ pub struct Args {
     /// `transfer_cube` or `insertion`.
     #[arg(long, default_value = "transfer_cube", value_parser = |s: &str| super::parse_kebab::<Task>(s, &super::TASKS))]
     pub task: Task,
-    /// Comma-separated arms (default: every built arm): origin, origin-high-gain, constant-2x,
-    /// constant-3x, constant-4x, phase-oracle, inverse-oracle, demospeedup, no-geometric,
-    /// no-high-gain.
+    /// Comma-separated arms (default: every built arm): origin, origin-high-gain, test-time-2x,
+    /// constant-2x, constant-3x, constant-4x, phase-oracle, inverse-oracle, demospeedup, no-rbd,
+    /// no-geometric, no-high-gain.
     #[arg(long, value_delimiter = ',')]
     pub arms: Vec<String>,
     /// Comma-separated training seeds (each records its own demonstrations).
@@ -96,24 +98,33 @@ enum Source {
 struct ArmSpec {
     source: Source,
     high_gain: bool,
+    /// Test-time stride of each predicted chunk (1: as trained).
+    stride: usize,
+    /// Train on the walk from frame 0 only (no replicate-before-downsample).
+    no_rbd: bool,
 }
 
 fn arm_spec(name: &str, st: &Stages) -> Option<ArmSpec> {
-    let fast = |source| ArmSpec {
+    let arm = |source, high_gain| ArmSpec {
         source,
-        high_gain: true,
+        high_gain,
+        stride: 1,
+        no_rbd: false,
     };
+    let fast = |source| arm(source, true);
     let phases = |r_low, r_high, invert| Source::Phases {
         r_low,
         r_high,
         invert,
     };
     Some(match name {
-        "origin" => ArmSpec {
-            source: Source::Origin,
-            high_gain: false,
-        },
+        "origin" => arm(Source::Origin, false),
         "origin-high-gain" => fast(Source::Origin),
+        // The Origin checkpoint at Origin's gain, each chunk strided by 2 at test time.
+        "test-time-2x" => ArmSpec {
+            stride: 2,
+            ..arm(Source::Origin, false)
+        },
         "constant-2x" => fast(phases(2, 2, false)),
         "constant-3x" => fast(phases(3, 3, false)),
         "constant-4x" => fast(phases(4, 4, false)),
@@ -121,10 +132,11 @@ fn arm_spec(name: &str, st: &Stages) -> Option<ArmSpec> {
         "inverse-oracle" => fast(phases(st.r_low, st.r_high, true)),
         "demospeedup" => fast(Source::Entropy),
         "no-geometric" => fast(Source::EntropyProxyChunk),
-        "no-high-gain" => ArmSpec {
-            source: Source::Entropy,
-            high_gain: false,
+        "no-rbd" => ArmSpec {
+            no_rbd: true,
+            ..fast(Source::Entropy)
         },
+        "no-high-gain" => arm(Source::Entropy, false),
         _ => return None,
     })
 }
@@ -247,6 +259,7 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
             chunk: Some(st.chunk),
             steps: st.proxy_steps,
             training,
+            no_rbd: false,
         };
         let mut origin_dir = None;
         let mut label_dir = None;
@@ -343,6 +356,7 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                         chunk: None,
                         steps: st.fast_steps,
                         training,
+                        no_rbd: spec.no_rbd,
                     };
                     g.add(
                         "train",
@@ -360,7 +374,8 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                 &[Which::Last]
             };
             for &checkpoint in checkpoints {
-                let req = st.eval(args.task, &policy, checkpoint, spec.high_gain);
+                let mut req = st.eval(args.task, &policy, checkpoint, spec.high_gain);
+                req.test_time_stride = spec.stride;
                 let eval = g.add(
                     "eval",
                     &req,

@@ -33,6 +33,10 @@ pub struct Args {
     /// Actions executed per query with `--execution chunk` (default: the whole chunk).
     #[arg(long)]
     pub n_action_steps: Option<usize>,
+    /// Trained policies: execute every N-th action of each predicted chunk (the test-time
+    /// speed-up baseline, `chunk[0::N]`, one action per control step; no retraining).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=16))]
+    pub test_time_stride: u64,
     /// Seed of the object poses (policies that do not replay a dataset).
     #[arg(long, default_value_t = 1000)]
     pub seed: u64,
@@ -73,6 +77,12 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let trained = !matches!(args.policy.as_str(), "replay" | "scripted");
+    if !trained && args.test_time_stride > 1 {
+        bail!(
+            "--test-time-stride: applies to a trained policy's chunks, not to `--policy {}`",
+            args.policy
+        );
+    }
     let policy_file = if trained {
         let dir = Path::new(&args.policy);
         if !dir.join("policy.json").is_file() {
@@ -118,7 +128,10 @@ pub fn run(args: Args) -> Result<()> {
                 Ok(Box::new(ReplayPolicy::new(&episodes[i])))
             };
             write_videos(&args, &model, &make, &poses, max_steps, None)?;
-            (evaluate(&model, &make, &poses, max_steps, None)?, "replay")
+            (
+                evaluate(&model, &make, &poses, max_steps, None)?,
+                "replay".to_string(),
+            )
         }
         "scripted" => {
             let poses = object_poses(args.task, args.episodes, args.seed);
@@ -131,7 +144,7 @@ pub fn run(args: Args) -> Result<()> {
             write_videos(&args, &model, &make, &poses, max_steps, None)?;
             (
                 evaluate(&model, &make, &poses, max_steps, None)?,
-                "scripted",
+                "scripted".to_string(),
             )
         }
         dir => {
@@ -147,20 +160,19 @@ pub fn run(args: Args) -> Result<()> {
             // Load once up front so a broken checkpoint is one error, not one per rollout.
             load(Path::new(dir), args.checkpoint)?;
             let poses = object_poses(args.task, args.episodes, args.seed);
-            let name = if file.plan.is_some() {
-                "act (accelerated)"
-            } else {
-                "act"
+            let stride = args.test_time_stride as usize;
+            let name = match (file.plan.is_some(), stride) {
+                (true, 1) => "act (accelerated)".to_string(),
+                (false, 1) => "act".to_string(),
+                (true, k) => format!("act (accelerated, test-time {k}×)"),
+                (false, k) => format!("act (test-time {k}×)"),
             };
             let make = |_: usize| -> Result<Box<dyn Policy>, String> {
                 let l = load(Path::new(dir), args.checkpoint).map_err(|e| e.to_string())?;
-                Ok(Box::new(ActPolicy::new(
-                    l.act,
-                    l.vs,
-                    l.norm,
-                    execution,
-                    name.into(),
-                )))
+                Ok(Box::new(
+                    ActPolicy::new(l.act, l.vs, l.norm, execution, name.clone())
+                        .with_test_time_stride(stride),
+                ))
             };
             let spec = file.spec;
             let camera = (spec.n_cameras > 0).then_some(CameraSpec {
@@ -177,7 +189,7 @@ pub fn run(args: Args) -> Result<()> {
             (r?, name)
         }
     };
-    let m = metrics(args.task, name, results);
+    let m = metrics(args.task, &name, results);
     std::fs::create_dir_all(&args.out)?;
     crate::run::write_config(
         &args.out,
@@ -191,6 +203,7 @@ pub fn run(args: Args) -> Result<()> {
             max_steps,
             quality: super::kebab_name(args.quality),
             benchmark: super::kebab_name(benchmark),
+            test_time_stride: args.test_time_stride,
         },
     )?;
     crate::run::write_json(&args.out.join("metrics.json"), &m)?;
@@ -275,4 +288,6 @@ struct EvalToml<'a> {
     quality: String,
     /// The benchmark setting the rollouts ran in.
     benchmark: String,
+    /// Test-time stride of each predicted chunk (1: as trained).
+    test_time_stride: u64,
 }

@@ -166,6 +166,7 @@ impl Stages {
             seed: self.eval_seed,
             benchmark: self.benchmark,
             quality: self.quality,
+            test_time_stride: 1,
             video: 0,
             assets: self.assets.clone(),
         }
@@ -220,6 +221,7 @@ pub fn run(args: Args) -> Result<()> {
         chunk: Some(st.chunk),
         steps: st.proxy_steps,
         training,
+        no_rbd: false,
     }
     .ensure(&proxy, "run: train proxy")?;
     lap("train_proxy", t);
@@ -240,6 +242,7 @@ pub fn run(args: Args) -> Result<()> {
         chunk: None,
         steps: st.fast_steps,
         training,
+        no_rbd: false,
     }
     .ensure(&fast, "run: train fast")?;
     lap("train_fast", t);

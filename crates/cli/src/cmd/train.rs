@@ -75,6 +75,10 @@ pub struct Args {
     /// Learning rate of the backbone (LeRobot's `optimizer_lr_backbone`; default: --lr).
     #[arg(long)]
     pub lr_backbone: Option<f64>,
+    /// With `--plan`: train only on the observations of the walk from frame 0 (one shorter
+    /// episode per demonstration), without replicate-before-downsample — the paper's ablation.
+    #[arg(long, requires = "plan")]
+    pub no_rbd: bool,
     /// Continue from `OUT/checkpoints/last` (after a kill).
     #[arg(long)]
     pub resume: bool,
@@ -135,10 +139,17 @@ pub fn run(args: Args) -> Result<()> {
         config.kl_weight = w;
     }
     let spec = norm.spec();
-    let plan_vec = plans
+    let plan_vec: Option<Vec<demospeedup_core::EpisodePlan>> = plans
         .as_ref()
         .map(|p| p.episodes.iter().map(|e| e.to_plan(p.chunk)).collect());
-    let data = TrainingData::new(&ds, &norm, chunk, plan_vec)?;
+    let walk_frames: Option<Vec<Vec<usize>>> = match (&plan_vec, args.no_rbd) {
+        (Some(p), true) => Some(p.iter().map(|e| e.walk_observations()).collect()),
+        _ => None,
+    };
+    let mut data = TrainingData::new(&ds, &norm, chunk, plan_vec)?;
+    if let Some(f) = walk_frames {
+        data = data.with_frames(f)?;
+    }
     let train_cfg = TrainConfig {
         steps: args.steps,
         batch_size: args.batch_size,
@@ -158,6 +169,7 @@ pub fn run(args: Args) -> Result<()> {
         train: train_cfg.clone(),
         dataset: args.dataset.clone(),
         plan: args.plan.clone(),
+        no_rbd: args.no_rbd,
         execution: Execution::TemporalEnsemble { coeff: 0.01 },
         high_gain_gripper: args.plan.is_some(),
     };
@@ -305,6 +317,7 @@ struct TrainToml {
     cameras: Vec<String>,
     backbone_weights: Option<PathBuf>,
     lr_backbone: Option<f64>,
+    no_rbd: bool,
     seed: u64,
 }
 
@@ -328,6 +341,7 @@ impl From<&Args> for TrainToml {
             cameras: a.cameras.clone(),
             backbone_weights: a.backbone_weights.clone(),
             lr_backbone: a.lr_backbone,
+            no_rbd: a.no_rbd,
             seed: a.seed,
         }
     }

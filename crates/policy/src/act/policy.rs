@@ -27,6 +27,17 @@ pub enum Execution {
     },
 }
 
+/// Every `stride`-th action of a `[K × A]` chunk, from the first (`chunk[0::stride]`): the
+/// test-time speed-up, ⌈K / stride⌉ actions executed one per control step, no retraining.
+pub fn stride_chunk(chunk: &[f32], action_dim: usize, stride: usize) -> Vec<f32> {
+    chunk
+        .chunks_exact(action_dim)
+        .step_by(stride.max(1))
+        .flatten()
+        .copied()
+        .collect()
+}
+
 /// Normalised ensemble weights for `n` predictions, oldest first: `exp(−coeff·m) / Σ`.
 pub fn ensemble_weights(n: usize, coeff: f64) -> Vec<f64> {
     let w: Vec<f64> = (0..n).map(|m| (-coeff * m as f64).exp()).collect();
@@ -93,6 +104,8 @@ pub struct ActPolicy {
     ensembler: TemporalEnsembler,
     queue: VecDeque<Vec<f32>>,
     name: String,
+    /// Test-time stride of every predicted chunk (1: as trained).
+    stride: usize,
 }
 
 impl ActPolicy {
@@ -117,7 +130,18 @@ impl ActPolicy {
             execution,
             queue: VecDeque::new(),
             name,
+            stride: 1,
         }
+    }
+
+    /// Executes every `stride`-th action of each predicted chunk (the test-time speed-up
+    /// baseline); with temporal ensembling the strided chunk fills the next ⌈K / stride⌉ steps.
+    pub fn with_test_time_stride(mut self, stride: usize) -> Self {
+        let stride = stride.max(1);
+        let (k, a) = (self.act.config().chunk_size, self.act.spec().action_dim);
+        self.ensembler = TemporalEnsembler::new(self.ensembler.coeff, k.div_ceil(stride), a);
+        self.stride = stride;
+        self
     }
 
     /// The chunk `[K × A]` (normalised units) for one observation, with latent z = 0.
@@ -189,13 +213,13 @@ impl Policy for ActPolicy {
         let a = self.act.spec().action_dim;
         let normalised = match self.execution {
             Execution::TemporalEnsemble { .. } => {
-                let chunk = self.predict(obs)?;
+                let chunk = stride_chunk(&self.predict(obs)?, a, self.stride);
                 self.ensembler.update(obs.step, chunk)
             }
             Execution::Chunk { n_action_steps } => {
                 if self.queue.is_empty() {
-                    let chunk = self.predict(obs)?;
-                    let n = n_action_steps.clamp(1, self.act.config().chunk_size);
+                    let chunk = stride_chunk(&self.predict(obs)?, a, self.stride);
+                    let n = n_action_steps.clamp(1, chunk.len() / a);
                     self.queue
                         .extend(chunk.chunks_exact(a).take(n).map(<[f32]>::to_vec));
                 }
@@ -236,5 +260,26 @@ mod tests {
         assert!((got - (w[0] * 20.0 + w[1] * 100.0)).abs() < 1e-4);
         e.reset();
         assert_eq!(e.update(7, vec![5.0, 6.0]), vec![5.0]);
+    }
+
+    /// Test-time 2× with ensembling, by hand: K = 5, A = 1, so each strided chunk holds
+    /// actions 0, 2, 4 of the prediction and covers the next ⌈5/2⌉ = 3 steps.
+    #[test]
+    fn strided_ensemble_fills_the_next_half_chunk() {
+        let predict = |t: f32| (0..5).map(|j| 10.0 * t + j as f32).collect::<Vec<_>>();
+        assert_eq!(stride_chunk(&predict(0.0), 1, 2), vec![0.0, 2.0, 4.0]);
+        // A = 2: rows, not values, are strided.
+        assert_eq!(
+            stride_chunk(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0], 2, 2),
+            vec![1.0, 2.0, 5.0, 6.0]
+        );
+        let mut e = TemporalEnsembler::new(0.0, 3, 1);
+        let mut got = Vec::new();
+        for t in 0..4 {
+            got.push(e.update(t, stride_chunk(&predict(t as f32), 1, 2))[0]);
+        }
+        // Step t averages slot t − s of the chunks from s = t−2..t: slot j holds 10·s + 2j.
+        // t 0: 0 · t 1: (2 + 10)/2 · t 2: (4 + 12 + 20)/3 · t 3: (14 + 22 + 30)/3.
+        assert_eq!(got, vec![0.0, 6.0, 12.0, 22.0]);
     }
 }
