@@ -363,7 +363,8 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                         &req,
                         Job::Train(req.clone()),
                         format!("train {arm} seed {seed}"),
-                        st.fast_steps as f64,
+                        // A fast policy's chunk is ~2.5× shorter: ~2.5× faster steps.
+                        0.4 * st.fast_steps as f64,
                     )
                 }
             };
