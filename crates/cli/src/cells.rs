@@ -271,9 +271,13 @@ impl Label {
 }
 
 /// `demospeedup plan`: labels from a dataset's recorded phases (`--phases-from`, swapped with
-/// `invert`), or a labelled run's labels re-planned (`labels`: the folder holding labels.json).
+/// `invert`), a labelled run's labels re-planned (`labels`: the folder holding labels.json), or
+/// AWE*'s waypoints from a labelled run's entropy (`awe`, of the demonstrations `phases_from`).
 #[derive(Serialize, Clone)]
 pub struct Plan {
+    /// AWE* from this labelled run's entropy (not part of the request's name when absent).
+    #[serde(serialize_with = "leaf_opt", skip_serializing_if = "Option::is_none")]
+    pub awe: Option<PathBuf>,
     #[serde(serialize_with = "leaf_opt")]
     pub phases_from: Option<PathBuf>,
     pub invert: bool,
@@ -305,8 +309,10 @@ impl Plan {
             "--proxy-chunk".into(),
             self.proxy_chunk.to_string(),
         ];
-        if let Some(d) = &self.phases_from {
-            v.extend(["--phases-from".into(), s(d)]);
+        match (&self.awe, &self.phases_from) {
+            (Some(l), Some(d)) => v.extend(["--awe".into(), s(l), "--dataset".into(), s(d)]),
+            (None, Some(d)) => v.extend(["--phases-from".into(), s(d)]),
+            _ => {}
         }
         if self.invert {
             v.push("--invert".into());

@@ -770,6 +770,7 @@ fn compare_every_arm_tiny_resumes_and_reports() {
         "constant-2x",
         "constant-3x",
         "constant-4x",
+        "awe",
         "phase-oracle",
         "inverse-oracle",
         "demospeedup",
@@ -789,7 +790,7 @@ fn compare_every_arm_tiny_resumes_and_reports() {
         assert_eq!(r[0]["lengths"].as_array().unwrap().len(), 2, "{arm}");
         assert_eq!(r[0]["benchmark"], "servo-lag", "compare's default setting");
     }
-    assert_eq!(rows.len(), 14);
+    assert_eq!(rows.len(), 15);
     // A constant rate k realises about k× on the plan (replicate-before-downsample keeps every
     // observation; only an episode's last frames walk less).
     for (arm, k) in [
@@ -809,7 +810,11 @@ fn compare_every_arm_tiny_resumes_and_reports() {
     assert_eq!(dir_of("demospeedup"), dir_of("no-high-gain"));
     assert_ne!(dir_of("demospeedup"), dir_of("no-geometric"));
     let pooled = table["pooled"].as_array().unwrap();
-    assert_eq!(pooled.len(), 14);
+    assert_eq!(pooled.len(), 15);
+    // AWE* is bisected to halve the demonstrations.
+    let awe = rows.iter().find(|r| r["arm"] == "awe").unwrap();
+    let s = awe["plan_speedup"].as_f64().unwrap();
+    assert!((1.9..=2.0).contains(&s), "AWE* speed-up {s}");
     // No replicate-before-downsample: the policy saw one shorter episode per demonstration.
     let no_rbd = std::path::PathBuf::from(dir_of("no-rbd").as_str().unwrap());
     assert_eq!(read_json(&no_rbd.join("policy.json"))["no_rbd"], true);
@@ -848,7 +853,7 @@ fn compare_every_arm_tiny_resumes_and_reports() {
     assert_eq!(read_json(&out.join("table.json")), table);
     assert!(String::from_utf8_lossy(&first.stdout).contains("Premise test: the phase oracle"));
     for (arms, msg) in [
-        ("awe", "not built yet"),
+        ("contact-oracle", "not built yet"),
         ("origin,nope", "unknown arm `nope`"),
     ] {
         let o = bin()

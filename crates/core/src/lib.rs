@@ -13,12 +13,15 @@
 //! 5. [`plan`]: each frame's accelerated target chunk (Algorithm 1 and the official walks),
 //!    geometric chunk sizing, and replicate-before-downsample.
 //!
+//! [`awe`] is the AWE* waypoint baseline the comparison measures the method against.
+//!
 //! [`policy`] holds the interface the evaluation runner drives, shared by simulator and policies.
 //!
 //! Each stage takes plain data and returns plain data; the `demospeedup` binary writes them to
 //! a run directory between stages.
 #![deny(missing_docs)]
 
+pub mod awe;
 pub mod entropy;
 mod error;
 pub mod hdbscan;

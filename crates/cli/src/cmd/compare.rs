@@ -3,7 +3,7 @@
 //! paired statistics. Every stage is a cell keyed by a hash of its request (`cells.rs`), so arms
 //! share what they have in common (one Origin per seed, one label stage) and a re-run resumes.
 
-use std::collections::{BTreeMap, HashSet};
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -21,13 +21,14 @@ use crate::cells::{self, hash};
 use crate::run::{read_json, write_json, PlanFile};
 
 /// The arms `compare` builds, by their contract names (BENCHMARKS.md "The comparison").
-pub const ARMS: [&str; 12] = [
+pub const ARMS: [&str; 13] = [
     "origin",
     "origin-high-gain",
     "test-time-2x",
     "constant-2x",
     "constant-3x",
     "constant-4x",
+    "awe",
     "phase-oracle",
     "inverse-oracle",
     "demospeedup",
@@ -37,7 +38,7 @@ pub const ARMS: [&str; 12] = [
 ];
 
 /// Arms of the paper's table that are specified but not built yet.
-const NOT_BUILT: [&str; 2] = ["awe", "contact-oracle"];
+const NOT_BUILT: [&str; 1] = ["contact-oracle"];
 
 /// Arms whose GIFs the report shows side by side, when they are compared.
 const FILMED: [&str; 3] = ["origin", "constant-3x", "demospeedup"];
@@ -52,7 +53,7 @@ pub struct Args {
     #[arg(long, default_value = "transfer_cube", value_parser = |s: &str| super::parse_kebab::<Task>(s, &super::TASKS))]
     pub task: Task,
     /// Comma-separated arms (default: every built arm): origin, origin-high-gain, test-time-2x,
-    /// constant-2x, constant-3x, constant-4x, phase-oracle, inverse-oracle, demospeedup, no-rbd,
+    /// constant-2x, constant-3x, constant-4x, awe, phase-oracle, inverse-oracle, demospeedup, no-rbd,
     /// no-geometric, no-high-gain.
     #[arg(long, value_delimiter = ',')]
     pub arms: Vec<String>,
@@ -93,6 +94,8 @@ enum Source {
     Entropy,
     /// DemoSpeedup's labels with the proxy's K (no geometric consistency).
     EntropyProxyChunk,
+    /// AWE*'s waypoints, with the proxy's entropy as the error budget, at 2×.
+    Awe,
 }
 
 struct ArmSpec {
@@ -128,6 +131,7 @@ fn arm_spec(name: &str, st: &Stages) -> Option<ArmSpec> {
         "constant-2x" => fast(phases(2, 2, false)),
         "constant-3x" => fast(phases(3, 3, false)),
         "constant-4x" => fast(phases(4, 4, false)),
+        "awe" => fast(Source::Awe),
         "phase-oracle" => fast(phases(st.r_low, st.r_high, false)),
         "inverse-oracle" => fast(phases(st.r_low, st.r_high, true)),
         "demospeedup" => fast(Source::Entropy),
@@ -190,6 +194,8 @@ struct Graph {
     root: PathBuf,
     cells: Vec<Cell>,
     seen: HashSet<PathBuf>,
+    /// Each cell's request, for the result files.
+    requests: HashMap<PathBuf, Value>,
 }
 
 impl Graph {
@@ -203,6 +209,10 @@ impl Graph {
     ) -> PathBuf {
         let dir = self.root.join(format!("{kind}-{}", hash(request)));
         if self.seen.insert(dir.clone()) {
+            self.requests.insert(
+                dir.clone(),
+                serde_json::to_value(request).unwrap_or(Value::Null),
+            );
             self.cells.push(Cell {
                 dir: dir.clone(),
                 job,
@@ -212,6 +222,14 @@ impl Graph {
         }
         dir
     }
+}
+
+/// A cell's request with its folder name.
+fn request_of(g: &Graph, dir: &Path) -> Value {
+    serde_json::json!({
+        "cell": dir.file_name().map(|n| n.to_string_lossy().into_owned()),
+        "request": g.requests.get(dir),
+    })
 }
 
 /// An arm × seed × checkpoint: the evaluation cell that gives its row, and what made it.
@@ -239,6 +257,7 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
         root: args.out.join("cells"),
         cells: Vec::new(),
         seen: HashSet::new(),
+        requests: HashMap::new(),
     };
     let mut planned = Vec::new();
     let mut films = Vec::new();
@@ -303,6 +322,7 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                             r_high,
                             invert,
                             chunk| cells::Plan {
+                awe: None,
                 phases_from: phases_from.map(Path::to_path_buf),
                 invert,
                 labels: labels.map(Path::to_path_buf),
@@ -346,6 +366,20 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                         5.0,
                     ))
                 }
+                Source::Awe => {
+                    let labels = label(&mut g);
+                    let req = cells::Plan {
+                        awe: Some(labels),
+                        ..plan_req(Some(&demos), None, st.r_low, st.r_high, false, None)
+                    };
+                    Some(g.add(
+                        "plan",
+                        &req,
+                        Job::Plan(req.clone()),
+                        format!("plan {arm} seed {seed}"),
+                        20.0,
+                    ))
+                }
             };
             let policy = match &plan {
                 None => origin.clone(),
@@ -384,6 +418,14 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                     format!("eval {arm} ({}) seed {seed}", super::kebab_name(checkpoint)),
                     eval_cost,
                 );
+                // Every request on the way, each under its cell's name.
+                let config = serde_json::json!({
+                    "record": record,
+                    "origin": origin_req,
+                    "plan": plan.as_ref().map(|p| request_of(&g, p)),
+                    "fast": plan.as_ref().map(|_| request_of(&g, &policy)),
+                    "eval": request_of(&g, &eval),
+                });
                 planned.push(Planned {
                     arm: arm.clone(),
                     seed,
@@ -391,12 +433,7 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                     eval,
                     policy: policy.clone(),
                     plan: plan.clone(),
-                    config: serde_json::json!({
-                        "record": record,
-                        "origin": origin_req,
-                        "plan": plan.as_ref().and_then(|p| p.file_name()).map(|n| n.to_string_lossy().into_owned()),
-                        "eval": req,
-                    }),
+                    config,
                 });
             }
             if args.videos > 0 && seed == args.seeds[0] && FILMED.contains(&arm.as_str()) {
@@ -432,6 +469,9 @@ pub struct Row {
     pub speedup_vs_origin: Option<f64>,
     /// The policy's folder.
     pub policy_dir: String,
+    /// The plan's folder (accelerated arms).
+    #[serde(default)]
+    pub plan_dir: Option<String>,
     /// The evaluation cell's hash (its folder name).
     pub config_hash: String,
     /// The plan's planned speed-up and precision share (accelerated arms).
@@ -770,6 +810,7 @@ pub fn run(args: Args) -> Result<()> {
             n_success: lengths.iter().flatten().count(),
             speedup_vs_origin: None,
             policy_dir: p.policy.display().to_string(),
+            plan_dir: p.plan.as_ref().map(|d| d.display().to_string()),
             config_hash: p
                 .eval
                 .file_name()
@@ -956,6 +997,7 @@ mod tests {
             n_success,
             speedup_vs_origin: None,
             policy_dir: String::new(),
+            plan_dir: None,
             config_hash: String::new(),
             plan_speedup: None,
             precision_share: None,
@@ -997,6 +1039,7 @@ mod tests {
     #[test]
     fn cell_names_ignore_where_the_comparison_lies() {
         let req = |root: &str| cells::Plan {
+            awe: None,
             phases_from: Some(PathBuf::from(root).join("cells/demos-0123")),
             invert: false,
             labels: None,

@@ -84,6 +84,9 @@ pub fn run(args: Args) -> Result<()> {
         run: args.out.clone(),
         phases_from: None,
         invert: false,
+        awe: None,
+        dataset: None,
+        awe_speedup: 2.0,
         options: super::plan::Options {
             r_low: 2,
             r_high: 4,

@@ -1,7 +1,9 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Result};
-use demospeedup_core::{Phase, PlanConfig, Walk};
+use demospeedup_core::awe::{bisect_eta, waypoint_plan, AweConfig};
+use demospeedup_core::plan::suggested_chunk;
+use demospeedup_core::{Phase, PlanConfig, PlanSummary, Walk};
 use demospeedup_data::read_any;
 use serde::Serialize;
 
@@ -24,6 +26,17 @@ pub struct Args {
     /// frames strided by r_high), the premise test's control.
     #[arg(long, requires = "phases_from")]
     pub invert: bool,
+    /// AWE* instead of phases (the waypoint baseline): waypoints of `--dataset`'s action
+    /// trajectories with a per-frame error budget from this labelled run's entropy.json, η
+    /// bisected to `--awe-speedup`; into a new or empty run directory.
+    #[arg(long, conflicts_with = "phases_from", requires = "dataset")]
+    pub awe: Option<PathBuf>,
+    /// With `--awe`: the demonstrations the entropy belongs to.
+    #[arg(long, requires = "awe")]
+    pub dataset: Option<PathBuf>,
+    /// With `--awe`: the speed-up η is bisected to (waypoints = frames / this).
+    #[arg(long, default_value_t = 2.0, requires = "awe")]
+    pub awe_speedup: f64,
     #[command(flatten)]
     pub options: Options,
 }
@@ -90,16 +103,126 @@ fn recorded_phases(dataset: &Path, invert: bool) -> Result<LabelsFile> {
     })
 }
 
+/// `--phases-from` and `--awe` write a whole run of their own.
+fn require_empty(run: &Path, flag: &str) -> Result<()> {
+    if std::fs::read_dir(run).is_ok_and(|mut d| d.next().is_some()) {
+        bail!(
+            "{}: not empty; {flag} writes its own plan.json into a new run directory",
+            run.display()
+        );
+    }
+    Ok(())
+}
+
+/// `plan --awe LABEL_RUN --dataset D`: AWE*'s waypoints as a plan (`walk = "awe"`).
+fn awe(args: &Args, label_run: &Path, dataset: &Path) -> Result<()> {
+    require_empty(&args.run, "--awe")?;
+    let entropy: EntropyFile = read_json(&require(label_run, "entropy.json", "label")?)?;
+    let ds = read_any(dataset)?;
+    if ds.episodes.len() != entropy.episodes.len() {
+        bail!(
+            "{}: {} episodes, but {} has entropy for {}",
+            dataset.display(),
+            ds.episodes.len(),
+            label_run.join("entropy.json").display(),
+            entropy.episodes.len()
+        );
+    }
+    let episodes: Vec<(Vec<Vec<f64>>, Vec<f64>)> = ds
+        .episodes
+        .iter()
+        .zip(&entropy.episodes)
+        .map(|(e, h)| {
+            let x = (0..e.len())
+                .map(|t| e.action.row(t).iter().map(|&v| v as f64).collect())
+                .collect();
+            (x, h.entropy.clone())
+        })
+        .collect();
+    let config = AweConfig::default();
+    let (eta, waypoints) = bisect_eta(&episodes, args.awe_speedup, &config)?;
+    let frames: usize = episodes.iter().map(|(x, _)| x.len()).sum();
+    let steps: usize = waypoints.iter().map(Vec::len).sum();
+    let speedup = frames as f64 / steps.max(1) as f64;
+    let proxy_chunk = args.options.proxy_chunk.unwrap_or(entropy.chunk);
+    let suggested = suggested_chunk(proxy_chunk, speedup);
+    let chunk = args.options.chunk.unwrap_or(suggested);
+    let plans: Vec<EpisodePlanJson> = waypoints
+        .iter()
+        .zip(&episodes)
+        .enumerate()
+        .map(|(i, (w, (x, _)))| {
+            let t = x.len();
+            let summary = PlanSummary {
+                frames: t,
+                steps: w.len(),
+                speedup: t as f64 / w.len().max(1) as f64,
+                mean_stride: t as f64 / w.len().max(1) as f64,
+                // AWE* has no phases.
+                precision_share: 0.0,
+            };
+            EpisodePlanJson::new(i, &waypoint_plan(t, w, chunk), summary)
+        })
+        .collect();
+    let file = PlanFile {
+        r_low: 0,
+        r_high: 0,
+        chunk,
+        proxy_chunk,
+        suggested_chunk: suggested,
+        walk: "awe".into(),
+        summary: PlanTotals {
+            frames,
+            steps,
+            speedup,
+            mean_stride: speedup,
+            precision_share: 0.0,
+        },
+        episodes: plans,
+    };
+    write_json(&args.run.join("plan.json"), &file)?;
+    write_json(
+        &args.run.join("awe.json"),
+        &serde_json::json!({"eta": eta, "max_gap": config.max_gap, "scale": config.scale, "target_speedup": args.awe_speedup, "waypoints": waypoints}),
+    )?;
+    #[derive(Serialize)]
+    struct Config<'a> {
+        awe: &'a Path,
+        dataset: &'a Path,
+        awe_speedup: f64,
+        chunk: usize,
+        proxy_chunk: usize,
+    }
+    write_config(
+        &args.run,
+        "plan",
+        &Config {
+            awe: label_run,
+            dataset,
+            awe_speedup: args.awe_speedup,
+            chunk,
+            proxy_chunk,
+        },
+    )?;
+    super::record_metrics(
+        &args.run,
+        "plan",
+        serde_json::json!({"speedup": speedup, "eta": eta, "chunk": chunk, "suggested_chunk": suggested, "proxy_chunk": proxy_chunk, "frames": frames, "steps": steps}),
+    )?;
+    println!(
+        "plan: AWE* η {eta:.4} → {steps} waypoints for {frames} frames, speed-up {speedup:.2}×, K = {chunk} (suggested {suggested} from K_proxy {proxy_chunk}) → {}",
+        args.run.join("plan.json").display()
+    );
+    Ok(())
+}
+
 pub fn run(args: Args) -> Result<()> {
+    if let (Some(l), Some(d)) = (&args.awe, &args.dataset) {
+        return awe(&args, l, d);
+    }
     let labels: LabelsFile = match &args.phases_from {
         Some(d) => {
-            let occupied = std::fs::read_dir(&args.run).is_ok_and(|mut d| d.next().is_some());
-            if occupied {
-                bail!(
-                    "{}: not empty; --phases-from writes its own labels.json and plan.json into a new run directory",
-                    args.run.display()
-                );
-            }
+            require_empty(&args.run, "--phases-from")?;
             if args.options.proxy_chunk.is_none() {
                 bail!("--phases-from: pass --proxy-chunk K (the K a proxy would have; there is no entropy.json to take it from)");
             }
