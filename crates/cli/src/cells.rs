@@ -50,6 +50,17 @@ fn leaf_opt<S: Serializer>(p: &Option<PathBuf>, ser: S) -> Result<S::Ok, S::Erro
     }
 }
 
+fn leaf_pair<S: Serializer>(p: &Option<(PathBuf, PathBuf)>, ser: S) -> Result<S::Ok, S::Error> {
+    let name = |p: &Path| {
+        p.file_name()
+            .map_or(String::new(), |n| n.to_string_lossy().into())
+    };
+    match p {
+        Some((a, b)) => (name(a), name(b)).serialize(ser),
+        None => ser.serialize_none(),
+    }
+}
+
 /// FNV-1a (64 bit) of a request's JSON: a stable name for its cell.
 pub fn hash<T: Serialize>(request: &T) -> String {
     let text = serde_json::to_string(request).unwrap_or_default();
@@ -278,6 +289,10 @@ pub struct Plan {
     /// AWE* from this labelled run's entropy (not part of the request's name when absent).
     #[serde(serialize_with = "leaf_opt", skip_serializing_if = "Option::is_none")]
     pub awe: Option<PathBuf>,
+    /// The contact oracle on these demonstrations, its window matched to this labelled run's
+    /// precision share (the pair; not part of the request's name when absent).
+    #[serde(serialize_with = "leaf_pair", skip_serializing_if = "Option::is_none")]
+    pub contacts: Option<(PathBuf, PathBuf)>,
     #[serde(serialize_with = "leaf_opt")]
     pub phases_from: Option<PathBuf>,
     pub invert: bool,
@@ -309,9 +324,15 @@ impl Plan {
             "--proxy-chunk".into(),
             self.proxy_chunk.to_string(),
         ];
-        match (&self.awe, &self.phases_from) {
-            (Some(l), Some(d)) => v.extend(["--awe".into(), s(l), "--dataset".into(), s(d)]),
-            (None, Some(d)) => v.extend(["--phases-from".into(), s(d)]),
+        match (&self.awe, &self.contacts, &self.phases_from) {
+            (Some(l), _, Some(d)) => v.extend(["--awe".into(), s(l), "--dataset".into(), s(d)]),
+            (_, Some((d, l)), _) => v.extend([
+                "--contacts-from".into(),
+                s(d),
+                "--window-share-of".into(),
+                s(l),
+            ]),
+            (None, None, Some(d)) => v.extend(["--phases-from".into(), s(d)]),
             _ => {}
         }
         if self.invert {

@@ -771,6 +771,7 @@ fn compare_every_arm_tiny_resumes_and_reports() {
         "constant-3x",
         "constant-4x",
         "awe",
+        "contact-oracle",
         "phase-oracle",
         "inverse-oracle",
         "demospeedup",
@@ -790,7 +791,7 @@ fn compare_every_arm_tiny_resumes_and_reports() {
         assert_eq!(r[0]["lengths"].as_array().unwrap().len(), 2, "{arm}");
         assert_eq!(r[0]["benchmark"], "servo-lag", "compare's default setting");
     }
-    assert_eq!(rows.len(), 15);
+    assert_eq!(rows.len(), 16);
     // A constant rate k realises about k× on the plan (replicate-before-downsample keeps every
     // observation; only an episode's last frames walk less).
     for (arm, k) in [
@@ -810,7 +811,7 @@ fn compare_every_arm_tiny_resumes_and_reports() {
     assert_eq!(dir_of("demospeedup"), dir_of("no-high-gain"));
     assert_ne!(dir_of("demospeedup"), dir_of("no-geometric"));
     let pooled = table["pooled"].as_array().unwrap();
-    assert_eq!(pooled.len(), 15);
+    assert_eq!(pooled.len(), 16);
     // AWE* is bisected to halve the demonstrations.
     let awe = rows.iter().find(|r| r["arm"] == "awe").unwrap();
     let s = awe["plan_speedup"].as_f64().unwrap();
@@ -852,9 +853,22 @@ fn compare_every_arm_tiny_resumes_and_reports() {
     assert!(cells > 20 && done == cells, "{stdout}");
     assert_eq!(read_json(&out.join("table.json")), table);
     assert!(String::from_utf8_lossy(&first.stdout).contains("Premise test: the phase oracle"));
+    // The contact oracle's window matches DemoSpeedup's precision share (as near as whole
+    // frames allow).
+    let share = |arm: &str| {
+        rows.iter().find(|r| r["arm"] == arm).unwrap()["precision_share"]
+            .as_f64()
+            .unwrap()
+    };
+    assert!(
+        (share("contact-oracle") - share("demospeedup")).abs() < 0.15,
+        "{} vs {}",
+        share("contact-oracle"),
+        share("demospeedup")
+    );
     for (arms, msg) in [
-        ("contact-oracle", "not built yet"),
         ("origin,nope", "unknown arm `nope`"),
+        ("diffusion", "unknown arm `diffusion`"),
     ] {
         let o = bin()
             .args(["compare", "--arms", arms])

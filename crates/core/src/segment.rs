@@ -193,9 +193,63 @@ fn split_large_clusters(clusters: &mut [i32], max_size: usize) {
     }
 }
 
+/// Precision within ±`window` frames of every event, casual elsewhere (the contact oracle's
+/// labels, with the frames where the object contacts change as events).
+pub fn window_labels(events: &[bool], window: usize) -> Vec<Phase> {
+    let n = events.len();
+    let mut out = vec![Phase::Casual; n];
+    for (t, _) in events.iter().enumerate().filter(|(_, &e)| e) {
+        for p in &mut out[t.saturating_sub(window)..(t + window + 1).min(n)] {
+            *p = Phase::Precision;
+        }
+    }
+    out
+}
+
+/// The smallest window whose labels' precision share over all episodes is closest to `share`
+/// (searched up to the longest episode).
+pub fn window_for_share(events: &[Vec<bool>], share: f64) -> usize {
+    let frames: usize = events.iter().map(Vec::len).sum();
+    let longest = events.iter().map(Vec::len).max().unwrap_or(0);
+    let share_of = |w: usize| {
+        let p: usize = events
+            .iter()
+            .map(|e| {
+                window_labels(e, w)
+                    .iter()
+                    .filter(|&&p| p == Phase::Precision)
+                    .count()
+            })
+            .sum();
+        p as f64 / frames.max(1) as f64
+    };
+    let mut best = (f64::INFINITY, 0);
+    for w in 0..=longest {
+        let d = (share_of(w) - share).abs();
+        if d < best.0 {
+            best = (d, w);
+        }
+    }
+    best.1
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn window_labels_by_hand() {
+        use Phase::{Casual as C, Precision as P};
+        let mut e = vec![false; 10];
+        e[3] = true;
+        e[9] = true;
+        assert_eq!(window_labels(&e, 1), vec![C, C, P, P, P, C, C, C, P, P]);
+        assert_eq!(window_labels(&e, 0), vec![C, C, C, P, C, C, C, C, C, P]);
+        // Shares: W 0 → 2/10, W 1 → 5/10, W 2 → 8/10 (frames 1–5 and 7–9).
+        assert_eq!(window_for_share(&[e.clone()], 0.5), 1);
+        assert_eq!(window_for_share(&[e.clone()], 0.75), 2);
+        assert_eq!(window_for_share(&[e], 0.0), 0);
+    }
 
     #[test]
     fn paper_rule_uses_the_mean() {

@@ -392,6 +392,33 @@ impl<'m> AlohaEnv<'m> {
         })
     }
 
+    /// The contact pairs that involve a task object (the cube; the peg, socket walls and pin)
+    /// with a finger, the table or another object — what the rewards look at — as sorted
+    /// (low, high) geom ids, each pair once.
+    pub fn object_contacts(&self) -> Vec<(usize, usize)> {
+        let g = &self.model.geoms;
+        let objects: Vec<usize> = std::iter::once(g.object)
+            .chain(g.sockets.iter().copied())
+            .chain(g.pin)
+            .collect();
+        let relevant = |x: usize| {
+            x == g.left_finger || x == g.right_finger || x == g.table || objects.contains(&x)
+        };
+        let mut pairs: Vec<(usize, usize)> = self
+            .data
+            .contact()
+            .iter()
+            .map(|c| (c.geom[0] as usize, c.geom[1] as usize))
+            .filter(|&(a, b)| {
+                relevant(a) && relevant(b) && (objects.contains(&a) || objects.contains(&b))
+            })
+            .map(|(a, b)| (a.min(b), a.max(b)))
+            .collect();
+        pairs.sort_unstable();
+        pairs.dedup();
+        pairs
+    }
+
     /// World position of a geom (for placing objects in tests and scripted demonstrations).
     pub fn geom_position(&self, name: &str) -> Option<[f64; 3]> {
         let id = self.model.model.name_to_id(MjtObjBase::mjOBJ_GEOM, name)?;

@@ -25,5 +25,7 @@ pub use env::{
     START_ACTION, SUBSTEPS,
 };
 pub use error::SimError;
-pub use rollout::{evaluate, metrics, object_poses, EpisodeResult, EvalMetrics, ReplayPolicy};
+pub use rollout::{
+    contact_changes, evaluate, metrics, object_poses, EpisodeResult, EvalMetrics, ReplayPolicy,
+};
 pub use task::{sample_object_pose, Task};

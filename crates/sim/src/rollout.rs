@@ -261,6 +261,30 @@ pub fn metrics(task: Task, policy: &str, results: Vec<EpisodeResult>) -> EvalMet
     }
 }
 
+/// Where a recorded demonstration's object contacts change: its actions replayed from its
+/// recorded initial pose, `changes[t]` true where the contact set at frame t (before action t)
+/// differs from frame t − 1's (never at frame 0). The contact oracle's events.
+pub fn contact_changes(model: &AlohaModel, episode: &Episode) -> Result<Vec<bool>, SimError> {
+    let pose = ReplayPolicy::initial_pose(episode).ok_or_else(|| {
+        SimError::Input(format!(
+            "{}: field `env_state`: expected the recorded object poses, found none",
+            episode.source.display()
+        ))
+    })?;
+    let mut env = model.env();
+    env.reset(&pose)?;
+    let mut changes = Vec::with_capacity(episode.len());
+    let mut previous: Option<Vec<(usize, usize)>> = None;
+    for t in 0..episode.len() {
+        let now = env.object_contacts();
+        changes.push(previous.as_ref().is_some_and(|p| *p != now));
+        previous = Some(now);
+        let action: Vec<f64> = episode.action.row(t).iter().map(|&v| v as f64).collect();
+        env.step(&action)?;
+    }
+    Ok(changes)
+}
+
 /// Replays an episode's recorded actions (after the last one, it holds it). With the recorded
 /// initial object pose (`env_state` of frame 0) a demonstration recorded in this simulator must
 /// succeed again: stepping is deterministic.

@@ -221,3 +221,45 @@ fn realistic_demonstrations_replay_at_their_own_speed() {
         }
     }
 }
+
+/// The contact oracle's events on a recorded demonstration, against the simulator's own contact
+/// list replayed step by step: a change wherever the set of object contacts changes, so at
+/// least wherever the contact reward changes (the reward reads a subset of those contacts).
+#[test]
+fn contact_changes_follow_the_simulators_contacts() {
+    for task in [Task::TransferCube, Task::Insertion] {
+        let model = model_of(task);
+        let demo = &demos(&model, Style::Scripted, 1)[0];
+        let episode = demo.to_episode(0);
+        let changes = demospeedup_sim::contact_changes(&model, &episode).unwrap();
+        assert_eq!(changes.len(), episode.len());
+        assert!(!changes[0]);
+        let mut env = model.env();
+        env.reset(&ReplayPolicy::initial_pose(&episode).unwrap())
+            .unwrap();
+        let (mut sets, mut rewards) = (Vec::new(), Vec::new());
+        for t in 0..episode.len() {
+            let c = env.object_contacts();
+            assert!(c.windows(2).all(|w| w[0] < w[1]), "sorted, each pair once");
+            assert!(c.iter().all(|&(a, b)| a < b));
+            sets.push(c);
+            rewards.push(env.reward());
+            let a: Vec<f64> = episode.action.row(t).iter().map(|&v| v as f64).collect();
+            env.step(&a).unwrap();
+        }
+        for t in 1..episode.len() {
+            assert_eq!(changes[t], sets[t] != sets[t - 1], "{task:?} frame {t}");
+            if rewards[t] != rewards[t - 1] {
+                assert!(
+                    changes[t],
+                    "{task:?}: the reward changes at {t} without a contact change"
+                );
+            }
+        }
+        let n = changes.iter().filter(|&&c| c).count();
+        assert!(
+            rewards.windows(2).any(|w| w[0] != w[1]) && n >= 2,
+            "{task:?}: a grasp changes the contacts ({n} changes)"
+        );
+    }
+}

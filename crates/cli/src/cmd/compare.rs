@@ -21,7 +21,7 @@ use crate::cells::{self, hash};
 use crate::run::{read_json, write_json, PlanFile};
 
 /// The arms `compare` builds, by their contract names (BENCHMARKS.md "The comparison").
-pub const ARMS: [&str; 13] = [
+pub const ARMS: [&str; 14] = [
     "origin",
     "origin-high-gain",
     "test-time-2x",
@@ -29,6 +29,7 @@ pub const ARMS: [&str; 13] = [
     "constant-3x",
     "constant-4x",
     "awe",
+    "contact-oracle",
     "phase-oracle",
     "inverse-oracle",
     "demospeedup",
@@ -36,9 +37,6 @@ pub const ARMS: [&str; 13] = [
     "no-geometric",
     "no-high-gain",
 ];
-
-/// Arms of the paper's table that are specified but not built yet.
-const NOT_BUILT: [&str; 1] = ["contact-oracle"];
 
 /// Arms whose GIFs the report shows side by side, when they are compared.
 const FILMED: [&str; 3] = ["origin", "constant-3x", "demospeedup"];
@@ -53,7 +51,7 @@ pub struct Args {
     #[arg(long, default_value = "transfer_cube", value_parser = |s: &str| super::parse_kebab::<Task>(s, &super::TASKS))]
     pub task: Task,
     /// Comma-separated arms (default: every built arm): origin, origin-high-gain, test-time-2x,
-    /// constant-2x, constant-3x, constant-4x, awe, phase-oracle, inverse-oracle, demospeedup, no-rbd,
+    /// constant-2x, constant-3x, constant-4x, awe, contact-oracle, phase-oracle, inverse-oracle, demospeedup, no-rbd,
     /// no-geometric, no-high-gain.
     #[arg(long, value_delimiter = ',')]
     pub arms: Vec<String>,
@@ -96,6 +94,9 @@ enum Source {
     EntropyProxyChunk,
     /// AWE*'s waypoints, with the proxy's entropy as the error budget, at 2×.
     Awe,
+    /// Precision around every change of the object contacts, the window matched to
+    /// DemoSpeedup's precision share; 2/4 walk.
+    Contacts,
 }
 
 struct ArmSpec {
@@ -132,6 +133,7 @@ fn arm_spec(name: &str, st: &Stages) -> Option<ArmSpec> {
         "constant-3x" => fast(phases(3, 3, false)),
         "constant-4x" => fast(phases(4, 4, false)),
         "awe" => fast(Source::Awe),
+        "contact-oracle" => fast(Source::Contacts),
         "phase-oracle" => fast(phases(st.r_low, st.r_high, false)),
         "inverse-oracle" => fast(phases(st.r_low, st.r_high, true)),
         "demospeedup" => fast(Source::Entropy),
@@ -323,6 +325,7 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                             invert,
                             chunk| cells::Plan {
                 awe: None,
+                contacts: None,
                 phases_from: phases_from.map(Path::to_path_buf),
                 invert,
                 labels: labels.map(Path::to_path_buf),
@@ -364,6 +367,20 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                         Job::Plan(req.clone()),
                         format!("plan {arm} seed {seed}"),
                         5.0,
+                    ))
+                }
+                Source::Contacts => {
+                    let labels = label(&mut g);
+                    let req = cells::Plan {
+                        contacts: Some((demos.clone(), labels)),
+                        ..plan_req(None, None, st.r_low, st.r_high, false, None)
+                    };
+                    Some(g.add(
+                        "plan",
+                        &req,
+                        Job::Plan(req.clone()),
+                        format!("plan {arm} seed {seed}"),
+                        100.0,
                     ))
                 }
                 Source::Awe => {
@@ -734,12 +751,6 @@ pub fn run(args: Args) -> Result<()> {
         args.arms.clone()
     };
     for a in &arms {
-        if NOT_BUILT.contains(&a.as_str()) {
-            bail!(
-                "--arms: `{a}` is one of the paper's arms that is not built yet; built: {}",
-                ARMS.join(", ")
-            );
-        }
         if !ARMS.contains(&a.as_str()) {
             bail!(
                 "--arms: unknown arm `{a}`, expected some of: {}",
@@ -1040,6 +1051,7 @@ mod tests {
     fn cell_names_ignore_where_the_comparison_lies() {
         let req = |root: &str| cells::Plan {
             awe: None,
+            contacts: None,
             phases_from: Some(PathBuf::from(root).join("cells/demos-0123")),
             invert: false,
             labels: None,

@@ -189,6 +189,10 @@ pub fn run(args: Args) -> Result<()> {
         awe: None,
         dataset: None,
         awe_speedup: 2.0,
+        contacts_from: None,
+        window: None,
+        window_share_of: None,
+        assets: PathBuf::new(),
         options: args.plan.clone(),
     })
 }

@@ -1,10 +1,12 @@
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use demospeedup_core::awe::{bisect_eta, waypoint_plan, AweConfig};
 use demospeedup_core::plan::suggested_chunk;
+use demospeedup_core::segment::{window_for_share, window_labels};
 use demospeedup_core::{Phase, PlanConfig, PlanSummary, Walk};
 use demospeedup_data::read_any;
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::run::{
@@ -31,6 +33,21 @@ pub struct Args {
     /// bisected to `--awe-speedup`; into a new or empty run directory.
     #[arg(long, conflicts_with = "phases_from", requires = "dataset")]
     pub awe: Option<PathBuf>,
+    /// The contact oracle instead of phases: precision = ±`--window` frames around every change
+    /// of the object contacts, found by replaying this dataset (recorded by `demospeedup record`)
+    /// in the simulator; into a new or empty run directory; needs `--proxy-chunk`.
+    #[arg(long, conflicts_with_all = ["phases_from", "awe"])]
+    pub contacts_from: Option<PathBuf>,
+    /// With `--contacts-from`: the half-width of the precision window in frames.
+    #[arg(long, requires = "contacts_from", conflicts_with = "window_share_of")]
+    pub window: Option<usize>,
+    /// With `--contacts-from`: choose the window whose precision share is closest to this
+    /// labelled run's (labels.json), as the paper's contact oracle matches DemoSpeedup's.
+    #[arg(long, requires = "contacts_from")]
+    pub window_share_of: Option<PathBuf>,
+    /// With `--contacts-from`: the task assets.
+    #[arg(long, default_value = "third_party/aloha-assets")]
+    pub assets: PathBuf,
     /// With `--awe`: the demonstrations the entropy belongs to.
     #[arg(long, requires = "awe")]
     pub dataset: Option<PathBuf>,
@@ -112,6 +129,79 @@ fn require_empty(run: &Path, flag: &str) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// The contact oracle's labels of a recorded dataset, and what chose them (contacts.json).
+fn contact_labels(args: &Args, dataset: &Path) -> Result<(LabelsFile, serde_json::Value)> {
+    let summary: serde_json::Value =
+        read_json(&dataset.join("summary.json")).with_context(|| {
+            format!(
+                "--contacts-from: {} is not a dataset recorded by `demospeedup record`",
+                dataset.display()
+            )
+        })?;
+    let task: demospeedup_sim::Task = summary
+        .get("task")
+        .and_then(|t| serde_json::from_value(t.clone()).ok())
+        .with_context(|| {
+            format!(
+                "{}/summary.json: field `task`: expected transfer_cube or insertion",
+                dataset.display()
+            )
+        })?;
+    let benchmark =
+        super::recorded_benchmark(dataset).unwrap_or(demospeedup_sim::Benchmark::Standard);
+    // As `record` replays: normal gain, the recorded setting.
+    let model = super::load_model(&args.assets, task, false, benchmark.dynamics())?;
+    let ds = read_any(dataset)?;
+    let events: Vec<Vec<bool>> = ds
+        .episodes
+        .par_iter()
+        .map(|e| demospeedup_sim::contact_changes(&model, e))
+        .collect::<Result<_, _>>()?;
+    let (window, target) = match (args.window, &args.window_share_of) {
+        (Some(w), _) => (w, None),
+        (None, Some(run)) => {
+            let l: LabelsFile = read_json(&require(run, "labels.json", "label")?)?;
+            let (p, n) = l.episodes.iter().fold((0usize, 0usize), |(p, n), e| {
+                (
+                    p + e.labels.iter().filter(|&&x| x == Phase::Precision).count(),
+                    n + e.labels.len(),
+                )
+            });
+            let share = p as f64 / n.max(1) as f64;
+            (window_for_share(&events, share), Some(share))
+        }
+        (None, None) => bail!("--contacts-from: pass --window W or --window-share-of LABEL_RUN"),
+    };
+    let episodes = events
+        .iter()
+        .enumerate()
+        .map(|(i, e)| EpisodeLabels {
+            episode: i,
+            labels: window_labels(e, window),
+            outliers: Vec::new(),
+            clusters: Vec::new(),
+        })
+        .collect();
+    let changes: Vec<Vec<usize>> = events
+        .iter()
+        .map(|e| {
+            e.iter()
+                .enumerate()
+                .filter(|(_, &c)| c)
+                .map(|(t, _)| t)
+                .collect()
+        })
+        .collect();
+    Ok((
+        LabelsFile {
+            rule: "contact-oracle".into(),
+            outliers: false,
+            episodes,
+        },
+        serde_json::json!({"window": window, "matched_share": target, "benchmark": super::kebab_name(benchmark), "changes": changes}),
+    ))
 }
 
 /// `plan --awe LABEL_RUN --dataset D`: AWE*'s waypoints as a plan (`walk = "awe"`).
@@ -220,15 +310,25 @@ pub fn run(args: Args) -> Result<()> {
     if let (Some(l), Some(d)) = (&args.awe, &args.dataset) {
         return awe(&args, l, d);
     }
-    let labels: LabelsFile = match &args.phases_from {
-        Some(d) => {
+    let mut contacts = None;
+    let labels: LabelsFile = match (&args.phases_from, &args.contacts_from) {
+        (_, Some(d)) => {
+            require_empty(&args.run, "--contacts-from")?;
+            if args.options.proxy_chunk.is_none() {
+                bail!("--contacts-from: pass --proxy-chunk K (the K a proxy would have; there is no entropy.json to take it from)");
+            }
+            let (labels, c) = contact_labels(&args, d)?;
+            contacts = Some(c);
+            labels
+        }
+        (Some(d), None) => {
             require_empty(&args.run, "--phases-from")?;
             if args.options.proxy_chunk.is_none() {
                 bail!("--phases-from: pass --proxy-chunk K (the K a proxy would have; there is no entropy.json to take it from)");
             }
             recorded_phases(d, args.invert)?
         }
-        None => read_json(&require(&args.run, "labels.json", "segment")?)?,
+        (None, None) => read_json(&require(&args.run, "labels.json", "segment")?)?,
     };
     let proxy_chunk = match args.options.proxy_chunk {
         Some(k) => k,
@@ -247,8 +347,11 @@ pub fn run(args: Args) -> Result<()> {
         ..probe
     };
     let plans = crate::stages::plan_all(&phases, &config)?;
-    if args.phases_from.is_some() {
+    if args.phases_from.is_some() || contacts.is_some() {
         write_json(&args.run.join("labels.json"), &labels)?;
+    }
+    if let Some(c) = &contacts {
+        write_json(&args.run.join("contacts.json"), c)?;
     }
     let frames: usize = plans.iter().map(|(_, s)| s.frames).sum();
     let steps: usize = plans.iter().map(|(_, s)| s.steps).sum();
@@ -288,6 +391,8 @@ pub fn run(args: Args) -> Result<()> {
     struct Config<'a> {
         phases_from: Option<&'a Path>,
         invert: bool,
+        contacts_from: Option<&'a Path>,
+        window: Option<usize>,
         r_low: usize,
         r_high: usize,
         chunk: usize,
@@ -300,6 +405,11 @@ pub fn run(args: Args) -> Result<()> {
         &Config {
             phases_from: args.phases_from.as_deref(),
             invert: args.invert,
+            contacts_from: args.contacts_from.as_deref(),
+            window: contacts
+                .as_ref()
+                .and_then(|c| c["window"].as_u64())
+                .map(|w| w as usize),
             r_low: args.options.r_low,
             r_high: args.options.r_high,
             chunk: config.chunk,
