@@ -302,6 +302,9 @@ pub struct Plan {
     pub r_high: usize,
     pub proxy_chunk: usize,
     pub chunk: Option<usize>,
+    /// The task assets (the contact oracle replays the demonstrations).
+    #[serde(skip)]
+    pub assets: PathBuf,
 }
 
 impl Plan {
@@ -331,6 +334,8 @@ impl Plan {
                 s(d),
                 "--window-share-of".into(),
                 s(l),
+                "--assets".into(),
+                s(&self.assets),
             ]),
             (None, None, Some(d)) => v.extend(["--phases-from".into(), s(d)]),
             _ => {}

@@ -333,24 +333,20 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                 r_high,
                 proxy_chunk: st.chunk,
                 chunk,
+                assets: st.assets.clone(),
             };
-            let plan = match spec.source {
-                Source::Origin => None,
-                Source::Entropy => Some(label(&mut g)),
+            // A plan stage of its own, with its cost for the ETA (the entropy labels' plan is
+            // the label stage's).
+            let plan_cell = match spec.source {
+                Source::Origin | Source::Entropy => None,
                 Source::Phases {
                     r_low,
                     r_high,
                     invert,
-                } => {
-                    let req = plan_req(Some(&demos), None, r_low, r_high, invert, None);
-                    Some(g.add(
-                        "plan",
-                        &req,
-                        Job::Plan(req.clone()),
-                        format!("plan {arm} seed {seed}"),
-                        5.0,
-                    ))
-                }
+                } => Some((
+                    plan_req(Some(&demos), None, r_low, r_high, invert, None),
+                    5.0,
+                )),
                 Source::EntropyProxyChunk => {
                     let labels = label(&mut g);
                     let req = plan_req(
@@ -361,13 +357,7 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                         false,
                         Some(st.chunk),
                     );
-                    Some(g.add(
-                        "plan",
-                        &req,
-                        Job::Plan(req.clone()),
-                        format!("plan {arm} seed {seed}"),
-                        5.0,
-                    ))
+                    Some((req, 5.0))
                 }
                 Source::Contacts => {
                     let labels = label(&mut g);
@@ -375,13 +365,7 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                         contacts: Some((demos.clone(), labels)),
                         ..plan_req(None, None, st.r_low, st.r_high, false, None)
                     };
-                    Some(g.add(
-                        "plan",
-                        &req,
-                        Job::Plan(req.clone()),
-                        format!("plan {arm} seed {seed}"),
-                        100.0,
-                    ))
+                    Some((req, 100.0))
                 }
                 Source::Awe => {
                     let labels = label(&mut g);
@@ -389,14 +373,19 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                         awe: Some(labels),
                         ..plan_req(Some(&demos), None, st.r_low, st.r_high, false, None)
                     };
-                    Some(g.add(
-                        "plan",
-                        &req,
-                        Job::Plan(req.clone()),
-                        format!("plan {arm} seed {seed}"),
-                        20.0,
-                    ))
+                    Some((req, 20.0))
                 }
+            };
+            let plan = match (spec.source, plan_cell) {
+                (Source::Entropy, _) => Some(label(&mut g)),
+                (_, Some((req, cost))) => Some(g.add(
+                    "plan",
+                    &req,
+                    Job::Plan(req.clone()),
+                    format!("plan {arm} seed {seed}"),
+                    cost,
+                )),
+                (_, None) => None,
             };
             let policy = match &plan {
                 None => origin.clone(),
@@ -1059,6 +1048,7 @@ mod tests {
             r_high: 4,
             proxy_chunk: 50,
             chunk: None,
+            assets: PathBuf::new(),
         };
         assert_eq!(hash(&req("runs/a")), hash(&req("/elsewhere/b")));
         let mut other = req("runs/a");

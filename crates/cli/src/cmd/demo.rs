@@ -80,25 +80,16 @@ pub fn run(args: Args) -> Result<()> {
         seed: args.seed,
         truth: Some(data_dir.clone()),
     })?;
-    super::plan::run(super::plan::Args {
-        run: args.out.clone(),
-        phases_from: None,
-        invert: false,
-        awe: None,
-        dataset: None,
-        awe_speedup: 2.0,
-        contacts_from: None,
-        window: None,
-        window_share_of: None,
-        assets: PathBuf::new(),
-        options: super::plan::Options {
+    super::plan::run(super::plan::Args::for_run(
+        args.out.clone(),
+        super::plan::Options {
             r_low: 2,
             r_high: 4,
             chunk: None,
             proxy_chunk: None,
             walk: demospeedup_core::Walk::Paper,
         },
-    })?;
+    ))?;
     let fast = args.out.join("accelerated");
     if fast.exists() {
         std::fs::remove_dir_all(&fast)?;

@@ -182,19 +182,10 @@ pub fn run(args: Args) -> Result<()> {
         seed: args.seed,
         truth: has_truth.then(|| dataset.clone()),
     })?;
-    super::plan::run(super::plan::Args {
-        run: args.out.clone(),
-        phases_from: None,
-        invert: false,
-        awe: None,
-        dataset: None,
-        awe_speedup: 2.0,
-        contacts_from: None,
-        window: None,
-        window_share_of: None,
-        assets: PathBuf::new(),
-        options: args.plan.clone(),
-    })
+    super::plan::run(super::plan::Args::for_run(
+        args.out.clone(),
+        args.plan.clone(),
+    ))
 }
 
 #[derive(Serialize)]

@@ -58,6 +58,25 @@ pub struct Args {
     pub options: Options,
 }
 
+impl Args {
+    /// Planning a labelled run's own labels.json (the last stage of `label` and `demo`).
+    pub fn for_run(run: PathBuf, options: Options) -> Self {
+        Self {
+            run,
+            phases_from: None,
+            invert: false,
+            awe: None,
+            dataset: None,
+            awe_speedup: 2.0,
+            contacts_from: None,
+            window: None,
+            window_share_of: None,
+            assets: PathBuf::new(),
+            options,
+        }
+    }
+}
+
 /// The plan's settings (also flags of `label`, which ends with this stage).
 #[derive(clap::Args, Clone)]
 pub struct Options {
