@@ -75,12 +75,16 @@ fn is_one(v: &usize) -> bool {
 }
 
 /// A cell that is already complete says so (so a resumed run shows what it kept).
-fn kept(path: &Path, what: &str) -> bool {
-    let d = path.exists();
-    if d {
+fn kept(done: bool, path: &Path, what: &str) -> bool {
+    if done {
         println!("{what}: kept from an earlier run ({})", path.display());
     }
-    d
+    done
+}
+
+/// A plan stage (label, plan) is complete when its plan.json exists.
+fn plan_done(out: &Path) -> bool {
+    out.join("plan.json").exists()
 }
 
 /// `demospeedup record`.
@@ -99,8 +103,12 @@ pub struct Record {
 
 impl Record {
     /// Complete when its folder exists (`record` writes it atomically).
+    pub fn done(&self, out: &Path) -> bool {
+        out.exists()
+    }
+
     pub fn ensure(&self, out: &Path) -> Result<()> {
-        if kept(out, "record") {
+        if kept(self.done(out), out, "record") {
             return Ok(());
         }
         let mut v = vec![
@@ -165,14 +173,18 @@ pub struct Train {
 }
 
 impl Train {
-    /// Complete when the last checkpoint reached the step count and the loss plot exists; an
-    /// interrupted training resumes.
-    pub fn ensure(&self, out: &Path, what: &str) -> Result<()> {
-        let step = read_json::<Value>(&out.join("checkpoints/last/state.json"))
+    /// Complete when the last checkpoint reached the step count and the loss plot exists.
+    pub fn done(&self, out: &Path) -> bool {
+        read_json::<Value>(&out.join("checkpoints/last/state.json"))
             .ok()
-            .and_then(|v| v["step"].as_u64());
-        if step.is_some_and(|s| s as usize >= self.steps) && out.join("plots/loss.png").exists() {
-            println!("{what}: kept from an earlier run ({})", out.display());
+            .and_then(|v| v["step"].as_u64())
+            .is_some_and(|s| s as usize >= self.steps)
+            && out.join("plots/loss.png").exists()
+    }
+
+    /// An interrupted training resumes.
+    pub fn ensure(&self, out: &Path, what: &str) -> Result<()> {
+        if kept(self.done(out), out, what) {
             return Ok(());
         }
         let t = &self.training;
@@ -235,9 +247,9 @@ pub struct Label {
     pub labelling: Labelling,
 }
 
-/// A plan stage's folder is complete when plan.json exists; an interrupted one starts over.
+/// An interrupted plan stage starts over: false when complete, else its folder is cleared.
 fn fresh(out: &Path, what: &str) -> Result<bool> {
-    if kept(&out.join("plan.json"), what) {
+    if kept(plan_done(out), &out.join("plan.json"), what) {
         return Ok(false);
     }
     if out.exists() {
@@ -247,6 +259,10 @@ fn fresh(out: &Path, what: &str) -> Result<bool> {
 }
 
 impl Label {
+    pub fn done(&self, out: &Path) -> bool {
+        plan_done(out)
+    }
+
     pub fn ensure(&self, out: &Path) -> Result<()> {
         if !fresh(out, "label")? {
             return Ok(());
@@ -308,6 +324,10 @@ pub struct Plan {
 }
 
 impl Plan {
+    pub fn done(&self, out: &Path) -> bool {
+        plan_done(out)
+    }
+
     pub fn ensure(&self, out: &Path) -> Result<()> {
         if !fresh(out, "plan")? {
             return Ok(());
@@ -373,8 +393,13 @@ pub struct Eval {
 }
 
 impl Eval {
+    /// Complete when metrics.json exists (`eval` writes it last).
+    pub fn done(&self, out: &Path) -> bool {
+        out.join("metrics.json").exists()
+    }
+
     pub fn ensure(&self, out: &Path, what: &str) -> Result<()> {
-        if kept(&out.join("metrics.json"), what) {
+        if kept(self.done(out), &out.join("metrics.json"), what) {
             return Ok(());
         }
         let mut v = vec![

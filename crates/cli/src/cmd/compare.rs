@@ -177,16 +177,15 @@ impl Cell {
         }
     }
 
-    /// Whether a previous run finished it (then it costs nothing now).
+    /// Whether a previous run finished it (then it costs nothing now): what `ensure` skips.
     fn finished(&self) -> bool {
+        let d = &self.dir;
         match &self.job {
-            Job::Record(_) => self.dir.exists(),
-            Job::Train(t) => read_json::<Value>(&self.dir.join("checkpoints/last/state.json"))
-                .ok()
-                .and_then(|v| v["step"].as_u64())
-                .is_some_and(|s| s as usize >= t.steps),
-            Job::Label(_) | Job::Plan(_) => self.dir.join("plan.json").exists(),
-            Job::Eval(_) => self.dir.join("metrics.json").exists(),
+            Job::Record(r) => r.done(d),
+            Job::Train(t) => t.done(d),
+            Job::Label(l) => l.done(d),
+            Job::Plan(p) => p.done(d),
+            Job::Eval(e) => e.done(d),
         }
     }
 }
@@ -273,33 +272,17 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
             format!("record seed {seed}"),
             50.0,
         );
-        let training = st.training(seed)?;
-        let origin_req = cells::Train {
-            dataset: demos.clone(),
-            plan: None,
-            chunk: Some(st.chunk),
-            steps: st.proxy_steps,
-            training,
-            no_rbd: false,
-        };
-        let mut origin_dir = None;
+        let origin_req = st.origin(&demos, seed)?;
+        let origin = g.add(
+            "train",
+            &origin_req,
+            Job::Train(origin_req.clone()),
+            format!("train origin seed {seed}"),
+            st.proxy_steps as f64,
+        );
         let mut label_dir = None;
         for arm in arms {
             let spec = arm_spec(arm, st).context("arm")?;
-            let origin = match &origin_dir {
-                Some(d) => Clone::clone(d),
-                None => {
-                    let d = g.add(
-                        "train",
-                        &origin_req,
-                        Job::Train(origin_req.clone()),
-                        format!("train origin seed {seed}"),
-                        st.proxy_steps as f64,
-                    );
-                    origin_dir = Some(d.clone());
-                    d
-                }
-            };
             let mut label = |g: &mut Graph| {
                 label_dir
                     .get_or_insert_with(|| {
@@ -335,18 +318,27 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                 chunk,
                 assets: st.assets.clone(),
             };
-            // A plan stage of its own, with its cost for the ETA (the entropy labels' plan is
-            // the label stage's).
-            let plan_cell = match spec.source {
-                Source::Origin | Source::Entropy => None,
+            let add_plan = |g: &mut Graph, req: cells::Plan, cost: f64| {
+                g.add(
+                    "plan",
+                    &req,
+                    Job::Plan(req.clone()),
+                    format!("plan {arm} seed {seed}"),
+                    cost,
+                )
+            };
+            // Costs are guesses for the ETA; the entropy labels' plan is the label stage's.
+            let plan = match spec.source {
+                Source::Origin => None,
+                Source::Entropy => Some(label(&mut g)),
                 Source::Phases {
                     r_low,
                     r_high,
                     invert,
-                } => Some((
-                    plan_req(Some(&demos), None, r_low, r_high, invert, None),
-                    5.0,
-                )),
+                } => {
+                    let req = plan_req(Some(&demos), None, r_low, r_high, invert, None);
+                    Some(add_plan(&mut g, req, 5.0))
+                }
                 Source::EntropyProxyChunk => {
                     let labels = label(&mut g);
                     let req = plan_req(
@@ -357,7 +349,7 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                         false,
                         Some(st.chunk),
                     );
-                    Some((req, 5.0))
+                    Some(add_plan(&mut g, req, 5.0))
                 }
                 Source::Contacts => {
                     let labels = label(&mut g);
@@ -365,7 +357,7 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                         contacts: Some((demos.clone(), labels)),
                         ..plan_req(None, None, st.r_low, st.r_high, false, None)
                     };
-                    Some((req, 100.0))
+                    Some(add_plan(&mut g, req, 100.0))
                 }
                 Source::Awe => {
                     let labels = label(&mut g);
@@ -373,31 +365,13 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                         awe: Some(labels),
                         ..plan_req(Some(&demos), None, st.r_low, st.r_high, false, None)
                     };
-                    Some((req, 20.0))
+                    Some(add_plan(&mut g, req, 20.0))
                 }
-            };
-            let plan = match (spec.source, plan_cell) {
-                (Source::Entropy, _) => Some(label(&mut g)),
-                (_, Some((req, cost))) => Some(g.add(
-                    "plan",
-                    &req,
-                    Job::Plan(req.clone()),
-                    format!("plan {arm} seed {seed}"),
-                    cost,
-                )),
-                (_, None) => None,
             };
             let policy = match &plan {
                 None => origin.clone(),
                 Some(p) => {
-                    let req = cells::Train {
-                        dataset: demos.clone(),
-                        plan: Some(p.clone()),
-                        chunk: None,
-                        steps: st.fast_steps,
-                        training,
-                        no_rbd: spec.no_rbd,
-                    };
+                    let req = st.fast(&demos, p, seed, spec.no_rbd)?;
                     g.add(
                         "train",
                         &req,
@@ -757,15 +731,16 @@ pub fn run(args: Args) -> Result<()> {
         films,
     } = plan_graph(&args, &arms)?;
     let total = graph.cells.len();
+    let finished: Vec<bool> = graph.cells.iter().map(Cell::finished).collect();
     let todo: f64 = graph
         .cells
         .iter()
-        .filter(|c| !c.finished())
-        .map(|c| c.cost)
+        .zip(&finished)
+        .filter(|(_, &f)| !f)
+        .map(|(c, _)| c.cost)
         .sum();
     let mut spent = 0.0;
-    for (i, cell) in graph.cells.iter().enumerate() {
-        let skip = cell.finished();
+    for ((i, cell), &skip) in graph.cells.iter().enumerate().zip(&finished) {
         let elapsed = started.elapsed().as_secs_f64();
         let eta = (spent > 0.0).then(|| elapsed / spent * (todo - spent).max(0.0));
         println!(

@@ -135,6 +135,31 @@ impl Stages {
         })
     }
 
+    /// Training Origin (the proxy) on the demonstrations with chunk K.
+    pub fn origin(&self, demos: &Path, seed: u64) -> Result<cells::Train> {
+        Ok(cells::Train {
+            dataset: demos.to_path_buf(),
+            plan: None,
+            chunk: Some(self.chunk),
+            steps: self.proxy_steps,
+            training: self.training(seed)?,
+            no_rbd: false,
+        })
+    }
+
+    /// Training a fast policy on a plan's accelerated chunks (`no_rbd`: on the walk from frame
+    /// 0 only).
+    pub fn fast(&self, demos: &Path, plan: &Path, seed: u64, no_rbd: bool) -> Result<cells::Train> {
+        Ok(cells::Train {
+            dataset: demos.to_path_buf(),
+            plan: Some(plan.to_path_buf()),
+            chunk: None,
+            steps: self.fast_steps,
+            training: self.training(seed)?,
+            no_rbd,
+        })
+    }
+
     /// Labelling with the proxy (fast K by geometric consistency unless `chunk`).
     pub fn labelling(&self, seed: u64, chunk: Option<usize>) -> cells::Labelling {
         cells::Labelling {
@@ -213,17 +238,9 @@ pub fn run(args: Args) -> Result<()> {
     st.record(args.task, args.seed)?.ensure(&demos)?;
     lap("record", t);
 
-    let training = st.training(args.seed)?;
     let t = Instant::now();
-    cells::Train {
-        dataset: demos.clone(),
-        plan: None,
-        chunk: Some(st.chunk),
-        steps: st.proxy_steps,
-        training,
-        no_rbd: false,
-    }
-    .ensure(&proxy, "run: train proxy")?;
+    st.origin(&demos, args.seed)?
+        .ensure(&proxy, "run: train proxy")?;
     lap("train_proxy", t);
 
     let t = Instant::now();
@@ -236,15 +253,8 @@ pub fn run(args: Args) -> Result<()> {
     lap("label", t);
 
     let t = Instant::now();
-    cells::Train {
-        dataset: demos.clone(),
-        plan: Some(label.clone()),
-        chunk: None,
-        steps: st.fast_steps,
-        training,
-        no_rbd: false,
-    }
-    .ensure(&fast, "run: train fast")?;
+    st.fast(&demos, &label, args.seed, false)?
+        .ensure(&fast, "run: train fast")?;
     lap("train_fast", t);
 
     let t = Instant::now();
