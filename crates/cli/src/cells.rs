@@ -170,6 +170,57 @@ pub struct Train {
     /// request's name when false).
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub no_rbd: bool,
+    /// The proxy's training variant (the labels study; not part of the name at the default).
+    #[serde(skip_serializing_if = "ProxyOptions::is_default")]
+    pub proxy: ProxyOptions,
+}
+
+/// How a proxy is trained, beyond the shared settings: the labels study's proxy variants.
+#[derive(Serialize, Clone, Copy, Default, PartialEq, Debug)]
+pub struct ProxyOptions {
+    /// KL weight (None: the preset's 10).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kl_weight: Option<f64>,
+    /// Free bits λ per latent dimension (0 = off).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub kl_free_bits: f64,
+    /// KL warm-up steps (0 = off).
+    #[serde(skip_serializing_if = "is_zero_steps")]
+    pub kl_anneal_steps: usize,
+    /// Without the object state.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub no_env_state: bool,
+}
+
+impl ProxyOptions {
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+
+    fn argv(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        if let Some(w) = self.kl_weight {
+            v.extend(["--kl-weight".into(), w.to_string()]);
+        }
+        if self.kl_free_bits > 0.0 {
+            v.extend(["--kl-free-bits".into(), self.kl_free_bits.to_string()]);
+        }
+        if self.kl_anneal_steps > 0 {
+            v.extend(["--kl-anneal-steps".into(), self.kl_anneal_steps.to_string()]);
+        }
+        if self.no_env_state {
+            v.push("--no-env-state".into());
+        }
+        v
+    }
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+fn is_zero_steps(v: &usize) -> bool {
+    *v == 0
 }
 
 impl Train {
@@ -219,6 +270,7 @@ impl Train {
         if self.no_rbd {
             v.push("--no-rbd".into());
         }
+        v.extend(self.proxy.argv());
         crate::cmd::train::run(stage_args(v)?)
     }
 }
@@ -235,6 +287,10 @@ pub struct Labelling {
     pub r_high: usize,
     /// K of the fast policy (None: geometric consistency).
     pub chunk: Option<usize>,
+    /// r_low / r_high chosen by `plan --auto` (then `r_low`/`r_high` are unused; not part of the
+    /// name when false).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub auto_rates: bool,
 }
 
 /// `demospeedup label`: the proxy's samples → entropy → labels → plan.
@@ -245,6 +301,23 @@ pub struct Label {
     #[serde(serialize_with = "leaf")]
     pub dataset: PathBuf,
     pub labelling: Labelling,
+    /// The proxy's weights (not part of the name at `best`, label's default).
+    #[serde(serialize_with = "which", skip_serializing_if = "is_best")]
+    pub checkpoint: Which,
+    /// Keep the samples for re-estimation (not part of the name when false).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub save_samples: bool,
+    /// The simulator's assets (`plan --auto`).
+    #[serde(skip)]
+    pub assets: PathBuf,
+}
+
+fn is_best(w: &Which) -> bool {
+    *w == Which::Best
+}
+
+fn which<S: Serializer>(w: &Which, ser: S) -> Result<S::Ok, S::Error> {
+    ser.serialize_str(&kebab_name(*w))
 }
 
 /// An interrupted plan stage starts over: false when complete, else its folder is cleared.
@@ -259,6 +332,18 @@ fn fresh(out: &Path, what: &str) -> Result<bool> {
 }
 
 impl Label {
+    /// Labelling with the `best` proxy weights, samples not kept (what `run` and `compare` do).
+    pub fn new(proxy: &Path, dataset: &Path, labelling: Labelling, assets: &Path) -> Self {
+        Self {
+            proxy: proxy.to_path_buf(),
+            dataset: dataset.to_path_buf(),
+            labelling,
+            checkpoint: Which::Best,
+            save_samples: false,
+            assets: assets.to_path_buf(),
+        }
+    }
+
     pub fn done(&self, out: &Path) -> bool {
         plan_done(out)
     }
@@ -292,6 +377,13 @@ impl Label {
         ];
         if let Some(k) = l.chunk {
             v.extend(["--chunk".into(), k.to_string()]);
+        }
+        v.extend(["--checkpoint".into(), kebab_name(self.checkpoint)]);
+        if l.auto_rates {
+            v.extend(["--auto-rates".into(), "--assets".into(), s(&self.assets)]);
+        }
+        if self.save_samples {
+            v.push("--save-samples".into());
         }
         crate::cmd::label::run(stage_args(v)?)
     }

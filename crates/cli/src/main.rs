@@ -37,6 +37,9 @@ enum Command {
     Export(cmd::export::Args),
     /// The paper's comparison: baselines, oracles and ablations over seeds, with paired statistics.
     Compare(cmd::compare::Args),
+    /// Studies of the method's parts (`study labels`: labels against the recorded phases).
+    #[command(subcommand)]
+    Study(cmd::study::Study),
     /// Record ALOHA demonstrations (human-style or scripted) with ground-truth phases.
     Record(cmd::record::Args),
     /// Train ACT on demonstrations (the proxy), or on a plan's accelerated chunks (the fast policy).
@@ -72,6 +75,7 @@ fn main() -> ExitCode {
         Command::Eval(a) => cmd::eval::run(a),
         Command::Run(a) => cmd::pipeline::check(&a).and_then(|()| cmd::pipeline::run(a)),
         Command::Compare(a) => cmd::compare::run(a),
+        Command::Study(s) => cmd::study::run(s),
         Command::Demo(a) => cmd::demo::run(a),
         Command::SpeedTest(a) => cmd::speed_test::run(a),
         Command::Bench(a) => cmd::bench::run(a),

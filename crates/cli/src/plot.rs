@@ -31,6 +31,7 @@ pub fn entropy_plot(
     labels: &[Phase],
     outliers: &[bool],
     truth: Option<&[Phase]>,
+    z_spread: Option<&[f64]>,
 ) -> Result<()> {
     font();
     let tmp = path.with_extension("tmp.png");
@@ -40,6 +41,7 @@ pub fn entropy_plot(
         let t = z_entropy.len().max(1);
         let (lo, hi) = z_entropy
             .iter()
+            .chain(z_spread.unwrap_or_default())
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| {
                 (l.min(v), h.max(v))
             });
@@ -104,6 +106,17 @@ pub fn entropy_plot(
             .map_err(|e| anyhow!("{e}"))?
             .label("entropy (z)")
             .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK));
+        if let Some(sp) = z_spread {
+            let grey = RGBColor(120, 120, 120);
+            chart
+                .draw_series(LineSeries::new(
+                    sp.iter().enumerate().map(|(i, &v)| (i as f64 + 0.5, v)),
+                    grey.stroke_width(1),
+                ))
+                .map_err(|e| anyhow!("{e}"))?
+                .label("sample spread (z)")
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], grey));
+        }
         chart
             .draw_series(
                 outliers

@@ -22,6 +22,9 @@ pub struct EntropyFile {
 pub struct EpisodeEntropy {
     pub episode: usize,
     pub entropy: Vec<f64>,
+    /// Per frame, the mean std over the N samples of the chunk predicted there (`label` only).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub spread: Vec<f64>,
 }
 
 /// `labels.json`.
@@ -52,6 +55,9 @@ pub struct PlanFile {
     pub proxy_chunk: usize,
     pub suggested_chunk: usize,
     pub walk: String,
+    /// `plan --auto`'s candidates and pick (absent when the rates were given).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub auto: Option<crate::cmd::plan::AutoRates>,
     pub summary: PlanTotals,
     pub episodes: Vec<EpisodePlanJson>,
 }

@@ -56,6 +56,15 @@ pub fn fast_chunk(labels: &[Vec<Phase>], config: &PlanConfig, proxy_chunk: usize
     suggested_chunk(proxy_chunk, overall_speedup(labels, config))
 }
 
+/// ROC AUC of −entropy for the truly precision frames of one episode (None: one class only).
+pub fn precision_auc(entropy: &[f64], truth: &[Phase]) -> Option<f64> {
+    let neg: Vec<f64> = entropy.iter().map(|h| -h).collect();
+    let pos: Vec<bool> = truth.iter().map(|&p| p == Phase::Precision).collect();
+    (neg.len() == pos.len())
+        .then(|| demospeedup_core::stats::roc_auc(&neg, &pos))
+        .flatten()
+}
+
 /// Precision-class F1 of predicted labels against ground truth.
 pub fn precision_f1(pred: &[Phase], truth: &[Phase]) -> f64 {
     let tp = pred

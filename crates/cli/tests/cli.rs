@@ -884,3 +884,198 @@ fn compare_every_arm_tiny_resumes_and_reports() {
         );
     }
 }
+
+/// `study labels` at tiny size: every proxy variant asked for is trained once, sampled once,
+/// and scored under every estimator and segmentation; a re-run keeps every cell.
+#[test]
+fn study_labels_tiny_scores_every_variant() {
+    let tmp = tempfile::tempdir().unwrap();
+    let assets = assets();
+    let out = tmp.path().join("study");
+    let tiny = [
+        "study",
+        "labels",
+        "--seeds",
+        "7",
+        "--proxies",
+        "default,free-bits",
+        "--checkpoints",
+        "last",
+        "--episodes",
+        "2",
+        "--style",
+        "scripted",
+        "--chunk",
+        "6",
+        "--proxy-steps",
+        "6",
+        "--batch-size",
+        "4",
+        "--samples",
+        "3",
+        "--max-samples",
+        "5",
+    ];
+    run_ok(&tiny, &[("--assets", &assets), ("--out", &out)]);
+    let study = read_json(&out.join("study.json"));
+    let rows = study["rows"].as_array().unwrap();
+    // 2 proxies × 1 checkpoint × 9 estimators (6 at N = 3, 3 at N = 5) × 5 segmentations.
+    assert_eq!(rows.len(), 2 * 9 * 5);
+    for r in rows {
+        let f1 = r["precision_f1"].as_f64().unwrap();
+        let share = r["precision_share"].as_f64().unwrap();
+        assert!(
+            (0.0..=1.0).contains(&f1) && (0.0..=1.0).contains(&share),
+            "{r}"
+        );
+        let auc = r["auc"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&auc), "{r}");
+        let t = r["true_share"].as_f64().unwrap();
+        assert!(t > 0.0 && t < 1.0, "the recorder marks both phases: {r}");
+        assert!(r["planned_speedup"].as_f64().unwrap() >= 2.0 - 1e-9, "{r}");
+        assert!(r["sample_spread"].as_f64().unwrap() > 0.0, "{r}");
+        assert!(r["proxy_kl"].as_f64().is_some(), "{r}");
+    }
+    let names: std::collections::BTreeSet<&str> = rows
+        .iter()
+        .map(|r| r["estimator"].as_str().unwrap())
+        .collect();
+    for n in ["pooled", "centred-scott-n5", "chunk-spread", "official"] {
+        assert!(names.contains(n), "{names:?}");
+    }
+    // The free-bits proxy is its own training cell with the floor in its policy.json.
+    let trains: Vec<_> = std::fs::read_dir(out.join("cells"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| {
+            p.file_name()
+                .unwrap()
+                .to_string_lossy()
+                .starts_with("train-")
+        })
+        .collect();
+    assert_eq!(trains.len(), 2);
+    let floors: Vec<f64> = trains
+        .iter()
+        .map(|t| {
+            read_json(&t.join("policy.json"))["config"]["kl_free_bits"]
+                .as_f64()
+                .unwrap_or(0.0)
+        })
+        .collect();
+    assert!(
+        floors.contains(&0.25) && floors.contains(&0.0),
+        "{floors:?}"
+    );
+    assert!(out
+        .join("results/servo-lag/transfer_cube/seed7.json")
+        .exists());
+    let md = std::fs::read_to_string(out.join("study.md")).unwrap();
+    assert!(md.contains("| free-bits | last | chunk-spread |"), "{md}");
+    let again = run_ok(&tiny, &[("--assets", &assets), ("--out", &out)]);
+    let text = String::from_utf8_lossy(&again.stdout);
+    assert!(text.contains("kept from an earlier run"), "{text}");
+    assert_eq!(
+        read_json(&out.join("study.json")),
+        study,
+        "a re-run scores the same"
+    );
+}
+
+/// `plan --auto` on a tiny recorded set: every candidate scored by replaying its accelerated
+/// demonstrations, the fastest admissible one picked and written into plan.json; `--auto-by
+/// demos` uses the demonstrator's speeds only.
+#[test]
+fn plan_auto_scores_candidates_and_picks_the_fastest_admissible() {
+    let tmp = tempfile::tempdir().unwrap();
+    let assets = assets();
+    let data = tmp.path().join("demos");
+    run_ok(
+        &[
+            "record",
+            "--task",
+            "transfer_cube",
+            "--episodes",
+            "2",
+            "--seed",
+            "5",
+            "--benchmark",
+            "servo-lag",
+        ],
+        &[("--assets", &assets), ("--out", &data)],
+    );
+    let sim = tmp.path().join("sim");
+    run_ok(
+        &["plan", "--proxy-chunk", "50", "--auto"],
+        &[
+            ("--run", &sim),
+            ("--phases-from", &data),
+            ("--dataset", &data),
+            ("--assets", &assets),
+        ],
+    );
+    let auto = read_json(&sim.join("auto.json"));
+    let plan = read_json(&sim.join("plan.json"));
+    assert_eq!(plan["auto"], auto, "plan.json carries the same scores");
+    assert_eq!(auto["by"], "sim");
+    assert_eq!(
+        auto["reference"]["success"], 1.0,
+        "the demos replay unaccelerated"
+    );
+    let c = auto["candidates"].as_array().unwrap();
+    assert_eq!(c.len(), 14);
+    let (lo, hi) = (
+        auto["r_low"].as_u64().unwrap(),
+        auto["r_high"].as_u64().unwrap(),
+    );
+    assert_eq!(
+        (plan["r_low"].as_u64(), plan["r_high"].as_u64()),
+        (Some(lo), Some(hi))
+    );
+    let picked = c
+        .iter()
+        .find(|s| s["r_low"].as_u64() == Some(lo) && s["r_high"].as_u64() == Some(hi))
+        .unwrap();
+    assert_eq!(picked["admissible"], true);
+    let fastest = c
+        .iter()
+        .filter(|s| s["admissible"] == true)
+        .map(|s| s["speedup"].as_f64().unwrap())
+        .fold(0.0, f64::max);
+    assert_eq!(picked["speedup"].as_f64().unwrap(), fastest);
+    // Under servo lag, rushing every frame tracks worse and worse: constant 2× … 6×.
+    let tracking: Vec<f64> = (2..=6)
+        .map(|k| {
+            c.iter()
+                .find(|s| s["r_low"] == k && s["r_high"] == k)
+                .unwrap()["admission"]["tracking_p99"]
+                .as_f64()
+                .unwrap()
+        })
+        .collect();
+    assert!(tracking.windows(2).all(|w| w[0] < w[1]), "{tracking:?}");
+    let demos = tmp.path().join("demos-rule");
+    run_ok(
+        &[
+            "plan",
+            "--proxy-chunk",
+            "50",
+            "--auto",
+            "--auto-by",
+            "demos",
+        ],
+        &[
+            ("--run", &demos),
+            ("--phases-from", &data),
+            ("--dataset", &data),
+        ],
+    );
+    let auto = read_json(&demos.join("auto.json"));
+    assert_eq!(auto["by"], "demos");
+    let (max_lo, max_hi) = (
+        auto["reference"]["max_r_low"].as_u64().unwrap(),
+        auto["reference"]["max_r_high"].as_u64().unwrap(),
+    );
+    assert!(auto["r_low"].as_u64().unwrap() <= max_lo);
+    assert!(auto["r_high"].as_u64().unwrap() <= max_hi.max(max_lo));
+}

@@ -15,6 +15,15 @@
 //! | [`Estimator::Official`] | `S_i / M` (unnormalised kernel, h = 1) | `−(1/M) Σ_i ln(p̂(x_i) + 1e−8)` |
 //! | [`Estimator::PaperLiteral`] | `S_i / (M h √(2π))` (Eq. 1's 1-D constant) | `−Σ_i p̂ ln p̂` (Eq. 2 as printed) |
 //!
+//! Two estimators measure only the proxy's own sampling spread, so that the disagreement
+//! between the chunks pooled at a frame (large whatever the latent does) cannot swamp it
+//! (`shared/reference/entropy.md`, last section):
+//! - [`Estimator::Centred`]: `Paper` on the pool with each chunk's N samples centred on their
+//!   mean (x − mean_n x), i.e. only the within-chunk spread, still pooled over K chunks;
+//! - [`Estimator::ChunkSpread`]: the Gaussian entropy of the N samples of the chunk predicted
+//!   at t alone, averaged over its K·A values: `(1/KA) Σ_{k,a} ½ ln(2πe σ²_{k,a})`, σ² the
+//!   population variance over the N samples. No kernel, no pool, no bandwidth.
+//!
 //! `Paper` is the resubstitution estimate of the differential entropy that Eq. 2 stands for; it is
 //! computed in log space (`ln S_i − ln M − (A/2) ln(2πh²)`), so tight clusters cannot underflow.
 //! `PaperLiteral` is kept for fidelity experiments only: it is *large* where samples agree, i.e.
@@ -110,10 +119,16 @@ impl ChunkSamples {
     /// Gathers the pool of frame t structure-of-arrays: `out[d * M + m]`, M = [`Self::pool_size`].
     /// Point order: chunk j ascending, then sample n.
     pub fn gather_pool(&self, t: usize, out: &mut Vec<f32>) {
-        let m = self.pool_size(t);
+        self.gather_window(t, self.chunk, out);
+    }
+
+    /// [`Self::gather_pool`] over the chunks drawn at the last `window` (≤ K) frames; returns M.
+    fn gather_window(&self, t: usize, window: usize, out: &mut Vec<f32>) -> usize {
+        let window = window.min(self.chunk);
+        let m = self.samples * (t + 1).min(window);
         out.clear();
         out.resize(m * self.action_dim, 0.0);
-        let j0 = (t + 1).saturating_sub(self.chunk);
+        let j0 = (t + 1).saturating_sub(window);
         let mut idx = 0;
         for j in j0..=t {
             for n in 0..self.samples {
@@ -122,6 +137,74 @@ impl ChunkSamples {
                 }
                 idx += 1;
             }
+        }
+        m
+    }
+
+    /// The first `n` samples of every frame (samples are drawn per frame in order, so this is
+    /// what N = n would have drawn).
+    pub fn first_samples(&self, n: usize) -> Result<Self, CoreError> {
+        if n == 0 || n > self.samples {
+            return Err(CoreError::Config(format!(
+                "cannot take {n} of {} samples per frame",
+                self.samples
+            )));
+        }
+        let per = self.chunk * self.action_dim;
+        let mut data = Vec::with_capacity(self.frames * n * per);
+        for t in 0..self.frames {
+            let off = t * self.samples * per;
+            data.extend_from_slice(&self.data[off..off + n * per]);
+        }
+        Self::new(data, self.frames, n, self.chunk, self.action_dim)
+    }
+
+    /// Each chunk's samples minus their mean over the N samples (per chunk element and dim).
+    pub fn centred(&self) -> Self {
+        let (n, per) = (self.samples, self.chunk * self.action_dim);
+        let mut data = self.data.clone();
+        for frame in data.chunks_exact_mut(n * per) {
+            for i in 0..per {
+                let mean = (0..n).map(|s| frame[s * per + i] as f64).sum::<f64>() / n as f64;
+                for s in 0..n {
+                    frame[s * per + i] = (frame[s * per + i] as f64 - mean) as f32;
+                }
+            }
+        }
+        Self { data, ..*self }
+    }
+
+    /// Population variance over the N samples of each of chunk t's K·A values.
+    fn chunk_variances(&self, t: usize) -> impl Iterator<Item = f64> + '_ {
+        let (n, per) = (self.samples, self.chunk * self.action_dim);
+        let frame = &self.data[t * n * per..(t + 1) * n * per];
+        (0..per).map(move |i| {
+            let mean = (0..n).map(|s| frame[s * per + i] as f64).sum::<f64>() / n as f64;
+            (0..n)
+                .map(|s| (frame[s * per + i] as f64 - mean).powi(2))
+                .sum::<f64>()
+                / n as f64
+        })
+    }
+
+    /// Per frame t, the mean over chunk t's K·A values of the standard deviation over its N
+    /// samples (normalised action units): how far the proxy's own samples spread.
+    pub fn frame_spread(&self) -> Vec<f64> {
+        let per = (self.chunk * self.action_dim) as f64;
+        (0..self.frames)
+            .map(|t| self.chunk_variances(t).map(f64::sqrt).sum::<f64>() / per)
+            .collect()
+    }
+
+    /// The proxy's sampling spread: the median over frames of [`Self::frame_spread`].
+    pub fn sample_spread(&self) -> f64 {
+        let mut per_frame = self.frame_spread();
+        per_frame.sort_by(f64::total_cmp);
+        let m = per_frame.len();
+        if m % 2 == 1 {
+            per_frame[m / 2]
+        } else {
+            0.5 * (per_frame[m / 2 - 1] + per_frame[m / 2])
         }
     }
 }
@@ -136,7 +219,22 @@ pub enum Estimator {
     Official,
     /// Eq. 2 printed literally (`−Σ p ln p`, 1-D constant). Inverted signal; experiments only.
     PaperLiteral,
+    /// `Paper` on the pool with each chunk's samples centred on their chunk mean.
+    Centred,
+    /// Gaussian entropy of the N samples of the chunk predicted at t (no pooling, no kernel).
+    ChunkSpread,
 }
+
+impl Estimator {
+    /// Whether the estimate uses the kernel bandwidth h.
+    pub fn uses_bandwidth(self) -> bool {
+        matches!(self, Self::Paper | Self::Centred | Self::PaperLiteral)
+    }
+}
+
+/// Per-dimension variance floor of [`Estimator::ChunkSpread`] (normalised units²), so that N
+/// identical samples give a finite, minimal entropy.
+pub const SPREAD_FLOOR: f64 = 1e-12;
 
 /// Kernel bandwidth h in normalised action units.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -156,9 +254,11 @@ pub enum Bandwidth {
 /// constant (`shared/reference/entropy.md`), so the rule is applied to the dataset instead:
 /// σ = √(mean over dims of the variance of all sample values), n = N·K (a full pool), d = A;
 /// Scott h = σ·n^(−1/(d+4)), Silverman h = σ·(n(d+2)/4)^(−1/(d+4)).
-/// Episodes are visited once, as they come, so a caller can stream them from disk.
+/// Episodes are visited once, as they come, so a caller can stream them from disk. For
+/// [`Estimator::Centred`] σ is that of the centred samples, the points its kernel sees.
 pub fn dataset_bandwidth<S: std::borrow::Borrow<ChunkSamples>>(
     rule: Bandwidth,
+    estimator: Estimator,
     episodes: impl IntoIterator<Item = S>,
 ) -> Result<f64, CoreError> {
     if let Bandwidth::Fixed(h) = rule {
@@ -168,7 +268,13 @@ pub fn dataset_bandwidth<S: std::borrow::Borrow<ChunkSamples>>(
     let mut sum: Vec<f64> = Vec::new();
     let mut sum_sq: Vec<f64> = Vec::new();
     for ep in episodes {
-        let ep = ep.borrow();
+        let centred;
+        let ep = if estimator == Estimator::Centred {
+            centred = ep.borrow().centred();
+            &centred
+        } else {
+            ep.borrow()
+        };
         if dims == 0 {
             dims = ep.action_dim;
             pool = ep.samples * ep.chunk;
@@ -219,15 +325,86 @@ fn check_bandwidth(h: f64) -> Result<f64, CoreError> {
     }
 }
 
+/// How the per-frame entropy is estimated from one episode's samples.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EntropyConfig {
+    /// The estimate (module table).
+    pub estimator: Estimator,
+    /// Kernel bandwidth h in normalised action units (unused by `Official`, which uses 1, and
+    /// by `ChunkSpread`).
+    pub bandwidth: f64,
+    /// Pool only the chunks predicted at the last `pool_chunks` frames (None: all K that cover
+    /// t). A KDE's resubstitution entropy grows with its pool size, so frames t < K, whose
+    /// pools are smaller, read as more certain; a short window confines that to t < window.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pool_chunks: Option<usize>,
+}
+
+impl EntropyConfig {
+    /// An estimator with a bandwidth and the full pool.
+    pub fn new(estimator: Estimator, bandwidth: f64) -> Self {
+        Self {
+            estimator,
+            bandwidth,
+            pool_chunks: None,
+        }
+    }
+}
+
 /// Entropy of every frame of one episode. `bandwidth` is h (ignored by `Official`, which uses 1).
 pub fn episode_entropy(
     samples: &ChunkSamples,
     estimator: Estimator,
     bandwidth: f64,
 ) -> Result<Vec<f64>, CoreError> {
+    entropy_curve(samples, &EntropyConfig::new(estimator, bandwidth))
+}
+
+/// Entropy of every frame of one episode under `config`.
+pub fn entropy_curve(
+    samples: &ChunkSamples,
+    config: &EntropyConfig,
+) -> Result<Vec<f64>, CoreError> {
+    let window = match config.pool_chunks {
+        Some(0) => {
+            return Err(CoreError::Config(
+                "pool_chunks must be ≥ 1 (or absent for all K chunks)".into(),
+            ))
+        }
+        Some(w) => w.min(samples.chunk),
+        None => samples.chunk,
+    };
+    let estimator = config.estimator;
+    if estimator == Estimator::ChunkSpread {
+        if samples.samples < 2 {
+            return Err(CoreError::Config(format!(
+                "the chunk-spread estimator needs N ≥ 2 samples per frame, found {}",
+                samples.samples
+            )));
+        }
+        let per = (samples.chunk * samples.action_dim) as f64;
+        let c = 0.5 * (2.0 * std::f64::consts::PI * std::f64::consts::E).ln();
+        return Ok((0..samples.frames)
+            .into_par_iter()
+            .map(|t| {
+                c + samples
+                    .chunk_variances(t)
+                    .map(|v| 0.5 * (v + SPREAD_FLOOR).ln())
+                    .sum::<f64>()
+                    / per
+            })
+            .collect());
+    }
     let h = match estimator {
         Estimator::Official => 1.0,
-        _ => check_bandwidth(bandwidth)?,
+        _ => check_bandwidth(config.bandwidth)?,
+    };
+    let centred;
+    let (samples, kernel) = if estimator == Estimator::Centred {
+        centred = samples.centred();
+        (&centred, Estimator::Paper)
+    } else {
+        (samples, estimator)
     };
     let a = samples.action_dim;
     Ok((0..samples.frames)
@@ -235,10 +412,9 @@ pub fn episode_entropy(
         .map_init(
             || (Vec::new(), Vec::new(), Vec::new()),
             |(pool, sums, scratch), t| {
-                samples.gather_pool(t, pool);
-                let m = samples.pool_size(t);
+                let m = samples.gather_window(t, window, pool);
                 kernel_sums(pool, m, a, h, sums, scratch);
-                entropy_from_sums(sums, a, h, estimator)
+                entropy_from_sums(sums, a, h, kernel)
             },
         )
         .collect())
@@ -257,6 +433,11 @@ pub fn pool_entropy(
             points.len()
         )));
     }
+    if matches!(estimator, Estimator::Centred | Estimator::ChunkSpread) {
+        return Err(CoreError::Config(
+            "centred and chunk-spread need the chunks a pool comes from: use entropy_curve".into(),
+        ));
+    }
     let h = match estimator {
         Estimator::Official => 1.0,
         _ => check_bandwidth(bandwidth)?,
@@ -270,7 +451,7 @@ pub fn pool_entropy(
 fn entropy_from_sums(sums: &[f64], a: usize, h: f64, estimator: Estimator) -> f64 {
     let m = sums.len() as f64;
     match estimator {
-        Estimator::Paper => {
+        Estimator::Paper | Estimator::Centred => {
             let log_norm = m.ln() + 0.5 * a as f64 * (2.0 * std::f64::consts::PI * h * h).ln();
             sums.iter().map(|s| log_norm - s.ln()).sum::<f64>() / m
         }
@@ -285,6 +466,7 @@ fn entropy_from_sums(sums: &[f64], a: usize, h: f64, estimator: Estimator) -> f6
                 })
                 .sum::<f64>()
         }
+        Estimator::ChunkSpread => unreachable!("chunk-spread uses no kernel sums"),
     }
 }
 
@@ -683,13 +865,74 @@ mod tests {
     fn dataset_bandwidth_rules() {
         // One frame, N=2, K=1, A=1: values ±1 → σ = 1, n = 2, d = 1.
         let cs = ChunkSamples::new(vec![-1.0, 1.0], 1, 2, 1, 1).unwrap();
-        let scott = dataset_bandwidth(Bandwidth::Scott, [&cs]).unwrap();
+        let scott = dataset_bandwidth(Bandwidth::Scott, Estimator::Paper, [&cs]).unwrap();
         assert!((scott - 2f64.powf(-0.2)).abs() < 1e-12);
-        let silverman = dataset_bandwidth(Bandwidth::Silverman, [&cs]).unwrap();
+        let silverman = dataset_bandwidth(Bandwidth::Silverman, Estimator::Paper, [&cs]).unwrap();
         assert!((silverman - (2.0f64 * 3.0 / 4.0).powf(-0.2)).abs() < 1e-12);
         assert_eq!(
-            dataset_bandwidth(Bandwidth::Fixed(0.5), [&cs]).unwrap(),
+            dataset_bandwidth(Bandwidth::Fixed(0.5), Estimator::Paper, [&cs]).unwrap(),
             0.5
         );
+        // Centred: two frames (T=2) whose samples are ±1 around 0 and around 10 → σ = 1, not
+        // the raw values' σ ≈ 5.1.
+        let two = ChunkSamples::new(vec![-1.0, 1.0, 9.0, 11.0], 2, 2, 1, 1).unwrap();
+        let c = dataset_bandwidth(Bandwidth::Scott, Estimator::Centred, [&two]).unwrap();
+        assert!((c - 2f64.powf(-0.2)).abs() < 1e-12);
+        let raw = dataset_bandwidth(Bandwidth::Scott, Estimator::Paper, [&two]).unwrap();
+        assert!((raw - 26f64.sqrt() * 2f64.powf(-0.2)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn chunk_spread_by_hand() {
+        // T=2, N=2, K=1, A=2. Frame 0: samples (0, 0) and (2, 4) → variances 1 and 4;
+        // frame 1: identical samples → variance 0 (floored).
+        let cs =
+            ChunkSamples::new(vec![0.0, 0.0, 2.0, 4.0, 1.0, 1.0, 1.0, 1.0], 2, 2, 1, 2).unwrap();
+        let h = entropy_curve(&cs, &EntropyConfig::new(Estimator::ChunkSpread, 1.0)).unwrap();
+        let c = 0.5 * (2.0 * std::f64::consts::PI * std::f64::consts::E).ln();
+        assert!((h[0] - (c + 0.25 * (1f64.ln() + 4f64.ln()))).abs() < 1e-12);
+        assert!((h[1] - (c + 0.5 * SPREAD_FLOOR.ln())).abs() < 1e-9);
+        // The spread is the median over frames of the mean std: frames 1.5 and 0 → 0.75.
+        assert!((cs.sample_spread() - 0.75).abs() < 1e-12);
+        let one = cs.first_samples(1).unwrap();
+        assert_eq!(one.as_slice(), &[0.0, 0.0, 1.0, 1.0]);
+        assert!(entropy_curve(&one, &EntropyConfig::new(Estimator::ChunkSpread, 1.0)).is_err());
+        assert!(cs.first_samples(3).is_err());
+    }
+
+    #[test]
+    fn centred_removes_chunk_disagreement() {
+        // T=2, N=2, K=2, A=1. Chunk 0 predicts (t=0, t=1) = (±0.1, 5 ± 0.1); chunk 1 predicts
+        // t=1 as −3 ± 0.1. Frame 1's pool disagrees by 8 between chunks, but centred it is the
+        // four points ±0.1, ±0.1.
+        let cs =
+            ChunkSamples::new(vec![-0.1, 4.9, 0.1, 5.1, -3.1, 0.0, -2.9, 0.0], 2, 2, 2, 1).unwrap();
+        let h = entropy_curve(&cs, &EntropyConfig::new(Estimator::Centred, 0.5)).unwrap();
+        let want1 = pool_entropy(&[-0.1, 0.1, -0.1, 0.1], 4, Estimator::Paper, 0.5).unwrap();
+        let want0 = pool_entropy(&[-0.1, 0.1], 2, Estimator::Paper, 0.5).unwrap();
+        assert!((h[1] - want1).abs() < 1e-6 && (h[0] - want0).abs() < 1e-6);
+        let raw = episode_entropy(&cs, Estimator::Paper, 0.5).unwrap();
+        // Two far-apart clusters of the same shape: ln 2 more than one.
+        assert!((raw[1] - h[1] - 2f64.ln()).abs() < 1e-3, "{raw:?} vs {h:?}");
+        assert!(pool_entropy(&[0.0, 1.0], 2, Estimator::Centred, 1.0).is_err());
+    }
+
+    #[test]
+    fn pool_window_keeps_the_latest_chunks() {
+        // The same samples: with a window of 1 chunk, frame 1 pools only chunk 1's samples.
+        let cs =
+            ChunkSamples::new(vec![-0.1, 4.9, 0.1, 5.1, -3.1, 0.0, -2.9, 0.0], 2, 2, 2, 1).unwrap();
+        let cfg = EntropyConfig {
+            pool_chunks: Some(1),
+            ..EntropyConfig::new(Estimator::Paper, 0.5)
+        };
+        let h = entropy_curve(&cs, &cfg).unwrap();
+        let want = pool_entropy(&[-3.1, -2.9], 2, Estimator::Paper, 0.5).unwrap();
+        assert!((h[1] - want).abs() < 1e-6);
+        let zero = EntropyConfig {
+            pool_chunks: Some(0),
+            ..cfg
+        };
+        assert!(entropy_curve(&cs, &zero).is_err());
     }
 }

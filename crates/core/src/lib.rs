@@ -13,6 +13,8 @@
 //! 5. [`plan`]: each frame's accelerated target chunk (Algorithm 1 and the official walks),
 //!    geometric chunk sizing, and replicate-before-downsample.
 //!
+//! [`rates`] chooses r_low / r_high automatically (candidates, admission, the pick).
+//!
 //! [`awe`] is the AWE* waypoint baseline the comparison measures the method against.
 //!
 //! [`policy`] holds the interface the evaluation runner drives, shared by simulator and policies.
@@ -28,10 +30,13 @@ pub mod hdbscan;
 pub mod outliers;
 pub mod plan;
 pub mod policy;
+pub mod rates;
 pub mod segment;
 pub mod stats;
 
-pub use entropy::{episode_entropy, Bandwidth, ChunkSamples, Estimator};
+pub use entropy::{
+    entropy_curve, episode_entropy, Bandwidth, ChunkSamples, EntropyConfig, Estimator,
+};
 pub use error::CoreError;
 pub use hdbscan::{hdbscan, HdbscanConfig};
 pub use outliers::IsolationForestConfig;

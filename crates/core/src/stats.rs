@@ -43,6 +43,34 @@ pub fn mcnemar_exact(b: usize, c: usize) -> f64 {
     (2.0 * tail).min(1.0)
 }
 
+/// ROC AUC of `scores` for the frames flagged `positive`: the probability that a random
+/// positive scores higher than a random negative, ties counting ½ (the Mann–Whitney U statistic
+/// over n₊·n₋, from mid-ranks). None when either class is empty.
+pub fn roc_auc(scores: &[f64], positive: &[bool]) -> Option<f64> {
+    assert_eq!(scores.len(), positive.len(), "one flag per score");
+    let n_pos = positive.iter().filter(|&&p| p).count();
+    let n_neg = positive.len() - n_pos;
+    if n_pos == 0 || n_neg == 0 {
+        return None;
+    }
+    let mut order: Vec<usize> = (0..scores.len()).collect();
+    order.sort_by(|&a, &b| scores[a].total_cmp(&scores[b]));
+    let mut rank_sum = 0.0;
+    let mut i = 0;
+    while i < order.len() {
+        let mut j = i;
+        while j + 1 < order.len() && scores[order[j + 1]] == scores[order[i]] {
+            j += 1;
+        }
+        // Ranks i+1 ..= j+1 share their mean.
+        let mid = (i + j) as f64 / 2.0 + 1.0;
+        rank_sum += mid * order[i..=j].iter().filter(|&&k| positive[k]).count() as f64;
+        i = j + 1;
+    }
+    let u = rank_sum - (n_pos * (n_pos + 1)) as f64 / 2.0;
+    Some(u / (n_pos * n_neg) as f64)
+}
+
 fn ln_factorial(n: usize) -> f64 {
     (2..=n).map(|i| (i as f64).ln()).sum()
 }
@@ -79,5 +107,17 @@ mod tests {
         assert_eq!(mcnemar_exact(0, 0), 1.0);
         // 2 · Σ_{i ≤ 10} C(40, i) / 2^40 = 0.0022214337732… (exact integer sum).
         assert!((mcnemar_exact(10, 30) - 0.002_221_433_773_229_364).abs() < 1e-12);
+    }
+
+    #[test]
+    fn roc_auc_by_hand() {
+        // Positives 0.9, 0.4; negatives 0.5, 0.1, 0.4: pairs (0.9>0.5, 0.9>0.1, 0.9>0.4,
+        // 0.4<0.5, 0.4>0.1, 0.4=0.4 → ½) = 4.5 of 6.
+        let s = [0.9, 0.5, 0.4, 0.1, 0.4];
+        let p = [true, false, true, false, false];
+        assert!((roc_auc(&s, &p).unwrap() - 0.75).abs() < 1e-12);
+        assert_eq!(roc_auc(&[1.0, 2.0], &[true, false]), Some(0.0));
+        assert_eq!(roc_auc(&[1.0, 1.0], &[true, false]), Some(0.5));
+        assert_eq!(roc_auc(&[1.0, 2.0], &[true, true]), None);
     }
 }

@@ -50,6 +50,15 @@ pub struct TrainConfig {
     pub checkpoint_every: usize,
     /// Seed of the split, the batches, the latent noise and dropout.
     pub seed: u64,
+    /// KL warm-up: the KL weight rises linearly from 0 to its value over this many steps
+    /// (Bowman et al. 2016), so the decoder learns to read z before the penalty closes it.
+    /// 0 = off (ACT). Validation always uses the full weight.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub kl_anneal_steps: usize,
+}
+
+fn is_zero(v: &usize) -> bool {
+    *v == 0
 }
 
 impl Default for TrainConfig {
@@ -66,6 +75,7 @@ impl Default for TrainConfig {
             val_frames: 1024,
             checkpoint_every: 500,
             seed: 0,
+            kl_anneal_steps: 0,
         }
     }
 }
@@ -607,7 +617,7 @@ fn write_last(
 }
 
 /// The loss of one batch (`noise`: the CVAE's ε; `train` switches dropout).
-fn batch_loss(act: &Act, b: &Batch, noise: &Tensor, train: bool) -> ActLoss {
+fn batch_loss(act: &Act, b: &Batch, noise: &Tensor, train: bool, kl_scale: f64) -> ActLoss {
     let out = act.forward(
         &b.obs.state,
         b.obs.env_state.as_ref(),
@@ -617,7 +627,7 @@ fn batch_loss(act: &Act, b: &Batch, noise: &Tensor, train: bool) -> ActLoss {
         noise,
         train,
     );
-    act.loss(&out, &b.action, &b.action_is_pad)
+    act.loss(&out, &b.action, &b.action_is_pad, kl_scale)
 }
 
 fn validation_loss(
@@ -635,7 +645,10 @@ fn validation_loss(
     for part in frames.chunks(256) {
         let b = data.batch(part);
         let noise = normals(&mut rng, part.len(), act.config().latent_dim);
-        sum += batch_loss(act, &b, &noise, false).loss.double_value(&[]) * part.len() as f64;
+        sum += batch_loss(act, &b, &noise, false, 1.0)
+            .loss
+            .double_value(&[])
+            * part.len() as f64;
         n += part.len();
     }
     Some(sum / n as f64)
@@ -703,7 +716,11 @@ pub fn train(
         let noise = normals(&mut rng, frames.len(), act.config().latent_dim);
         act.seed_dropout(rng.gen());
         let b = data.batch(&frames);
-        let l = batch_loss(act, &b, &noise, true);
+        let kl_scale = match cfg.kl_anneal_steps {
+            0 => 1.0,
+            n => ((state.step + 1) as f64 / n as f64).min(1.0),
+        };
+        let l = batch_loss(act, &b, &noise, true, kl_scale);
         opt.zero_grad();
         l.loss.backward();
         opt.clip(cfg.grad_clip_norm);

@@ -91,7 +91,7 @@ fn forward_matches_lerobot() {
         assert!(max_diff(out.mu.as_ref().unwrap(), &t("mu")) < 1e-5);
         assert!(max_diff(out.log_sigma_x2.as_ref().unwrap(), &t("log_sigma_x2")) < 1e-5);
         assert!(max_diff(&out.chunk, &t("chunk_train")) < 1e-5);
-        let l = act.loss(&out, &t("action"), &pad);
+        let l = act.loss(&out, &t("action"), &pad, 1.0);
         assert!((l.l1 - t("l1_loss").double_value(&[0])).abs() < 1e-5);
         assert!((l.kld - t("kld_loss").double_value(&[0])).abs() < 1e-4);
         assert!((l.loss.double_value(&[]) - t("loss").double_value(&[0])).abs() < 1e-3);

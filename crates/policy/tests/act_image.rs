@@ -150,7 +150,7 @@ fn image_forward_matches_lerobot() {
         assert!(max_diff(out.log_sigma_x2.as_ref().unwrap(), &t("log_sigma_x2")) < 1e-5);
         let d = max_diff(&out.chunk, &t("chunk_train"));
         assert!(d < 1e-4, "train chunk differs by {d}");
-        let l = act.loss(&out, &t("action"), &pad);
+        let l = act.loss(&out, &t("action"), &pad, 1.0);
         assert!((l.l1 - t("l1_loss").double_value(&[0])).abs() < 1e-4);
         assert!((l.kld - t("kld_loss").double_value(&[0])).abs() < 1e-4);
         assert!((l.loss.double_value(&[]) - t("loss").double_value(&[0])).abs() < 1e-3);

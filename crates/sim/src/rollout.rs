@@ -27,7 +27,14 @@ pub struct EpisodeResult {
     pub official_len: Option<usize>,
     /// Highest reward seen.
     pub max_reward: u8,
+    /// Per executed step, the largest |qpos − commanded target| over the 12 arm joints after
+    /// the step (rad): how far the arms lag what they were told (not written to metrics.json).
+    #[serde(skip)]
+    pub tracking_error: Vec<f64>,
 }
+
+/// The arm joints of the 14-wide qpos / action (the grippers are 6 and 13).
+const ARM_JOINTS: [usize; 12] = [0, 1, 2, 3, 4, 5, 7, 8, 9, 10, 11, 12];
 
 /// `metrics.json` of an evaluation.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -140,6 +147,7 @@ fn run_episode(
         steps_to_success: None,
         official_len: None,
         max_reward: 0,
+        tracking_error: Vec::new(),
     };
     for t in 0..max_steps {
         if let Some(c) = video.as_deref_mut() {
@@ -160,6 +168,14 @@ fn run_episode(
         let step = env.step(&action)?;
         max_reward = max_reward.max(step.reward);
         obs = step.observation;
+        if action.len() == 14 {
+            result.tracking_error.push(
+                ARM_JOINTS
+                    .iter()
+                    .map(|&j| (obs.qpos[j] - action[j]).abs())
+                    .fold(0.0, f64::max),
+            );
+        }
         if step.reward == 4 {
             result = EpisodeResult {
                 success: true,
@@ -316,8 +332,19 @@ impl ReplayPolicy {
         }
         let targets =
             demospeedup_core::walk_rates(rates).map_err(|e| SimError::Input(e.to_string()))?;
+        Self::at_targets(actions, &targets)
+    }
+
+    /// The actions at the given source frames, one per control step (an accelerated walk).
+    pub fn at_targets(actions: &[Vec<f64>], targets: &[usize]) -> Result<Self, SimError> {
+        if let Some(&t) = targets.iter().find(|&&t| t >= actions.len()) {
+            return Err(SimError::Input(format!(
+                "replay target {t} past the episode's {} actions",
+                actions.len()
+            )));
+        }
         Ok(Self {
-            actions: targets.into_iter().map(|t| actions[t].clone()).collect(),
+            actions: targets.iter().map(|&t| actions[t].clone()).collect(),
         })
     }
 
@@ -387,6 +414,7 @@ mod tests {
             steps_to_success: steps,
             official_len: steps.map(|s| s - 1),
             max_reward: if steps.is_some() { 4 } else { 2 },
+            tracking_error: vec![],
         };
         let m = metrics(
             Task::TransferCube,

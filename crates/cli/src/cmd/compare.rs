@@ -286,11 +286,12 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
             let mut label = |g: &mut Graph| {
                 label_dir
                     .get_or_insert_with(|| {
-                        let req = cells::Label {
-                            proxy: origin.clone(),
-                            dataset: demos.clone(),
-                            labelling: st.labelling(seed, None),
-                        };
+                        let req = cells::Label::new(
+                            &origin,
+                            &demos,
+                            st.labelling(seed, None),
+                            &st.assets,
+                        );
                         g.add(
                             "label",
                             &req,

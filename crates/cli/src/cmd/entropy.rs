@@ -16,23 +16,15 @@ pub struct Args {
     /// Run directory to write `entropy.json` into.
     #[arg(long)]
     pub out: PathBuf,
-    /// `paper` (normalised KDE, resubstitution entropy), `official` (the released code), or
-    /// `paper-literal` (Eq. 2 as printed; inverted, for experiments).
+    /// `paper` (normalised KDE, resubstitution entropy), `official` (the released code),
+    /// `centred` (the KDE of each chunk's samples centred on their mean), `chunk-spread` (the
+    /// Gaussian entropy of the chunk predicted at t alone) or `paper-literal` (Eq. 2 as printed;
+    /// inverted, for experiments).
     #[arg(long, default_value = "paper", value_parser = |s: &str| super::parse_kebab::<Estimator>(s, &super::ESTIMATORS))]
     pub estimator: Estimator,
     /// Kernel bandwidth h: a number, or `scott` / `silverman` (computed once for the dataset).
     #[arg(long, default_value = "1.0")]
     pub bandwidth: String,
-}
-
-fn parse_bandwidth(s: &str) -> Result<Bandwidth> {
-    Ok(match s {
-        "scott" => Bandwidth::Scott,
-        "silverman" => Bandwidth::Silverman,
-        v => Bandwidth::Fixed(v.parse().with_context(|| {
-            format!("--bandwidth: expected a number, scott or silverman, found `{v}`")
-        })?),
-    })
 }
 
 /// `episode_<i>.npy` files by ascending i.
@@ -59,7 +51,8 @@ pub fn sample_files(dir: &Path) -> Result<Vec<(usize, PathBuf)>> {
     Ok(out)
 }
 
-fn load(path: &Path, expect: Option<(usize, usize, usize)>) -> Result<ChunkSamples> {
+/// One `episode_<i>.npy` as samples, its (N, K, A) checked against `expect`.
+pub fn load_samples(path: &Path, expect: Option<(usize, usize, usize)>) -> Result<ChunkSamples> {
     let arr = read_npy(path)?;
     let [t, n, k, a] = arr.shape[..] else {
         bail!(
@@ -85,8 +78,8 @@ fn load(path: &Path, expect: Option<(usize, usize, usize)>) -> Result<ChunkSampl
 
 pub fn run(args: Args) -> Result<()> {
     let files = sample_files(&args.samples)?;
-    let rule = parse_bandwidth(&args.bandwidth)?;
-    let first = load(&files[0].1, None)?;
+    let rule = super::parse_bandwidth(&args.bandwidth)?;
+    let first = load_samples(&files[0].1, None)?;
     let shape = (first.samples(), first.chunk(), first.action_dim());
     let h = match rule {
         Bandwidth::Fixed(h) => h,
@@ -94,14 +87,16 @@ pub fn run(args: Args) -> Result<()> {
             // A data-adaptive bandwidth is computed once over every episode: a first pass that
             // streams the files one at a time.
             let mut failure = None;
-            let stream = files.iter().map_while(|(_, p)| match load(p, Some(shape)) {
-                Ok(s) => Some(s),
-                Err(e) => {
-                    failure = Some(e);
-                    None
-                }
-            });
-            let h = dataset_bandwidth(rule, stream);
+            let stream = files
+                .iter()
+                .map_while(|(_, p)| match load_samples(p, Some(shape)) {
+                    Ok(s) => Some(s),
+                    Err(e) => {
+                        failure = Some(e);
+                        None
+                    }
+                });
+            let h = dataset_bandwidth(rule, args.estimator, stream);
             if let Some(e) = failure {
                 return Err(e);
             }
@@ -114,13 +109,14 @@ pub fn run(args: Args) -> Result<()> {
     for (i, p) in &files {
         let s = match cached.take() {
             Some(s) => s,
-            None => load(p, Some(shape))?,
+            None => load_samples(p, Some(shape))?,
         };
         let entropy =
             episode_entropy(&s, args.estimator, h).with_context(|| p.display().to_string())?;
         episodes.push(EpisodeEntropy {
             episode: *i,
             entropy,
+            spread: s.frame_spread(),
         });
         pb.inc(1);
     }

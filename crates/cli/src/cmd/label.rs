@@ -2,7 +2,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use demospeedup_core::{episode_entropy, Estimator, PrecisionRule};
+use demospeedup_core::entropy::dataset_bandwidth;
+use demospeedup_core::{episode_entropy, Bandwidth, ChunkSamples, Estimator, PrecisionRule};
 use demospeedup_data::npy::write_npy;
 use demospeedup_data::read_any;
 use demospeedup_policy::run::{load, Which};
@@ -35,12 +36,15 @@ pub struct Args {
     /// Seed of the latent samples.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Entropy estimator: `paper`, `official` or `paper-literal`.
+    /// Entropy estimator: `paper`, `official`, `centred`, `chunk-spread` or `paper-literal`
+    /// (`demospeedup entropy --help`).
     #[arg(long, default_value = "paper", value_parser = |s: &str| super::parse_kebab::<Estimator>(s, &super::ESTIMATORS))]
     pub estimator: Estimator,
-    /// Kernel bandwidth h in the proxy's normalised action units.
-    #[arg(long, default_value_t = 1.0)]
-    pub bandwidth: f64,
+    /// Kernel bandwidth h in the proxy's normalised action units: a number, or `scott` /
+    /// `silverman` (computed once over the whole dataset's samples, which are then held in
+    /// memory: ~T·N·K·A·4 bytes).
+    #[arg(long, default_value = "1.0")]
+    pub bandwidth: String,
     /// Also keep the samples as `samples/episode_<i>.npy` ([T, N, K, A]) for `demospeedup entropy`.
     #[arg(long)]
     pub save_samples: bool,
@@ -60,6 +64,13 @@ pub struct Args {
     /// rounded to ~3 significant digits — BENCHMARKS.md measures what that does to the labels).
     #[arg(long, default_value = "f32", value_parser = ["f32", "bf16"])]
     pub precision: String,
+    /// Choose r_low / r_high with `plan --auto` on the labelled demonstrations (replayed in the
+    /// simulator when they were recorded by `demospeedup record`) instead of `--r-low/--r-high`.
+    #[arg(long)]
+    pub auto_rates: bool,
+    /// With `--auto-rates`: the task assets of the simulator.
+    #[arg(long, default_value = "third_party/aloha-assets")]
+    pub assets: PathBuf,
     /// Threads for libtorch (default: all cores).
     #[arg(long)]
     pub threads: Option<i32>,
@@ -98,12 +109,27 @@ pub fn run(args: Args) -> Result<()> {
             args.proxy.display()
         );
     }
+    let rule = super::parse_bandwidth(&args.bandwidth)?;
     let k = proxy.act.config().chunk_size;
     let data = TrainingData::new(&ds, &proxy.norm, k, None)?;
     std::fs::create_dir_all(&args.out)?;
     let pb = crate::progress::bar(ds.total_frames() as u64, "label");
     let (mut sample_s, mut entropy_s) = (0.0, 0.0);
     let mut episodes = Vec::with_capacity(ds.episodes.len());
+    // A fixed h scores each episode as it is sampled; a dataset-wide one needs every sample
+    // first.
+    let mut held = Vec::new();
+    let mut score = |s: &ChunkSamples, h: f64, index: usize| -> Result<()> {
+        let t1 = Instant::now();
+        let entropy = episode_entropy(s, args.estimator, h)?;
+        entropy_s += t1.elapsed().as_secs_f64();
+        episodes.push(EpisodeEntropy {
+            episode: index,
+            entropy,
+            spread: s.frame_spread(),
+        });
+        Ok(())
+    };
     for (i, ep) in ds.episodes.iter().enumerate() {
         let t0 = Instant::now();
         let s = sample_episode(
@@ -125,22 +151,29 @@ pub fn run(args: Args) -> Result<()> {
                 s.as_slice(),
             )?;
         }
-        let t1 = Instant::now();
-        let entropy = episode_entropy(&s, args.estimator, args.bandwidth)?;
-        entropy_s += t1.elapsed().as_secs_f64();
-        episodes.push(EpisodeEntropy {
-            episode: ep.index,
-            entropy,
-        });
+        match rule {
+            Bandwidth::Fixed(h) => score(&s, h, ep.index)?,
+            _ => held.push((ep.index, s)),
+        }
         pb.inc(ep.len() as u64);
     }
     pb.finish_and_clear();
+    let h = match rule {
+        Bandwidth::Fixed(h) => h,
+        _ => {
+            let h = dataset_bandwidth(rule, args.estimator, held.iter().map(|(_, s)| s))?;
+            for (index, s) in &held {
+                score(s, h, *index)?;
+            }
+            h
+        }
+    };
     let estimator = super::kebab_name(args.estimator);
     write_json(
         &args.out.join("entropy.json"),
         &EntropyFile {
             estimator: estimator.clone(),
-            bandwidth: args.bandwidth,
+            bandwidth: h,
             chunk: k,
             samples_per_frame: args.samples,
             episodes,
@@ -149,7 +182,7 @@ pub fn run(args: Args) -> Result<()> {
     write_config(
         &args.out,
         "label",
-        &LabelToml::new(&args, &dataset, &estimator),
+        &LabelToml::new(&args, &dataset, &estimator, h),
     )?;
     let frames = ds.total_frames();
     super::record_metrics(
@@ -168,7 +201,7 @@ pub fn run(args: Args) -> Result<()> {
         ds.episodes.len(),
         args.samples,
         args.proxy.display(),
-        args.bandwidth
+        h
     );
     let has_truth = ds.episodes.iter().all(|e| e.phases.is_some());
     super::segment::run(super::segment::Args {
@@ -182,10 +215,12 @@ pub fn run(args: Args) -> Result<()> {
         seed: args.seed,
         truth: has_truth.then(|| dataset.clone()),
     })?;
-    super::plan::run(super::plan::Args::for_run(
-        args.out.clone(),
-        args.plan.clone(),
-    ))
+    super::plan::run(super::plan::Args {
+        auto: args.auto_rates,
+        dataset: args.auto_rates.then(|| dataset.clone()),
+        assets: args.assets.clone(),
+        ..super::plan::Args::for_run(args.out.clone(), args.plan.clone())
+    })
 }
 
 #[derive(Serialize)]
@@ -199,10 +234,13 @@ struct LabelToml<'a> {
     seed: u64,
     estimator: &'a str,
     bandwidth: f64,
+    /// `scott` / `silverman` when h was computed from the samples.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    bandwidth_rule: Option<&'a str>,
 }
 
 impl<'a> LabelToml<'a> {
-    fn new(a: &'a Args, dataset: &'a Path, estimator: &'a str) -> Self {
+    fn new(a: &'a Args, dataset: &'a Path, estimator: &'a str, h: f64) -> Self {
         Self {
             proxy: &a.proxy,
             dataset,
@@ -212,7 +250,12 @@ impl<'a> LabelToml<'a> {
             precision: &a.precision,
             seed: a.seed,
             estimator,
-            bandwidth: a.bandwidth,
+            bandwidth: h,
+            bandwidth_rule: a
+                .bandwidth
+                .parse::<f64>()
+                .is_err()
+                .then_some(a.bandwidth.as_str()),
         }
     }
 }

@@ -14,6 +14,7 @@ pub mod plan;
 pub mod record;
 pub mod segment;
 pub mod speed_test;
+pub mod study;
 pub mod train;
 
 use std::path::Path;
@@ -49,7 +50,25 @@ pub fn parse_size(flag: &str, text: &str) -> anyhow::Result<(usize, usize)> {
 }
 
 /// `--estimator` values.
-pub const ESTIMATORS: [&str; 3] = ["paper", "official", "paper-literal"];
+pub const ESTIMATORS: [&str; 5] = [
+    "paper",
+    "official",
+    "centred",
+    "chunk-spread",
+    "paper-literal",
+];
+
+/// `--bandwidth`: a number h, or `scott` / `silverman` (resolved once for the whole dataset).
+pub fn parse_bandwidth(s: &str) -> anyhow::Result<demospeedup_core::Bandwidth> {
+    use demospeedup_core::Bandwidth;
+    Ok(match s {
+        "scott" => Bandwidth::Scott,
+        "silverman" => Bandwidth::Silverman,
+        v => Bandwidth::Fixed(v.parse().map_err(|_| {
+            anyhow::anyhow!("--bandwidth: expected a number, scott or silverman, found `{v}`")
+        })?),
+    })
+}
 /// `--rule` values.
 pub const RULES: [&str; 3] = ["paper", "official-aloha", "official-bigym"];
 /// `--task` values.
@@ -89,6 +108,32 @@ pub fn load_model(
 
 /// The benchmark setting a dataset was recorded in (`summary.json` of `demospeedup record`),
 /// if it says.
+/// The task of a dataset recorded by `demospeedup record` (its summary.json), and its setting.
+pub fn recorded_task(
+    dataset: &Path,
+    flag: &str,
+) -> Result<(demospeedup_sim::Task, demospeedup_sim::Benchmark)> {
+    let summary: Value = crate::run::read_json(&dataset.join("summary.json")).map_err(|e| {
+        anyhow::anyhow!(
+            "{flag}: {} is not a dataset recorded by `demospeedup record` ({e})",
+            dataset.display()
+        )
+    })?;
+    let task = summary
+        .get("task")
+        .and_then(|t| serde_json::from_value(t.clone()).ok())
+        .ok_or_else(|| {
+            anyhow::anyhow!(
+                "{}/summary.json: field `task`: expected transfer_cube or insertion",
+                dataset.display()
+            )
+        })?;
+    Ok((
+        task,
+        recorded_benchmark(dataset).unwrap_or(demospeedup_sim::Benchmark::Standard),
+    ))
+}
+
 pub fn recorded_benchmark(dataset: &Path) -> Option<demospeedup_sim::Benchmark> {
     let v: Value = crate::run::read_json(&dataset.join("summary.json")).ok()?;
     serde_json::from_value(v.get("benchmark")?.clone()).ok()

@@ -33,6 +33,10 @@ pub struct Args {
     /// Seed of everything else (demonstrations, initialisation, batches, samples).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Choose DemoSpeedup's r_low / r_high automatically (`plan --auto`: every candidate's
+    /// accelerated demonstrations replayed in the simulator) instead of `--r-low/--r-high`.
+    #[arg(long)]
+    pub auto_rates: bool,
     #[command(flatten)]
     pub stages: Stages,
 }
@@ -144,6 +148,7 @@ impl Stages {
             steps: self.proxy_steps,
             training: self.training(seed)?,
             no_rbd: false,
+            proxy: Default::default(),
         })
     }
 
@@ -157,6 +162,7 @@ impl Stages {
             steps: self.fast_steps,
             training: self.training(seed)?,
             no_rbd,
+            proxy: Default::default(),
         })
     }
 
@@ -171,6 +177,7 @@ impl Stages {
             r_low: self.r_low,
             r_high: self.r_high,
             chunk,
+            auto_rates: false,
         }
     }
 
@@ -244,11 +251,15 @@ pub fn run(args: Args) -> Result<()> {
     lap("train_proxy", t);
 
     let t = Instant::now();
-    cells::Label {
-        proxy: proxy.clone(),
-        dataset: demos.clone(),
-        labelling: st.labelling(args.seed, args.fast_chunk),
-    }
+    cells::Label::new(
+        &proxy,
+        &demos,
+        cells::Labelling {
+            auto_rates: args.auto_rates,
+            ..st.labelling(args.seed, args.fast_chunk)
+        },
+        &st.assets,
+    )
     .ensure(&label)?;
     lap("label", t);
 
@@ -375,6 +386,8 @@ struct RunToml {
     quality: String,
     benchmark: String,
     seed: u64,
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    auto_rates: bool,
 }
 
 impl From<&Args> for RunToml {
@@ -404,6 +417,7 @@ impl From<&Args> for RunToml {
             quality: super::kebab_name(a.quality),
             benchmark: super::kebab_name(a.benchmark),
             seed: args.seed,
+            auto_rates: args.auto_rates,
         }
     }
 }

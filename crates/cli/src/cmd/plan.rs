@@ -48,9 +48,21 @@ pub struct Args {
     /// With `--contacts-from`: the task assets.
     #[arg(long, default_value = "third_party/aloha-assets")]
     pub assets: PathBuf,
-    /// With `--awe`: the demonstrations the entropy belongs to.
-    #[arg(long, requires = "awe")]
+    /// With `--awe` or `--auto`: the demonstrations the labels belong to.
+    #[arg(long)]
     pub dataset: Option<PathBuf>,
+    /// Choose r_low / r_high instead of taking them (README "Automatic rates"): every candidate
+    /// (1 ≤ r_low ≤ 3 < r_high ≤ 6, and constant 2–6) scored on `--dataset`, the fastest
+    /// admissible one picked; the scores and the pick go into plan.json and auto.json.
+    #[arg(long, requires = "dataset", conflicts_with = "awe")]
+    pub auto: bool,
+    /// With `--auto`: `sim` (replay each accelerated demonstration open loop in the simulator,
+    /// high-gain gripper: success within 4 points of the unaccelerated replay and precision
+    /// tracking within its 99th percentile) or `demos` (the demonstrator's per-phase speeds
+    /// only, for datasets without a simulator). Default: `sim` for datasets recorded by
+    /// `demospeedup record`, else `demos`.
+    #[arg(long, requires = "auto", value_parser = ["sim", "demos"])]
+    pub auto_by: Option<String>,
     /// With `--awe`: the speed-up η is bisected to (waypoints = frames / this).
     #[arg(long, default_value_t = 2.0, requires = "awe")]
     pub awe_speedup: f64,
@@ -67,6 +79,8 @@ impl Args {
             invert: false,
             awe: None,
             dataset: None,
+            auto: false,
+            auto_by: None,
             awe_speedup: 2.0,
             contacts_from: None,
             window: None,
@@ -152,24 +166,7 @@ fn require_empty(run: &Path, flag: &str) -> Result<()> {
 
 /// The contact oracle's labels of a recorded dataset, and what chose them (contacts.json).
 fn contact_labels(args: &Args, dataset: &Path) -> Result<(LabelsFile, serde_json::Value)> {
-    let summary: serde_json::Value =
-        read_json(&dataset.join("summary.json")).with_context(|| {
-            format!(
-                "--contacts-from: {} is not a dataset recorded by `demospeedup record`",
-                dataset.display()
-            )
-        })?;
-    let task: demospeedup_sim::Task = summary
-        .get("task")
-        .and_then(|t| serde_json::from_value(t.clone()).ok())
-        .with_context(|| {
-            format!(
-                "{}/summary.json: field `task`: expected transfer_cube or insertion",
-                dataset.display()
-            )
-        })?;
-    let benchmark =
-        super::recorded_benchmark(dataset).unwrap_or(demospeedup_sim::Benchmark::Standard);
+    let (task, benchmark) = super::recorded_task(dataset, "--contacts-from")?;
     // As `record` replays: normal gain, the recorded setting.
     let model = super::load_model(&args.assets, task, false, benchmark.dynamics())?;
     let ds = read_any(dataset)?;
@@ -280,6 +277,7 @@ fn awe(args: &Args, label_run: &Path, dataset: &Path) -> Result<()> {
         proxy_chunk,
         suggested_chunk: suggested,
         walk: "awe".into(),
+        auto: None,
         summary: PlanTotals {
             frames,
             steps,
@@ -325,9 +323,202 @@ fn awe(args: &Args, label_run: &Path, dataset: &Path) -> Result<()> {
     Ok(())
 }
 
+/// `--auto`: every candidate's score, and the pick.
+fn auto_rates(args: &Args, phases: &[Vec<Phase>], dataset: &Path) -> Result<AutoRates> {
+    use demospeedup_core::rates::{
+        candidates, pick, replay_admissible, velocity_limits, Admission, CandidateScore,
+    };
+    if args.options.walk != Walk::Paper {
+        bail!("--auto: the official walks hard-code r_low 2 and r_high 4; use --walk paper");
+    }
+    let ds = read_any(dataset)?;
+    if ds.episodes.len() != phases.len() {
+        bail!(
+            "{}: {} episodes, but the labels cover {}",
+            dataset.display(),
+            ds.episodes.len(),
+            phases.len()
+        );
+    }
+    let actions: Vec<Vec<Vec<f64>>> = ds
+        .episodes
+        .iter()
+        .map(|e| {
+            (0..e.len())
+                .map(|t| e.action.row(t).iter().map(|&v| v as f64).collect())
+                .collect()
+        })
+        .collect();
+    for (e, p) in ds.episodes.iter().zip(phases) {
+        if e.len() != p.len() {
+            bail!(
+                "{}: episode {} has {} frames, its labels {}",
+                dataset.display(),
+                e.index,
+                e.len(),
+                p.len()
+            );
+        }
+    }
+    let recorded = super::recorded_task(dataset, "--auto-by sim");
+    let by = match args.auto_by.as_deref() {
+        Some(b) => b.to_string(),
+        None if recorded.is_ok() => "sim".into(),
+        None => "demos".into(),
+    };
+    let config = |r_low, r_high| PlanConfig {
+        r_low,
+        r_high,
+        chunk: 3,
+        walk: Walk::Paper,
+    };
+    let speedup = |lo, hi| crate::stages::overall_speedup(phases, &config(lo, hi));
+    let (scores, reference) = if by == "sim" {
+        let (task, benchmark) = recorded?;
+        let dynamics = benchmark.dynamics();
+        let normal = super::load_model(&args.assets, task, false, dynamics)?;
+        let high = super::load_model(&args.assets, task, true, dynamics)?;
+        let poses: Vec<Vec<f64>> = ds
+            .episodes
+            .iter()
+            .map(|e| {
+                demospeedup_sim::ReplayPolicy::initial_pose(e).with_context(|| {
+                    format!(
+                        "{}: episode {}: field `env_state`: expected the recorded object pose",
+                        dataset.display(),
+                        e.index
+                    )
+                })
+            })
+            .collect::<Result<_>>()?;
+        let budget = task.episode_len();
+        // Replays of each episode's walk; the tracking errors of the steps whose target is
+        // precision (all steps with `precision_only` false).
+        let replay = |model: &demospeedup_sim::AlohaModel,
+                      walks: &[Vec<usize>],
+                      precision_only: bool|
+         -> Result<(f64, f64)> {
+            let policies: Vec<demospeedup_sim::ReplayPolicy> = walks
+                .iter()
+                .zip(&actions)
+                .map(|(w, a)| demospeedup_sim::ReplayPolicy::at_targets(a, w))
+                .collect::<Result<_, _>>()?;
+            let make = |i: usize| -> Result<Box<dyn demospeedup_core::policy::Policy>, String> {
+                Ok(Box::new(policies[i].clone()))
+            };
+            let results = demospeedup_sim::rollout::evaluate(model, &make, &poses, budget, None)?;
+            let success =
+                results.iter().filter(|r| r.success).count() as f64 / results.len().max(1) as f64;
+            let errors: Vec<f64> = results
+                .iter()
+                .zip(walks.iter().zip(phases))
+                .flat_map(|(r, (w, p))| {
+                    r.tracking_error
+                        .iter()
+                        .zip(w)
+                        .filter(move |(_, &t)| !precision_only || p[t] == Phase::Precision)
+                        .map(|(e, _)| *e)
+                })
+                .collect();
+            let p99 = if errors.is_empty() {
+                0.0
+            } else {
+                demospeedup_core::stats::percentile(&errors, 99.0)
+            };
+            Ok((success, p99))
+        };
+        let identity: Vec<Vec<usize>> = actions.iter().map(|a| (0..a.len()).collect()).collect();
+        let (ref_success, ref_p99) = replay(&normal, &identity, false)?;
+        let pb = crate::progress::bar(candidates().len() as u64, "auto rates");
+        let mut scores = Vec::new();
+        for (lo, hi) in candidates() {
+            let cfg = config(lo, hi);
+            let walks: Vec<Vec<usize>> = phases
+                .iter()
+                .map(|p| {
+                    demospeedup_core::plan::walk_from(p, 0, &cfg, usize::MAX)
+                        .into_iter()
+                        .filter(|&t| t < p.len())
+                        .collect()
+                })
+                .collect();
+            let (success, tracking_p99) = replay(&high, &walks, true)?;
+            scores.push(CandidateScore {
+                r_low: lo,
+                r_high: hi,
+                speedup: speedup(lo, hi),
+                admission: Admission::Replay {
+                    success,
+                    tracking_p99,
+                },
+                admissible: replay_admissible(success, tracking_p99, ref_success, ref_p99, 0.04),
+            });
+            pb.inc(1);
+        }
+        pb.finish_and_clear();
+        (
+            scores,
+            serde_json::json!({"success": ref_success, "tracking_p99": ref_p99, "gripper": "normal", "benchmark": super::kebab_name(benchmark)}),
+        )
+    } else {
+        let (max_lo, max_hi) = velocity_limits(&actions, phases, 95.0);
+        // The rule's own pair is a candidate too: it passes by construction when no grid
+        // point does (a demonstrator whose casual motion has little speed headroom).
+        let own = (max_lo, max_hi.max(max_lo));
+        let mut grid = candidates();
+        if !grid.contains(&own) {
+            grid.push(own);
+        }
+        let scores = grid
+            .into_iter()
+            .map(|(lo, hi)| CandidateScore {
+                r_low: lo,
+                r_high: hi,
+                speedup: speedup(lo, hi),
+                admission: Admission::Velocity {
+                    max_r_low: max_lo,
+                    max_r_high: max_hi,
+                },
+                admissible: lo <= max_lo && hi <= max_hi,
+            })
+            .collect();
+        (
+            scores,
+            serde_json::json!({"quantile": 95.0, "max_r_low": max_lo, "max_r_high": max_hi}),
+        )
+    };
+    let Some(i) = pick(&scores) else {
+        bail!(
+            "--auto: no candidate passed the {by} test (reference {reference}); pass --r-low / --r-high"
+        );
+    };
+    Ok(AutoRates {
+        by,
+        r_low: scores[i].r_low,
+        r_high: scores[i].r_high,
+        reference,
+        candidates: scores,
+    })
+}
+
+/// What `--auto` chose and why (in plan.json and auto.json).
+#[derive(Serialize, serde::Deserialize, Clone, Debug)]
+pub struct AutoRates {
+    /// `sim` or `demos`.
+    pub by: String,
+    pub r_low: usize,
+    pub r_high: usize,
+    /// The unaccelerated replay (sim) or the speed rule's limits (demos).
+    pub reference: serde_json::Value,
+    pub candidates: Vec<demospeedup_core::rates::CandidateScore>,
+}
+
 pub fn run(args: Args) -> Result<()> {
     if let (Some(l), Some(d)) = (&args.awe, &args.dataset) {
         return awe(&args, l, d);
+    }
+    if args.awe.is_some() {
+        bail!("--awe: pass --dataset D (the demonstrations the entropy belongs to)");
     }
     let mut contacts = None;
     let labels: LabelsFile = match (&args.phases_from, &args.contacts_from) {
@@ -354,9 +545,18 @@ pub fn run(args: Args) -> Result<()> {
         None => read_json::<EntropyFile>(&require(&args.run, "entropy.json", "entropy")?)?.chunk,
     };
     let phases: Vec<Vec<_>> = labels.episodes.iter().map(|e| e.labels.clone()).collect();
+    let auto = match (&args.dataset, args.auto) {
+        (Some(d), true) => Some(auto_rates(&args, &phases, d)?),
+        _ => None,
+    };
+    let (r_low, r_high) = auto
+        .as_ref()
+        .map_or((args.options.r_low, args.options.r_high), |a| {
+            (a.r_low, a.r_high)
+        });
     let probe = PlanConfig {
-        r_low: args.options.r_low,
-        r_high: args.options.r_high,
+        r_low,
+        r_high,
         chunk: 3,
         walk: args.options.walk,
     };
@@ -390,13 +590,17 @@ pub fn run(args: Args) -> Result<()> {
         precision_share: prec_w / frames.max(1) as f64,
     };
     let walk = super::kebab_name(args.options.walk);
+    if let Some(a) = &auto {
+        write_json(&args.run.join("auto.json"), a)?;
+    }
     let file = PlanFile {
-        r_low: args.options.r_low,
-        r_high: args.options.r_high,
+        r_low,
+        r_high,
         chunk: config.chunk,
         proxy_chunk,
         suggested_chunk: suggested,
         walk: walk.clone(),
+        auto: auto.clone(),
         episodes: labels
             .episodes
             .iter()
@@ -417,6 +621,8 @@ pub fn run(args: Args) -> Result<()> {
         chunk: usize,
         proxy_chunk: usize,
         walk: &'a str,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        auto: Option<&'a str>,
     }
     write_config(
         &args.run,
@@ -429,18 +635,19 @@ pub fn run(args: Args) -> Result<()> {
                 .as_ref()
                 .and_then(|c| c["window"].as_u64())
                 .map(|w| w as usize),
-            r_low: args.options.r_low,
-            r_high: args.options.r_high,
+            r_low,
+            r_high,
             chunk: config.chunk,
             proxy_chunk,
             walk: &walk,
+            auto: auto.as_ref().map(|a| a.by.as_str()),
         },
     )?;
     let t = &file.summary;
     super::record_metrics(
         &args.run,
         "plan",
-        serde_json::json!({"speedup": t.speedup, "mean_stride": t.mean_stride, "precision_share": t.precision_share, "chunk": config.chunk, "suggested_chunk": suggested, "proxy_chunk": proxy_chunk, "frames": t.frames, "steps": t.steps}),
+        serde_json::json!({"r_low": r_low, "r_high": r_high, "speedup": t.speedup, "mean_stride": t.mean_stride, "precision_share": t.precision_share, "chunk": config.chunk, "suggested_chunk": suggested, "proxy_chunk": proxy_chunk, "frames": t.frames, "steps": t.steps}),
     )?;
     println!(
         "plan: speed-up {:.2}× ({} source frames in {} steps), mean stride {:.2}, precision {:.1} %, K = {} (suggested {suggested} from K_proxy {proxy_chunk}) → {}",

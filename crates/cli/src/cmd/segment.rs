@@ -109,6 +109,9 @@ pub fn run(args: Args) -> Result<()> {
             &s.labels,
             &s.outliers,
             tr,
+            (!e.spread.is_empty())
+                .then(|| demospeedup_core::stats::zscore(&e.spread))
+                .as_deref(),
         )?;
         pb.inc(1);
     }

@@ -36,6 +36,12 @@ pub struct Args {
     /// KL weight of the loss.
     #[arg(long)]
     pub kl_weight: Option<f64>,
+    /// Free bits λ: nats per latent dimension the KL term does not charge (0 = off, as ACT).
+    #[arg(long, default_value_t = 0.0)]
+    pub kl_free_bits: f64,
+    /// KL warm-up steps: the KL weight rises linearly from 0 over this many steps (0 = off).
+    #[arg(long, default_value_t = 0)]
+    pub kl_anneal_steps: usize,
     /// Gradient steps.
     #[arg(long, default_value_t = 4000)]
     pub steps: usize,
@@ -138,6 +144,13 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(w) = args.kl_weight {
         config.kl_weight = w;
     }
+    if !(args.kl_free_bits.is_finite() && args.kl_free_bits >= 0.0) {
+        bail!(
+            "--kl-free-bits: expected a number ≥ 0, found {}",
+            args.kl_free_bits
+        );
+    }
+    config.kl_free_bits = args.kl_free_bits;
     let spec = norm.spec();
     let plan_vec: Option<Vec<demospeedup_core::EpisodePlan>> = plans
         .as_ref()
@@ -160,6 +173,7 @@ pub fn run(args: Args) -> Result<()> {
         val_every: args.val_every,
         checkpoint_every: args.checkpoint_every,
         seed: args.seed,
+        kl_anneal_steps: args.kl_anneal_steps,
         ..TrainConfig::default()
     };
     let file = PolicyFile {
@@ -305,6 +319,10 @@ struct TrainToml {
     preset: String,
     chunk: Option<usize>,
     kl_weight: Option<f64>,
+    #[serde(skip_serializing_if = "is_zero")]
+    kl_free_bits: f64,
+    #[serde(skip_serializing_if = "is_zero_steps")]
+    kl_anneal_steps: usize,
     steps: usize,
     batch_size: usize,
     lr: f64,
@@ -321,6 +339,14 @@ struct TrainToml {
     seed: u64,
 }
 
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+fn is_zero_steps(v: &usize) -> bool {
+    *v == 0
+}
+
 impl From<&Args> for TrainToml {
     fn from(a: &Args) -> Self {
         Self {
@@ -329,6 +355,8 @@ impl From<&Args> for TrainToml {
             preset: super::kebab_name(a.preset),
             chunk: a.chunk,
             kl_weight: a.kl_weight,
+            kl_free_bits: a.kl_free_bits,
+            kl_anneal_steps: a.kl_anneal_steps,
             steps: a.steps,
             batch_size: a.batch_size,
             lr: a.lr,

@@ -53,6 +53,11 @@ pub struct ActConfig {
     pub dropout: f64,
     /// Weight of the KL term of the loss.
     pub kl_weight: f64,
+    /// Free bits λ (nats per latent dimension, Kingma et al. 2016): the loss's KL term is
+    /// `Σ_d max(λ, KL_d)` with KL_d the batch mean of dimension d, so the first λ nats a
+    /// dimension carries cost nothing and the latent is not pushed to collapse. 0 = off (ACT).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub kl_free_bits: f64,
     /// Image backbone (only `resnet18` is built).
     #[serde(default = "resnet18")]
     pub vision_backbone: String,
@@ -64,6 +69,10 @@ pub struct ActConfig {
     /// scratch. Read once when training starts; the checkpoint holds the trained weights.
     #[serde(default)]
     pub pretrained_backbone_weights: Option<std::path::PathBuf>,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 fn resnet18() -> String {
@@ -87,6 +96,7 @@ impl ActConfig {
                 latent_dim: 32,
                 dropout: 0.1,
                 kl_weight: 10.0,
+                kl_free_bits: 0.0,
                 vision_backbone: resnet18(),
                 replace_final_stride_with_dilation: false,
                 pretrained_backbone_weights: None,

@@ -508,20 +508,38 @@ impl Act {
     }
 
     /// LeRobot's loss: L1 over unpadded targets averaged over every element, plus
-    /// `kl_weight` × the batch-mean KL divergence (summed over latent dimensions).
-    pub fn loss(&self, out: &ActOutput, action: &Tensor, action_is_pad: &Tensor) -> ActLoss {
+    /// `kl_scale · kl_weight` × the batch-mean KL divergence (summed over latent dimensions;
+    /// with free bits, each dimension's batch mean floored at λ first). `kl_scale` is the KL
+    /// warm-up factor of the step (1 = none). [`ActLoss::kld`] is the raw KL either way.
+    pub fn loss(
+        &self,
+        out: &ActOutput,
+        action: &Tensor,
+        action_is_pad: &Tensor,
+        kl_scale: f64,
+    ) -> ActLoss {
         let keep = action_is_pad
             .to_kind(Kind::Bool)
             .logical_not()
             .unsqueeze(-1)
             .to_kind(Kind::Float);
         let l1 = ((action - &out.chunk).abs() * keep).mean(Kind::Float);
+        let weight = self.config.kl_weight * kl_scale;
         let (loss, kld) = match (&out.mu, &out.log_sigma_x2) {
             (Some(mu), Some(ls)) => {
-                let kld = ((ls + 1.0 - mu.pow_tensor_scalar(2) - ls.exp()) * -0.5)
+                let per_dim = (ls + 1.0 - mu.pow_tensor_scalar(2) - ls.exp()) * -0.5;
+                let kld = per_dim
                     .sum_dim_intlist(-1, false, Kind::Float)
                     .mean(Kind::Float);
-                (&l1 + &kld * self.config.kl_weight, kld.double_value(&[]))
+                let penalty = if self.config.kl_free_bits > 0.0 {
+                    per_dim
+                        .mean_dim(0, false, Kind::Float)
+                        .clamp_min(self.config.kl_free_bits)
+                        .sum(Kind::Float)
+                } else {
+                    kld.shallow_clone()
+                };
+                (&l1 + &penalty * weight, kld.double_value(&[]))
             }
             _ => (l1.shallow_clone(), 0.0),
         };

@@ -1,0 +1,624 @@
+//! `demospeedup study labels`: how well each proxy × estimator × segmentation variant's labels
+//! find the recorded precision phases (issue "labels that find the precision phases").
+//!
+//! Per seed it records demonstrations, trains each proxy variant, samples every proxy once
+//! (N = `--samples`, kept on disk: the N = 10 variants take the first 10 samples of each frame,
+//! which is exactly what N = 10 would have drawn), then re-estimates and re-segments in
+//! process. The cells are named by a hash of their request (as `compare`'s), so a re-run skips
+//! what is finished and a proxy variant shared with a comparison is not trained twice.
+//!
+//! The default seeds are 100–102: *selection* demonstrations, disjoint from the seeds the
+//! comparison reports (0–2), so a default chosen here is not chosen on what the table reports.
+//! No rollout is run: the labels are scored against the recorder's phases only.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use demospeedup_core::entropy::dataset_bandwidth;
+use demospeedup_core::{
+    entropy_curve, Bandwidth, ChunkSamples, EntropyConfig, Estimator, HdbscanConfig,
+    IsolationForestConfig, Phase, PlanConfig, PrecisionRule, SegmentConfig, Walk,
+};
+use demospeedup_data::read_any;
+use demospeedup_policy::run::Which;
+use rayon::prelude::*;
+use serde::Serialize;
+use serde_json::Value;
+
+use super::entropy::{load_samples, sample_files};
+use super::pipeline::Stages;
+use crate::cells::{self, ProxyOptions};
+use crate::run::{read_json, write_json};
+
+#[derive(clap::Subcommand)]
+pub enum Study {
+    /// Labels against the recorded phases, for proxy, estimator and segmentation variants.
+    Labels(LabelsArgs),
+}
+
+pub fn run(study: Study) -> Result<()> {
+    match study {
+        Study::Labels(a) => labels(a),
+    }
+}
+
+/// The proxy variants (`--proxies`).
+pub const PROXIES: [&str; 7] = [
+    "default",
+    "kl-1",
+    "kl-0.1",
+    "free-bits",
+    "anneal",
+    "no-env-state",
+    "long",
+];
+
+#[derive(clap::Args)]
+pub struct LabelsArgs {
+    /// Study folder: `cells/`, `study.json`, `study.md`, `results/` (small JSON per seed).
+    #[arg(long, default_value = "runs/study/labels")]
+    pub out: PathBuf,
+    /// `transfer_cube` or `insertion`.
+    #[arg(long, default_value = "transfer_cube", value_parser = |s: &str| super::parse_kebab::<demospeedup_sim::Task>(s, &super::TASKS))]
+    pub task: demospeedup_sim::Task,
+    /// Comma-separated seeds of the demonstrations and proxies (default: the selection seeds,
+    /// never the comparison's 0–2).
+    #[arg(long, value_delimiter = ',', default_value = "100,101,102")]
+    pub seeds: Vec<u64>,
+    /// Comma-separated proxy variants: default (ACT, kl 10), kl-1, kl-0.1, free-bits (λ 0.25
+    /// nats per latent dimension), anneal (KL warm-up over the first half), no-env-state, long
+    /// (twice the steps). Default: all but long.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "default,kl-1,kl-0.1,free-bits,anneal,no-env-state"
+    )]
+    pub proxies: Vec<String>,
+    /// Comma-separated proxy checkpoints to label with: best, last.
+    #[arg(long, value_delimiter = ',', default_value = "best,last")]
+    pub checkpoints: Vec<String>,
+    /// Samples per frame drawn and kept; the estimators are scored at `--samples` (N, as in
+    /// `run`) and at this larger N.
+    #[arg(long, default_value_t = 30)]
+    pub max_samples: usize,
+    #[command(flatten)]
+    pub stages: Stages,
+}
+
+/// One proxy variant's training request.
+fn proxy_options(name: &str, steps: usize) -> Result<(ProxyOptions, usize)> {
+    let d = ProxyOptions::default();
+    Ok(match name {
+        "default" => (d, steps),
+        "kl-1" => (
+            ProxyOptions {
+                kl_weight: Some(1.0),
+                ..d
+            },
+            steps,
+        ),
+        "kl-0.1" => (
+            ProxyOptions {
+                kl_weight: Some(0.1),
+                ..d
+            },
+            steps,
+        ),
+        "free-bits" => (
+            ProxyOptions {
+                kl_free_bits: 0.25,
+                ..d
+            },
+            steps,
+        ),
+        "anneal" => (
+            ProxyOptions {
+                kl_anneal_steps: (steps / 2).max(1),
+                ..d
+            },
+            steps,
+        ),
+        "no-env-state" => (
+            ProxyOptions {
+                no_env_state: true,
+                ..d
+            },
+            steps,
+        ),
+        "long" => (d, 2 * steps),
+        other => bail!(
+            "--proxies: unknown variant `{other}` (expected one of {})",
+            PROXIES.join(", ")
+        ),
+    })
+}
+
+/// An entropy variant: the estimate, its bandwidth, the samples per frame and the pool.
+#[derive(Clone, Serialize)]
+pub struct EstimatorVariant {
+    pub name: String,
+    pub estimator: Estimator,
+    pub bandwidth: Bandwidth,
+    pub samples: usize,
+    pub pool_chunks: Option<usize>,
+}
+
+/// The estimators the study scores at N = `samples` and, if more were drawn, at N = `max`
+/// (named `…-n<max>`). `pooled` is `label`'s default today.
+pub fn estimator_variants(samples: usize, max_samples: usize) -> Vec<EstimatorVariant> {
+    let v = |name: &str, estimator, bandwidth, samples, pool_chunks| EstimatorVariant {
+        name: name.into(),
+        estimator,
+        bandwidth,
+        samples,
+        pool_chunks,
+    };
+    let fixed = Bandwidth::Fixed(1.0);
+    let n = samples.min(max_samples);
+    let mut out = vec![
+        v("pooled", Estimator::Paper, fixed, n, None),
+        v("pooled-scott", Estimator::Paper, Bandwidth::Scott, n, None),
+        v("pooled-window5", Estimator::Paper, fixed, n, Some(5)),
+        v("official", Estimator::Official, fixed, n, None),
+        v(
+            "centred-scott",
+            Estimator::Centred,
+            Bandwidth::Scott,
+            n,
+            None,
+        ),
+        v("chunk-spread", Estimator::ChunkSpread, fixed, n, None),
+    ];
+    if max_samples > n {
+        let m = max_samples;
+        out.extend([
+            v(&format!("pooled-n{m}"), Estimator::Paper, fixed, m, None),
+            v(
+                &format!("centred-scott-n{m}"),
+                Estimator::Centred,
+                Bandwidth::Scott,
+                m,
+                None,
+            ),
+            v(
+                &format!("chunk-spread-n{m}"),
+                Estimator::ChunkSpread,
+                fixed,
+                m,
+                None,
+            ),
+        ]);
+    }
+    out
+}
+
+/// A segmentation variant.
+#[derive(Clone, Copy, Serialize)]
+pub struct SegmentVariant {
+    pub name: &'static str,
+    pub rule: PrecisionRule,
+    pub min_cluster_size: usize,
+    pub isolation_forest: bool,
+}
+
+/// The segmentations the study scores (`paper` is `label`'s default).
+pub fn segment_variants() -> Vec<SegmentVariant> {
+    let v = |name, rule, min_cluster_size, isolation_forest| SegmentVariant {
+        name,
+        rule,
+        min_cluster_size,
+        isolation_forest,
+    };
+    vec![
+        v("paper", PrecisionRule::Paper, 5, true),
+        v("paper-mcs10", PrecisionRule::Paper, 10, true),
+        v("paper-mcs20", PrecisionRule::Paper, 20, true),
+        v("paper-no-outliers", PrecisionRule::Paper, 5, false),
+        v("official-aloha", PrecisionRule::OfficialAloha, 5, false),
+    ]
+}
+
+/// One scored variant of one seed.
+#[derive(Serialize, Clone)]
+pub struct Row {
+    pub seed: u64,
+    pub proxy: String,
+    pub checkpoint: String,
+    pub estimator: String,
+    pub segmentation: String,
+    /// Mean over episodes of the precision-class F1 against the recorded phases.
+    pub precision_f1: f64,
+    /// Mean over episodes of the ROC AUC of −entropy for the recorded precision frames.
+    pub auc: Option<f64>,
+    /// Share of frames labelled precision (the recorded share is `true_share`).
+    pub precision_share: f64,
+    pub true_share: f64,
+    /// Source frames per executed step of the walk from frame 0 (r_low / r_high of the run).
+    pub planned_speedup: f64,
+    /// The proxy's training KL at the labelled checkpoint (nats, summed over latent dims).
+    pub proxy_kl: Option<f64>,
+    /// Median over frames of the mean std over the N samples of chunk t (normalised units).
+    pub sample_spread: f64,
+    pub bandwidth: f64,
+}
+
+/// How one variant's curves and labels match the recorded phases.
+pub struct Scores {
+    /// Mean over episodes of the precision-class F1.
+    pub f1: f64,
+    /// Mean over episodes of the ROC AUC of −entropy for precision frames.
+    pub auc: Option<f64>,
+    /// Share of frames labelled precision.
+    pub share: f64,
+    /// Source frames per executed step of the walk from frame 0.
+    pub speedup: f64,
+}
+
+/// Scores one variant against the recorded phases.
+pub fn score(
+    curves: &[Vec<f64>],
+    labels: &[Vec<Phase>],
+    truth: &[Vec<Phase>],
+    plan: &PlanConfig,
+) -> Scores {
+    let n = labels.len().max(1) as f64;
+    let f1 = labels
+        .iter()
+        .zip(truth)
+        .map(|(l, t)| crate::stages::precision_f1(l, t))
+        .sum::<f64>()
+        / n;
+    let aucs: Vec<f64> = curves
+        .iter()
+        .zip(truth)
+        .filter_map(|(c, t)| crate::stages::precision_auc(c, t))
+        .collect();
+    Scores {
+        f1,
+        auc: (!aucs.is_empty()).then(|| aucs.iter().sum::<f64>() / aucs.len() as f64),
+        share: precision_share(labels),
+        speedup: crate::stages::overall_speedup(labels, plan),
+    }
+}
+
+/// Share of frames that are precision.
+pub fn precision_share(labels: &[Vec<Phase>]) -> f64 {
+    let frames: usize = labels.iter().map(Vec::len).sum();
+    labels
+        .iter()
+        .flatten()
+        .filter(|&&p| p == Phase::Precision)
+        .count() as f64
+        / frames.max(1) as f64
+}
+
+fn labels(args: LabelsArgs) -> Result<()> {
+    let st = &args.stages;
+    st.check()?;
+    if args.seeds.is_empty() {
+        bail!("--seeds: expected at least one seed");
+    }
+    if args.stages.samples < 2 || args.max_samples < args.stages.samples {
+        bail!(
+            "--samples / --max-samples: the spread estimators need 2 ≤ N ≤ max, found {} and {}",
+            args.stages.samples,
+            args.max_samples
+        );
+    }
+    let checkpoints: Vec<Which> = args
+        .checkpoints
+        .iter()
+        .map(|c| super::parse_kebab::<Which>(c, &["best", "last"]))
+        .collect::<Result<_, _>>()
+        .map_err(|e| anyhow::anyhow!("--checkpoints: {e}"))?;
+    let proxies: Vec<(String, ProxyOptions, usize)> = args
+        .proxies
+        .iter()
+        .map(|p| proxy_options(p, st.proxy_steps).map(|(o, s)| (p.clone(), o, s)))
+        .collect::<Result<_>>()?;
+    let root = args.out.join("cells");
+    let cell = |kind: &str, req: &dyn erased::Request| root.join(format!("{kind}-{}", req.hash()));
+    let plan = PlanConfig {
+        r_low: st.r_low,
+        r_high: st.r_high,
+        chunk: st.chunk,
+        walk: Walk::Paper,
+    };
+    let total = args.seeds.len() * proxies.len() * checkpoints.len();
+    let mut done = 0;
+    let mut rows = Vec::new();
+    for &seed in &args.seeds {
+        let rec = st.record(args.task, seed)?;
+        let demos = cell("demos", &rec);
+        rec.ensure(&demos)?;
+        let ds = read_any(&demos)?;
+        let truth: Vec<Vec<Phase>> = ds
+            .episodes
+            .iter()
+            .map(|e| {
+                e.phases.clone().with_context(|| {
+                    format!(
+                        "{}: episode {} has no recorded phases",
+                        demos.display(),
+                        e.index
+                    )
+                })
+            })
+            .collect::<Result<_>>()?;
+        let mut seed_rows = Vec::new();
+        for (name, options, steps) in &proxies {
+            let train = cells::Train {
+                proxy: *options,
+                steps: *steps,
+                ..st.origin(&demos, seed)?
+            };
+            let proxy = cell("train", &train);
+            println!("study: seed {seed} · proxy {name} → {}", proxy.display());
+            train.ensure(&proxy, &format!("train proxy {name}"))?;
+            let state: Value = read_json(&proxy.join("checkpoints/last/state.json"))?;
+            for &which in &checkpoints {
+                done += 1;
+                println!(
+                    "study: {done}/{total} · seed {seed} · proxy {name} · {}",
+                    super::kebab_name(which)
+                );
+                let label = cells::Label {
+                    checkpoint: which,
+                    save_samples: true,
+                    ..cells::Label::new(
+                        &proxy,
+                        &demos,
+                        cells::Labelling {
+                            samples: args.max_samples,
+                            ..st.labelling(seed, None)
+                        },
+                        &st.assets,
+                    )
+                };
+                let dir = cell("label", &label);
+                label.ensure(&dir)?;
+                let kl = proxy_kl(&state, which);
+                seed_rows.extend(score_cell(
+                    &dir.join("samples"),
+                    &truth,
+                    &plan,
+                    (st.samples, args.max_samples),
+                    seed,
+                    name,
+                    which,
+                    kl,
+                )?);
+            }
+            // Written after every proxy, so a long study shows (and keeps) what it has.
+            write_seed_results(&args, seed, &seed_rows)?;
+            let so_far: Vec<Row> = rows.iter().chain(&seed_rows).cloned().collect();
+            write_tables(&args, &so_far)?;
+        }
+        rows.extend(seed_rows);
+    }
+    print!("{}", write_tables(&args, &rows)?);
+    Ok(())
+}
+
+/// `study.json` and `study.md`; returns the Markdown.
+fn write_tables(args: &LabelsArgs, rows: &[Row]) -> Result<String> {
+    let md = markdown(args, rows);
+    write_json(
+        &args.out.join("study.json"),
+        &serde_json::json!({"task": args.task.name(), "benchmark": super::kebab_name(args.stages.benchmark), "seeds": args.seeds, "rows": rows}),
+    )?;
+    std::fs::write(args.out.join("study.md"), &md)?;
+    Ok(md)
+}
+
+/// Hashing a request through a trait object, so `cell` takes any stage request.
+mod erased {
+    pub trait Request {
+        fn hash(&self) -> String;
+    }
+    impl<T: serde::Serialize> Request for T {
+        fn hash(&self) -> String {
+            crate::cells::hash(self)
+        }
+    }
+}
+
+/// The training KL at the labelled checkpoint: the history point of the best step, or the last.
+fn proxy_kl(state: &Value, which: Which) -> Option<f64> {
+    let history = state["history"].as_array()?;
+    let step = match which {
+        Which::Best => state["best"].get(1).and_then(Value::as_u64),
+        Which::Last => state["step"].as_u64(),
+    }?;
+    history
+        .iter()
+        .find(|p| p["step"].as_u64() == Some(step))
+        .and_then(|p| p["train_kld"].as_f64())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn score_cell(
+    samples_dir: &Path,
+    truth: &[Vec<Phase>],
+    plan: &PlanConfig,
+    (samples, max_samples): (usize, usize),
+    seed: u64,
+    proxy: &str,
+    which: Which,
+    kl: Option<f64>,
+) -> Result<Vec<Row>> {
+    let files = sample_files(samples_dir)?;
+    if files.len() != truth.len() {
+        bail!(
+            "{}: {} sample files for {} episodes",
+            samples_dir.display(),
+            files.len(),
+            truth.len()
+        );
+    }
+    let all: Vec<ChunkSamples> = files
+        .iter()
+        .map(|(_, p)| load_samples(p, None))
+        .collect::<Result<_>>()?;
+    let mut rows = Vec::new();
+    let segs = segment_variants();
+    for v in estimator_variants(samples, max_samples) {
+        let subset: Vec<ChunkSamples> = all
+            .iter()
+            .map(|s| s.first_samples(v.samples))
+            .collect::<Result<_, _>>()?;
+        let h = dataset_bandwidth(v.bandwidth, v.estimator, &subset)?;
+        let config = EntropyConfig {
+            estimator: v.estimator,
+            bandwidth: h,
+            pool_chunks: v.pool_chunks,
+        };
+        let curves: Vec<Vec<f64>> = subset
+            .iter()
+            .map(|s| entropy_curve(s, &config))
+            .collect::<Result<_, _>>()?;
+        let mut spreads: Vec<f64> = subset.par_iter().map(|s| s.sample_spread()).collect();
+        spreads.sort_by(f64::total_cmp);
+        let spread = spreads[spreads.len() / 2];
+        for sv in &segs {
+            let sc = SegmentConfig {
+                outliers: sv.isolation_forest.then(|| IsolationForestConfig {
+                    seed,
+                    ..Default::default()
+                }),
+                hdbscan: HdbscanConfig {
+                    min_cluster_size: sv.min_cluster_size,
+                    min_samples: 5,
+                },
+                rule: sv.rule,
+            };
+            let labels: Vec<Vec<Phase>> = crate::stages::segment_all(&curves, &sc)?
+                .into_iter()
+                .map(|s| s.labels)
+                .collect();
+            let sc = score(&curves, &labels, truth, plan);
+            rows.push(Row {
+                seed,
+                proxy: proxy.into(),
+                checkpoint: super::kebab_name(which),
+                estimator: v.name.clone(),
+                segmentation: sv.name.into(),
+                precision_f1: sc.f1,
+                auc: sc.auc,
+                precision_share: sc.share,
+                true_share: precision_share(truth),
+                planned_speedup: sc.speedup,
+                proxy_kl: kl,
+                sample_spread: spread,
+                bandwidth: h,
+            });
+        }
+    }
+    Ok(rows)
+}
+
+/// `OUT/results/<benchmark>/<task>/seed<s>.json`: the seed's rows with the commit and command.
+fn write_seed_results(args: &LabelsArgs, seed: u64, rows: &[Row]) -> Result<()> {
+    let dir = args
+        .out
+        .join("results")
+        .join(super::kebab_name(args.stages.benchmark))
+        .join(args.task.name());
+    std::fs::create_dir_all(&dir)?;
+    write_json(
+        &dir.join(format!("seed{seed}.json")),
+        &serde_json::json!({
+            "commit": env!("DEMOSPEEDUP_COMMIT"),
+            "command": format!("demospeedup study labels --task {} --seeds {seed} --proxies {} --checkpoints {} --samples {} --max-samples {}", args.task.name(), args.proxies.join(","), args.checkpoints.join(","), args.stages.samples, args.max_samples),
+            "estimators": estimator_variants(args.stages.samples, args.max_samples),
+            "segmentations": segment_variants(),
+            "rows": rows,
+        }),
+    )
+}
+
+/// Mean of a field over seeds, for one variant.
+fn mean(rows: &[&Row], f: impl Fn(&Row) -> Option<f64>) -> Option<f64> {
+    let v: Vec<f64> = rows.iter().filter_map(|r| f(r)).collect();
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+fn fmt(v: Option<f64>, digits: usize) -> String {
+    v.map_or("–".into(), |v| format!("{v:.digits$}"))
+}
+
+/// Two tables, means over seeds: every proxy × checkpoint × estimator at the default
+/// segmentation, and every segmentation of the default proxy's best checkpoint.
+pub fn markdown(args: &LabelsArgs, rows: &[Row]) -> String {
+    let seeds: Vec<String> = args.seeds.iter().map(u64::to_string).collect();
+    let mut md = format!(
+        "#### Labels study · {} · `{}` · seeds {} (means over seeds)\n\n| proxy | ckpt | estimator | AUC | F1 | precision share (true) | planned speed-up | proxy KL | sample spread |\n|---|---|---|---|---|---|---|---|---|\n",
+        args.task.name(),
+        super::kebab_name(args.stages.benchmark),
+        seeds.join(", ")
+    );
+    let mut keys: Vec<(String, String, String)> = Vec::new();
+    for r in rows {
+        let k = (r.proxy.clone(), r.checkpoint.clone(), r.estimator.clone());
+        if !keys.contains(&k) {
+            keys.push(k);
+        }
+    }
+    for (p, c, e) in &keys {
+        let sel: Vec<&Row> = rows
+            .iter()
+            .filter(|r| {
+                (&r.proxy, &r.checkpoint, &r.estimator) == (p, c, e) && r.segmentation == "paper"
+            })
+            .collect();
+        md += &format!(
+            "| {p} | {c} | {e} | {} | {} | {} ({}) | {}× | {} | {} |\n",
+            fmt(mean(&sel, |r| r.auc), 3),
+            fmt(mean(&sel, |r| Some(r.precision_f1)), 3),
+            fmt(mean(&sel, |r| Some(r.precision_share)), 2),
+            fmt(mean(&sel, |r| Some(r.true_share)), 2),
+            fmt(mean(&sel, |r| Some(r.planned_speedup)), 2),
+            mean(&sel, |r| r.proxy_kl).map_or("–".into(), |v| format!("{v:.1e}")),
+            mean(&sel, |r| Some(r.sample_spread)).map_or("–".into(), |v| format!("{v:.1e}")),
+        );
+    }
+    let (p0, c0) = rows
+        .first()
+        .map(|r| (r.proxy.clone(), r.checkpoint.clone()))
+        .unwrap_or_default();
+    md += &format!(
+        "\nSegmentations, proxy `{p0}` · `{c0}`: precision F1 (share)\n\n| estimator |{}\n|---|{}\n",
+        segment_variants()
+            .iter()
+            .map(|s| format!(" {} |", s.name))
+            .collect::<String>(),
+        "---|".repeat(segment_variants().len())
+    );
+    let mut estimators: Vec<&str> = Vec::new();
+    for r in rows.iter().filter(|r| r.proxy == p0 && r.checkpoint == c0) {
+        if !estimators.contains(&r.estimator.as_str()) {
+            estimators.push(&r.estimator);
+        }
+    }
+    for e in estimators {
+        md += &format!("| {e} |");
+        for s in segment_variants() {
+            let sel: Vec<&Row> = rows
+                .iter()
+                .filter(|r| {
+                    r.proxy == p0
+                        && r.checkpoint == c0
+                        && r.estimator == e
+                        && r.segmentation == s.name
+                })
+                .collect();
+            md += &format!(
+                " {} ({}) |",
+                fmt(mean(&sel, |r| Some(r.precision_f1)), 3),
+                fmt(mean(&sel, |r| Some(r.precision_share)), 2)
+            );
+        }
+        md += "\n";
+    }
+    md
+}

@@ -1,0 +1,187 @@
+//! Choosing r_low / r_high automatically — the paper's stated limitation ("needs to be manually
+//! determined").
+//!
+//! The candidates are 1 ≤ r_low ≤ 3 < r_high ≤ 6 and the constant pairs k = 2…6. Each is scored
+//! by whoever can: with a simulator, by replaying every demonstration accelerated by the
+//! candidate's walk open loop ([`Admission::Replay`]); without one, by the demonstrator's own
+//! speeds ([`velocity_limits`]). The pick is the fastest admissible candidate, ties to the smaller
+//! r_high ([`pick`]).
+
+use serde::{Deserialize, Serialize};
+
+use crate::segment::Phase;
+use crate::stats::percentile;
+
+/// The candidate (r_low, r_high) pairs, in a fixed order.
+pub fn candidates() -> Vec<(usize, usize)> {
+    let mut out: Vec<(usize, usize)> = (1..=3)
+        .flat_map(|lo| (4..=6).map(move |hi| (lo, hi)))
+        .collect();
+    out.extend((2..=6).map(|k| (k, k)));
+    out
+}
+
+/// How a candidate was judged.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", tag = "by")]
+pub enum Admission {
+    /// Open-loop replays of the accelerated demonstrations: success rate and the 99th
+    /// percentile of the arm tracking error over steps that target precision frames.
+    Replay {
+        /// Share of replays that succeeded.
+        success: f64,
+        /// 99th percentile of the arm tracking error (rad) over precision-target steps.
+        tracking_p99: f64,
+    },
+    /// The demonstrator's speeds: the largest strides per phase that [`velocity_limits`] allows.
+    Velocity {
+        /// The largest precision stride allowed.
+        max_r_low: usize,
+        /// The largest casual stride allowed.
+        max_r_high: usize,
+    },
+}
+
+/// One candidate's score.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CandidateScore {
+    /// Stride in precision phases.
+    pub r_low: usize,
+    /// Stride in casual phases.
+    pub r_high: usize,
+    /// Source frames per executed step of the walk from frame 0 over every episode.
+    pub speedup: f64,
+    /// What the candidate was judged by.
+    pub admission: Admission,
+    /// Whether it passed the test.
+    pub admissible: bool,
+}
+
+/// The replay test: success within `tolerance` (0.04 = 4 points) of the unaccelerated replay's,
+/// and precision tracking no worse than the unaccelerated replay's 99th percentile over all steps.
+pub fn replay_admissible(
+    success: f64,
+    tracking_p99: f64,
+    reference_success: f64,
+    reference_tracking_p99: f64,
+    tolerance: f64,
+) -> bool {
+    success >= reference_success - tolerance - 1e-12 && tracking_p99 <= reference_tracking_p99
+}
+
+/// The fastest admissible candidate; ties (speed-ups within 1e-9) go to the smaller r_high,
+/// then the smaller r_low. None when nothing is admissible.
+pub fn pick(scores: &[CandidateScore]) -> Option<usize> {
+    let mut best: Option<usize> = None;
+    for (i, s) in scores.iter().enumerate().filter(|(_, s)| s.admissible) {
+        best = match best {
+            None => Some(i),
+            Some(b) => {
+                let o = &scores[b];
+                let faster = s.speedup > o.speedup + 1e-9;
+                let tie = (s.speedup - o.speedup).abs() <= 1e-9;
+                if faster || (tie && (s.r_high, s.r_low) < (o.r_high, o.r_low)) {
+                    Some(i)
+                } else {
+                    Some(b)
+                }
+            }
+        };
+    }
+    best
+}
+
+/// Without a simulator: the largest stride per phase whose accelerated *median* speed stays
+/// within the speeds the demonstrator produced in that phase (its `quantile`-th percentile, e.g.
+/// 95). Speed = the Euclidean norm of the per-frame action change. Assumption: a speed the
+/// demonstrator reached in a phase is safe throughout that phase, so an accelerated motion that
+/// is typically no faster than that is too. Returns (max r_low, max r_high), each ≥ 1.
+pub fn velocity_limits(
+    actions: &[Vec<Vec<f64>>],
+    labels: &[Vec<Phase>],
+    quantile: f64,
+) -> (usize, usize) {
+    let mut speeds = [Vec::new(), Vec::new()];
+    for (a, l) in actions.iter().zip(labels) {
+        for t in 0..a.len().saturating_sub(1) {
+            let v = a[t + 1]
+                .iter()
+                .zip(&a[t])
+                .map(|(x, y)| (x - y) * (x - y))
+                .sum::<f64>()
+                .sqrt();
+            speeds[usize::from(l[t] == Phase::Casual)].push(v);
+        }
+    }
+    let limit = |v: &Vec<f64>| {
+        if v.is_empty() {
+            return 1;
+        }
+        let median = percentile(v, 50.0);
+        if median <= 0.0 {
+            return 6;
+        }
+        let r = (percentile(v, quantile) / median).floor() as usize;
+        r.clamp(1, 6)
+    };
+    (limit(&speeds[0]), limit(&speeds[1]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn score(r_low: usize, r_high: usize, speedup: f64, admissible: bool) -> CandidateScore {
+        CandidateScore {
+            r_low,
+            r_high,
+            speedup,
+            admission: Admission::Velocity {
+                max_r_low: 0,
+                max_r_high: 0,
+            },
+            admissible,
+        }
+    }
+
+    #[test]
+    fn candidates_are_the_grid_and_constants() {
+        let c = candidates();
+        assert_eq!(c.len(), 9 + 5);
+        assert!(c.contains(&(1, 4)) && c.contains(&(3, 6)) && c.contains(&(4, 4)));
+        assert!(c.iter().all(|&(lo, hi)| lo == hi || (lo <= 3 && hi > 3)));
+    }
+
+    #[test]
+    fn pick_is_fastest_admissible_ties_to_smaller_r_high() {
+        let s = [
+            score(2, 4, 2.5, true),
+            score(3, 6, 3.5, false),
+            score(2, 6, 2.8, true),
+            score(1, 5, 2.8, true),
+        ];
+        // (2,6) and (1,5) tie at 2.8: the smaller r_high wins.
+        assert_eq!(pick(&s), Some(3));
+        assert_eq!(pick(&[score(2, 4, 2.0, false)]), None);
+    }
+
+    #[test]
+    fn replay_test_by_hand() {
+        assert!(replay_admissible(0.90, 0.10, 0.94, 0.12, 0.04));
+        assert!(!replay_admissible(0.88, 0.10, 0.94, 0.12, 0.04));
+        assert!(!replay_admissible(0.94, 0.13, 0.94, 0.12, 0.04));
+    }
+
+    #[test]
+    fn velocity_limits_by_hand() {
+        // Precision frames move 1, 1, 1, 3 per frame (median 1, p100 3 → stride 3); casual
+        // frames 2, 2, 2, 2 (median = max → stride 1).
+        let a: Vec<Vec<f64>> = [0.0, 1.0, 2.0, 3.0, 6.0, 8.0, 10.0, 12.0, 14.0]
+            .iter()
+            .map(|&x| vec![x])
+            .collect();
+        let mut l = vec![Phase::Precision; 4];
+        l.extend(vec![Phase::Casual; 5]);
+        assert_eq!(velocity_limits(&[a], &[l], 100.0), (3, 1));
+    }
+}
