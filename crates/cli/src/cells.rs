@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use demospeedup_core::{Estimator, PrecisionRule};
+use demospeedup_core::{Bandwidth, Estimator, PrecisionRule};
 use demospeedup_policy::act::Preset;
 use demospeedup_policy::normalize::ActionNorm;
 use demospeedup_policy::run::Which;
@@ -281,7 +281,9 @@ pub struct Labelling {
     pub samples: usize,
     pub seed: u64,
     pub estimator: Estimator,
-    pub bandwidth: f64,
+    /// A fixed h serialises as the number (as before rules existed), a rule by its name.
+    #[serde(serialize_with = "bandwidth_ser")]
+    pub bandwidth: Bandwidth,
     pub rule: PrecisionRule,
     pub r_low: usize,
     pub r_high: usize,
@@ -310,6 +312,22 @@ pub struct Label {
     /// The simulator's assets (`plan --auto`).
     #[serde(skip)]
     pub assets: PathBuf,
+}
+
+/// `--bandwidth`'s text for a bandwidth.
+pub fn bandwidth_arg(b: Bandwidth) -> String {
+    match b {
+        Bandwidth::Fixed(h) => h.to_string(),
+        Bandwidth::Scott => "scott".into(),
+        Bandwidth::Silverman => "silverman".into(),
+    }
+}
+
+fn bandwidth_ser<S: Serializer>(b: &Bandwidth, ser: S) -> Result<S::Ok, S::Error> {
+    match b {
+        Bandwidth::Fixed(h) => ser.serialize_f64(*h),
+        other => ser.serialize_str(&bandwidth_arg(*other)),
+    }
 }
 
 fn is_best(w: &Which) -> bool {
@@ -367,7 +385,7 @@ impl Label {
             "--estimator".into(),
             kebab_name(l.estimator),
             "--bandwidth".into(),
-            l.bandwidth.to_string(),
+            bandwidth_arg(l.bandwidth),
             "--rule".into(),
             kebab_name(l.rule),
             "--r-low".into(),

@@ -36,14 +36,14 @@ pub struct Args {
     /// Seed of the latent samples.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Entropy estimator: `paper`, `official`, `centred`, `chunk-spread` or `paper-literal`
-    /// (`demospeedup entropy --help`).
-    #[arg(long, default_value = "paper", value_parser = |s: &str| super::parse_kebab::<Estimator>(s, &super::ESTIMATORS))]
+    /// Entropy estimator: `centred` (default, chosen by `study labels`), `paper` (the paper's
+    /// pooled KDE), `official`, `chunk-spread` or `paper-literal` (`demospeedup entropy --help`).
+    #[arg(long, default_value = "centred", value_parser = |s: &str| super::parse_kebab::<Estimator>(s, &super::ESTIMATORS))]
     pub estimator: Estimator,
-    /// Kernel bandwidth h in the proxy's normalised action units: a number, or `scott` /
-    /// `silverman` (computed once over the whole dataset's samples, which are then held in
-    /// memory: ~T·N·K·A·4 bytes).
-    #[arg(long, default_value = "1.0")]
+    /// Kernel bandwidth h in the proxy's normalised action units: a number (the paper's is 1),
+    /// or `scott` (the default) / `silverman`, computed once over the whole dataset's samples,
+    /// which are then held in memory (~T·N·K·A·4 bytes).
+    #[arg(long, default_value = "scott")]
     pub bandwidth: String,
     /// Also keep the samples as `samples/episode_<i>.npy` ([T, N, K, A]) for `demospeedup entropy`.
     #[arg(long)]

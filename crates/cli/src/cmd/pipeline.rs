@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use demospeedup_core::{Estimator, PrecisionRule};
+use demospeedup_core::{Bandwidth, Estimator, PrecisionRule};
 use demospeedup_policy::act::Preset;
 use demospeedup_policy::normalize::ActionNorm;
 use demospeedup_policy::run::Which;
@@ -74,12 +74,14 @@ pub struct Stages {
     /// Proxy samples per frame N.
     #[arg(long, default_value_t = 10)]
     pub samples: usize,
-    /// Entropy estimator.
-    #[arg(long, default_value = "paper", value_parser = |s: &str| super::parse_kebab::<Estimator>(s, &super::ESTIMATORS))]
+    /// Entropy estimator: `centred` (the default, chosen by `study labels` on selection
+    /// demonstrations), `paper` (the paper's pooled KDE), `official`, `chunk-spread`.
+    #[arg(long, default_value = "centred", value_parser = |s: &str| super::parse_kebab::<Estimator>(s, &super::ESTIMATORS))]
     pub estimator: Estimator,
-    /// KDE bandwidth (normalised action units).
-    #[arg(long, default_value_t = 1.0)]
-    pub bandwidth: f64,
+    /// KDE bandwidth: a number (normalised action units; the paper's is 1) or `scott` /
+    /// `silverman` (once for the dataset; the default, with `centred`).
+    #[arg(long, default_value = "scott", value_parser = |s: &str| super::parse_bandwidth(s))]
+    pub bandwidth: Bandwidth,
     /// Precision rule.
     #[arg(long, default_value = "paper", value_parser = |s: &str| super::parse_kebab::<PrecisionRule>(s, &super::RULES))]
     pub rule: PrecisionRule,
@@ -375,7 +377,7 @@ struct RunToml {
     action_norm: String,
     samples: usize,
     estimator: String,
-    bandwidth: f64,
+    bandwidth: String,
     rule: String,
     r_low: usize,
     r_high: usize,
@@ -406,7 +408,7 @@ impl From<&Args> for RunToml {
             action_norm: super::kebab_name(a.action_norm),
             samples: a.samples,
             estimator: super::kebab_name(a.estimator),
-            bandwidth: a.bandwidth,
+            bandwidth: crate::cells::bandwidth_arg(a.bandwidth),
             rule: super::kebab_name(a.rule),
             r_low: a.r_low,
             r_high: a.r_high,

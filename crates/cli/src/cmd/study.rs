@@ -368,8 +368,12 @@ fn labels(args: LabelsArgs) -> Result<()> {
                     ..cells::Label::new(
                         &proxy,
                         &demos,
+                        // The label cell's own entropy is not what is scored: pinned to the
+                        // paper's estimator so the cell's name does not follow `run`'s default.
                         cells::Labelling {
                             samples: args.max_samples,
+                            estimator: Estimator::Paper,
+                            bandwidth: Bandwidth::Fixed(1.0),
                             ..st.labelling(seed, None)
                         },
                         &st.assets,
