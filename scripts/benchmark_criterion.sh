@@ -18,7 +18,9 @@ res=results/benchmark/$setting/$task/seed$seed
 arms=origin,phase-oracle,inverse-oracle,constant-4x
 [ "${CONSTANT_3X:-1}" = 1 ] && arms+=,constant-3x
 [ "${DEMOSPEEDUP:-1}" = 1 ] && arms+=,demospeedup
-$B compare --task "$task" --seeds "$seed" --benchmark "$setting" --arms "$arms" --videos 0 --out "$dir"
+# The recorded criterion used the paper's estimator (the default until 2026-12-16).
+$B compare --task "$task" --seeds "$seed" --benchmark "$setting" --arms "$arms" --videos 0 \
+    --estimator "${ESTIMATOR:-paper}" --bandwidth "${BANDWIDTH:-1}" --out "$dir"
 python3 - "$dir" "$res" "$seed" "$setting" <<'PY'
 import json, pathlib, shutil, subprocess, sys
 dir, res, seed, setting = pathlib.Path(sys.argv[1]), pathlib.Path(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
