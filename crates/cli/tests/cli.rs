@@ -1079,3 +1079,65 @@ fn plan_auto_scores_candidates_and_picks_the_fastest_admissible() {
     assert!(auto["r_low"].as_u64().unwrap() <= max_lo);
     assert!(auto["r_high"].as_u64().unwrap() <= max_hi.max(max_lo));
 }
+
+/// Out-of-range numbers are refused where they are parsed, naming the flag and the range
+/// (issue 10: `--r-low 0` used to loop forever, `--chunk` had no bound, `--threads 0` panicked).
+#[test]
+fn numeric_flags_are_range_checked() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("r");
+    let r = run.to_str().unwrap();
+    for (args, flag, range) in [
+        (
+            &["plan", "--run", r, "--r-low", "0"][..],
+            "--r-low",
+            "1..=20",
+        ),
+        (
+            &["plan", "--run", r, "--r-high", "21"][..],
+            "--r-high",
+            "1..=20",
+        ),
+        (
+            &["plan", "--run", r, "--chunk", "100000"][..],
+            "--chunk",
+            "1..=1000",
+        ),
+        (
+            &["plan", "--run", r, "--chunk", "18446744073709551615"][..],
+            "--chunk",
+            "1..=1000",
+        ),
+        (
+            &["plan", "--run", r, "--proxy-chunk", "0"][..],
+            "--proxy-chunk",
+            "1..=1000",
+        ),
+        (
+            &["train", "--dataset", "d", "--out", r, "--threads", "0"][..],
+            "--threads",
+            "1..=1024",
+        ),
+        (
+            &["label", "--proxy", "p", "--out", r, "--threads", "0"][..],
+            "--threads",
+            "1..=1024",
+        ),
+        (
+            &["train", "--dataset", "d", "--out", r, "--val-fraction", "1"][..],
+            "--val-fraction",
+            "[0, 1)",
+        ),
+        (
+            &["run", "--out", r, "--r-low", "0"][..],
+            "--r-low",
+            "1..=20",
+        ),
+    ] {
+        let o = bin().args(args).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?}");
+        assert!(err.contains(flag) && err.contains(range), "{args:?}: {err}");
+        assert!(!run.exists(), "{args:?} wrote {}", run.display());
+    }
+}

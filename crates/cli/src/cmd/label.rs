@@ -72,7 +72,7 @@ pub struct Args {
     #[arg(long, default_value = "third_party/aloha-assets")]
     pub assets: PathBuf,
     /// Threads for libtorch (default: all cores).
-    #[arg(long)]
+    #[arg(long, value_parser = super::threads)]
     pub threads: Option<i32>,
 }
 

@@ -41,6 +41,19 @@ pub fn kebab_name<T: serde::Serialize>(v: T) -> String {
         .unwrap_or_default()
 }
 
+/// An integer flag in `lo..=hi` (clap names the flag in its message).
+pub fn usize_in(text: &str, lo: usize, hi: usize) -> Result<usize, String> {
+    text.parse::<usize>()
+        .ok()
+        .filter(|v| (lo..=hi).contains(v))
+        .ok_or_else(|| format!("expected an integer in {lo}..={hi}, found `{text}`"))
+}
+
+/// A thread count, 1..=1024 (libtorch panics on 0).
+pub fn threads(text: &str) -> Result<i32, String> {
+    usize_in(text, 1, 1024).map(|v| v as i32)
+}
+
 /// An image size flag, "WxH" (each 1–4096), as (width, height).
 pub fn parse_size(flag: &str, text: &str) -> anyhow::Result<(usize, usize)> {
     text.split_once('x')

@@ -53,8 +53,8 @@ pub struct Stages {
     /// ACT preset of every policy: `cpu` or `paper`.
     #[arg(long, default_value = "cpu", value_parser = |s: &str| super::parse_kebab::<Preset>(s, &["cpu", "paper"]))]
     pub preset: Preset,
-    /// Proxy chunk K.
-    #[arg(long, default_value_t = 50)]
+    /// Proxy chunk K (1–1000).
+    #[arg(long, default_value_t = 50, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
     pub chunk: usize,
     /// Training steps of the proxy (Origin).
     #[arg(long, default_value_t = 4000)]
@@ -85,11 +85,11 @@ pub struct Stages {
     /// Precision rule.
     #[arg(long, default_value = "paper", value_parser = |s: &str| super::parse_kebab::<PrecisionRule>(s, &super::RULES))]
     pub rule: PrecisionRule,
-    /// Stride in precision phases.
-    #[arg(long, default_value_t = 2)]
+    /// Stride in precision phases (1–20).
+    #[arg(long, default_value_t = 2, value_parser = |s: &str| super::usize_in(s, 1, 20))]
     pub r_low: usize,
-    /// Stride in casual phases.
-    #[arg(long, default_value_t = 4)]
+    /// Stride in casual phases (1–20).
+    #[arg(long, default_value_t = 4, value_parser = |s: &str| super::usize_in(s, 1, 20))]
     pub r_high: usize,
     /// Rollouts per policy.
     #[arg(long, default_value_t = 50)]

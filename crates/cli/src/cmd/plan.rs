@@ -94,17 +94,18 @@ impl Args {
 /// The plan's settings (also flags of `label`, which ends with this stage).
 #[derive(clap::Args, Clone)]
 pub struct Options {
-    /// Stride in precision phases.
-    #[arg(long, default_value_t = 2)]
+    /// Stride in precision phases (1–20).
+    #[arg(long, default_value_t = 2, value_parser = |s: &str| super::usize_in(s, 1, 20))]
     pub r_low: usize,
-    /// Stride in casual phases.
-    #[arg(long, default_value_t = 4)]
+    /// Stride in casual phases (1–20).
+    #[arg(long, default_value_t = 4, value_parser = |s: &str| super::usize_in(s, 1, 20))]
     pub r_high: usize,
-    /// Target chunk K of the fast policy (default: K_proxy / realised speed-up, geometric consistency).
-    #[arg(long)]
+    /// Target chunk K of the fast policy, 1–1000 (default: K_proxy / realised speed-up,
+    /// geometric consistency).
+    #[arg(long, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
     pub chunk: Option<usize>,
-    /// K of the proxy (default: the samples' K from entropy.json).
-    #[arg(long)]
+    /// K of the proxy, 1–1000 (default: the samples' K from entropy.json).
+    #[arg(long, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
     pub proxy_chunk: Option<usize>,
     /// `paper` (Algorithm 1), `official-aloha` or `official-bigym` index walks.
     #[arg(long, default_value = "paper", value_parser = |s: &str| super::parse_kebab::<Walk>(s, &super::WALKS))]

@@ -55,8 +55,8 @@ pub struct Args {
     /// AdamW weight decay.
     #[arg(long, default_value_t = 1e-4)]
     pub weight_decay: f64,
-    /// Share of episodes held out for validation.
-    #[arg(long, default_value_t = 0.2)]
+    /// Share of episodes held out for validation, in [0, 1).
+    #[arg(long, default_value_t = 0.2, value_parser = |s: &str| s.parse::<f64>().ok().filter(|v| (0.0..1.0).contains(v)).ok_or_else(|| format!("expected a share in [0, 1), found `{s}`")))]
     pub val_fraction: f64,
     /// Steps between validations.
     #[arg(long, default_value_t = 100)]
@@ -92,7 +92,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// libtorch threads (default: all cores).
-    #[arg(long)]
+    #[arg(long, value_parser = super::threads)]
     pub threads: Option<i32>,
 }
 
