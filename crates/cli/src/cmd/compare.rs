@@ -914,17 +914,7 @@ fn report(dir: &Path, update: Option<&Path>) -> Result<()> {
     match update {
         None => super::print(&md),
         Some(file) => {
-            let text = std::fs::read_to_string(file)
-                .with_context(|| format!("reading {}", file.display()))?;
-            let (begin, end) = ("<!-- compare begin -->", "<!-- compare end -->");
-            let (Some(a), Some(b)) = (text.find(begin), text.find(end)) else {
-                bail!(
-                    "{}: expected the markers `{begin}` and `{end}`",
-                    file.display()
-                );
-            };
-            let out = format!("{}{begin}\n\n{md}{}", &text[..a], &text[b..]);
-            write_atomic(file, out.as_bytes())?;
+            super::replace_between(file, "<!-- compare begin -->", "<!-- compare end -->", &md)?;
             println!(
                 "compare: tables of {} result files → {}",
                 files.len(),

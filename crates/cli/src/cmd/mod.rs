@@ -41,6 +41,21 @@ pub fn kebab_name<T: serde::Serialize>(v: T) -> String {
         .unwrap_or_default()
 }
 
+/// Replaces the text between two marker lines of a Markdown file (the markers stay), atomically.
+pub fn replace_between(file: &Path, begin: &str, end: &str, text: &str) -> Result<()> {
+    let old = std::fs::read_to_string(file)
+        .map_err(|e| anyhow::anyhow!("reading {}: {e}", file.display()))?;
+    let (Some(a), Some(b)) = (old.find(begin), old.find(end)) else {
+        anyhow::bail!(
+            "{}: expected the markers `{begin}` and `{end}`",
+            file.display()
+        );
+    };
+    let out = format!("{}{begin}\n\n{text}{}", &old[..a], &old[b..]);
+    demospeedup_data::write_atomic(file, out.as_bytes())?;
+    Ok(())
+}
+
 /// An integer flag in `lo..=hi` (clap names the flag in its message).
 pub fn usize_in(text: &str, lo: usize, hi: usize) -> Result<usize, String> {
     text.parse::<usize>()

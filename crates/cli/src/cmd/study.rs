@@ -81,8 +81,84 @@ pub struct LabelsArgs {
     /// `run`) and at this larger N.
     #[arg(long, default_value_t = 30)]
     pub max_samples: usize,
+    /// Regenerate the tables from a tree of result files (a study's `results/`, or the
+    /// repository's `results/study/labels`) instead of running anything; prints Markdown.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// With `--report`: replace the text between `<!-- study begin -->` and `<!-- study end -->`
+    /// in this file.
+    #[arg(long, requires = "report")]
+    pub update: Option<PathBuf>,
     #[command(flatten)]
     pub stages: Stages,
+}
+
+/// `--report DIR`: one table set per (setting, task) found under DIR/<setting>/<task>/seed*.json.
+fn report(dir: &Path, update: Option<&Path>) -> Result<()> {
+    let mut groups: Vec<(String, String, Vec<u64>, Vec<Row>)> = Vec::new();
+    let mut files: Vec<PathBuf> = Vec::new();
+    for setting in std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
+        let setting = setting?.path();
+        for task in std::fs::read_dir(&setting)?.flatten() {
+            for f in std::fs::read_dir(task.path())?.flatten() {
+                if f.path().extension().is_some_and(|e| e == "json") {
+                    files.push(f.path());
+                }
+            }
+        }
+    }
+    files.sort();
+    for f in files {
+        let v: Value = read_json(&f)?;
+        let rows: Vec<Row> = serde_json::from_value(v["rows"].clone())
+            .with_context(|| format!("{}: field `rows`", f.display()))?;
+        let task = f
+            .parent()
+            .and_then(Path::file_name)
+            .map(|n| n.to_string_lossy().into_owned());
+        let setting = f
+            .parent()
+            .and_then(Path::parent)
+            .and_then(Path::file_name)
+            .map(|n| n.to_string_lossy().into_owned());
+        let (Some(task), Some(setting)) = (task, setting) else {
+            continue;
+        };
+        let seed = rows.first().map(|r| r.seed);
+        match groups
+            .iter_mut()
+            .find(|g| (&g.0, &g.1) == (&setting, &task))
+        {
+            Some(g) => {
+                g.2.extend(seed);
+                g.3.extend(rows);
+            }
+            None => groups.push((setting, task, seed.into_iter().collect(), rows)),
+        }
+    }
+    if groups.is_empty() {
+        bail!(
+            "{}: no <setting>/<task>/seed*.json result files",
+            dir.display()
+        );
+    }
+    let md: String = groups
+        .iter()
+        .map(|(setting, task, seeds, rows)| markdown(task, setting, seeds, rows))
+        .collect::<Vec<_>>()
+        .join("\n");
+    match update {
+        Some(file) => {
+            super::replace_between(file, "<!-- study begin -->", "<!-- study end -->", &md)?;
+            println!(
+                "study: tables of {} groups → {}",
+                groups.len(),
+                file.display()
+            );
+        }
+        None => print!("{md}"),
+    }
+    Ok(())
 }
 
 /// One proxy variant's training request.
@@ -219,7 +295,7 @@ pub fn segment_variants() -> Vec<SegmentVariant> {
 }
 
 /// One scored variant of one seed.
-#[derive(Serialize, Clone)]
+#[derive(Serialize, serde::Deserialize, Clone)]
 pub struct Row {
     pub seed: u64,
     pub proxy: String,
@@ -293,6 +369,9 @@ pub fn precision_share(labels: &[Vec<Phase>]) -> f64 {
 }
 
 fn labels(args: LabelsArgs) -> Result<()> {
+    if let Some(dir) = &args.report {
+        return report(dir, args.update.as_deref());
+    }
     let st = &args.stages;
     st.check()?;
     if args.seeds.is_empty() {
@@ -406,7 +485,12 @@ fn labels(args: LabelsArgs) -> Result<()> {
 
 /// `study.json` and `study.md`; returns the Markdown.
 fn write_tables(args: &LabelsArgs, rows: &[Row]) -> Result<String> {
-    let md = markdown(args, rows);
+    let md = markdown(
+        args.task.name(),
+        &super::kebab_name(args.stages.benchmark),
+        &args.seeds,
+        rows,
+    );
     write_json(
         &args.out.join("study.json"),
         &serde_json::json!({"task": args.task.name(), "benchmark": super::kebab_name(args.stages.benchmark), "seeds": args.seeds, "rows": rows}),
@@ -553,12 +637,12 @@ fn fmt(v: Option<f64>, digits: usize) -> String {
 
 /// Two tables, means over seeds: every proxy × checkpoint × estimator at the default
 /// segmentation, and every segmentation of the default proxy's best checkpoint.
-pub fn markdown(args: &LabelsArgs, rows: &[Row]) -> String {
-    let seeds: Vec<String> = args.seeds.iter().map(u64::to_string).collect();
+pub fn markdown(task: &str, benchmark: &str, seeds: &[u64], rows: &[Row]) -> String {
+    let seeds: Vec<String> = seeds.iter().map(u64::to_string).collect();
     let mut md = format!(
         "#### Labels study · {} · `{}` · seeds {} (means over seeds)\n\n| proxy | ckpt | estimator | AUC | F1 | precision share (true) | planned speed-up | proxy KL | sample spread |\n|---|---|---|---|---|---|---|---|---|\n",
-        args.task.name(),
-        super::kebab_name(args.stages.benchmark),
+        task,
+        benchmark,
         seeds.join(", ")
     );
     let mut keys: Vec<(String, String, String)> = Vec::new();
