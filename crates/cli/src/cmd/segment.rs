@@ -89,11 +89,13 @@ pub fn run(args: Args) -> Result<()> {
     std::fs::create_dir_all(args.run.join("plots"))?;
     let pb = crate::progress::bar(segs.len() as u64, "plots");
     let mut f1s = Vec::new();
+    let mut aucs = Vec::new();
     for (k, (e, s)) in entropy.episodes.iter().zip(&segs).enumerate() {
         let tr = truth.as_ref().and_then(|t| t[k].as_deref());
         if let Some(t) = tr {
             if t.len() == s.labels.len() {
                 f1s.push(crate::stages::precision_f1(&s.labels, t));
+                aucs.extend(crate::stages::precision_auc(&e.entropy, t));
             }
         }
         let title = format!(
@@ -166,10 +168,11 @@ pub fn run(args: Args) -> Result<()> {
         })
         .sum();
     let mean_f1 = (!f1s.is_empty()).then(|| f1s.iter().sum::<f64>() / f1s.len() as f64);
+    let mean_auc = (!aucs.is_empty()).then(|| aucs.iter().sum::<f64>() / aucs.len() as f64);
     super::record_metrics(
         &args.run,
         "segment",
-        serde_json::json!({"rule": rule, "frames": frames, "precision_share": precision as f64 / frames.max(1) as f64, "precision_f1_vs_truth": mean_f1, "per_episode_f1": f1s}),
+        serde_json::json!({"rule": rule, "frames": frames, "precision_share": precision as f64 / frames.max(1) as f64, "precision_f1_vs_truth": mean_f1, "per_episode_f1": f1s, "entropy_auc_vs_truth": mean_auc}),
     )?;
     print!(
         "segment: {} episodes, precision share {:.1} % ({rule}{})",
@@ -179,6 +182,9 @@ pub fn run(args: Args) -> Result<()> {
     );
     if let Some(f) = mean_f1 {
         print!(", precision F1 vs truth {f:.3}");
+    }
+    if let Some(a) = mean_auc {
+        print!(", entropy AUC {a:.3}");
     }
     println!(" → {}", args.run.join("labels.json").display());
     Ok(())

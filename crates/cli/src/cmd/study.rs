@@ -396,7 +396,7 @@ fn labels(args: LabelsArgs) -> Result<()> {
         .map(|p| proxy_options(p, st.proxy_steps).map(|(o, s)| (p.clone(), o, s)))
         .collect::<Result<_>>()?;
     let root = args.out.join("cells");
-    let cell = |kind: &str, req: &dyn erased::Request| root.join(format!("{kind}-{}", req.hash()));
+    let cell = |kind: &str, hash: String| root.join(format!("{kind}-{hash}"));
     let plan = PlanConfig {
         r_low: st.r_low,
         r_high: st.r_high,
@@ -408,7 +408,7 @@ fn labels(args: LabelsArgs) -> Result<()> {
     let mut rows = Vec::new();
     for &seed in &args.seeds {
         let rec = st.record(args.task, seed)?;
-        let demos = cell("demos", &rec);
+        let demos = cell("demos", cells::hash(&rec));
         rec.ensure(&demos)?;
         let ds = read_any(&demos)?;
         let truth: Vec<Vec<Phase>> = ds
@@ -431,7 +431,7 @@ fn labels(args: LabelsArgs) -> Result<()> {
                 steps: *steps,
                 ..st.origin(&demos, seed)?
             };
-            let proxy = cell("train", &train);
+            let proxy = cell("train", cells::hash(&train));
             println!("study: seed {seed} · proxy {name} → {}", proxy.display());
             train.ensure(&proxy, &format!("train proxy {name}"))?;
             let state: Value = read_json(&proxy.join("checkpoints/last/state.json"))?;
@@ -458,7 +458,7 @@ fn labels(args: LabelsArgs) -> Result<()> {
                         &st.assets,
                     )
                 };
-                let dir = cell("label", &label);
+                let dir = cell("label", cells::hash(&label));
                 label.ensure(&dir)?;
                 let kl = proxy_kl(&state, which);
                 seed_rows.extend(score_cell(
@@ -497,18 +497,6 @@ fn write_tables(args: &LabelsArgs, rows: &[Row]) -> Result<String> {
     )?;
     std::fs::write(args.out.join("study.md"), &md)?;
     Ok(md)
-}
-
-/// Hashing a request through a trait object, so `cell` takes any stage request.
-mod erased {
-    pub trait Request {
-        fn hash(&self) -> String;
-    }
-    impl<T: serde::Serialize> Request for T {
-        fn hash(&self) -> String {
-            crate::cells::hash(self)
-        }
-    }
 }
 
 /// The training KL at the labelled checkpoint: the history point of the best step, or the last.
