@@ -866,6 +866,15 @@ fn compare_every_arm_tiny_resumes_and_reports() {
         share("contact-oracle"),
         share("demospeedup")
     );
+    // The opt-in arm with automatic rates: its own label cell, plan.json carrying the pick.
+    let auto = [&tiny[..], &["--arms", "demospeedup-auto"]].concat();
+    run_ok(&auto, &[("--assets", &assets), ("--out", &out)]);
+    let t = read_json(&out.join("table.json"));
+    let row = &t["rows"].as_array().unwrap()[0];
+    assert_eq!(row["arm"], "demospeedup-auto");
+    let plan = read_json(&Path::new(row["plan_dir"].as_str().unwrap()).join("plan.json"));
+    assert_eq!(plan["auto"]["by"], "sim");
+    assert_eq!(plan["r_low"], plan["auto"]["r_low"]);
     for (arms, msg) in [
         ("origin,nope", "unknown arm `nope`"),
         ("diffusion", "unknown arm `diffusion`"),

@@ -91,6 +91,24 @@ pub fn pick(scores: &[CandidateScore]) -> Option<usize> {
     best
 }
 
+/// [`pick`], or when nothing is admissible the candidate whose replays succeeded most (ties to
+/// the faster), flagged `true` as a fallback. None only without candidates or replay scores.
+pub fn pick_or_closest(scores: &[CandidateScore]) -> Option<(usize, bool)> {
+    if let Some(i) = pick(scores) {
+        return Some((i, false));
+    }
+    let success = |s: &CandidateScore| match s.admission {
+        Admission::Replay { success, .. } => Some(success),
+        Admission::Velocity { .. } => None,
+    };
+    scores
+        .iter()
+        .enumerate()
+        .filter_map(|(i, s)| success(s).map(|v| (i, v, s.speedup)))
+        .max_by(|a, b| a.1.total_cmp(&b.1).then(a.2.total_cmp(&b.2)))
+        .map(|(i, _, _)| (i, true))
+}
+
 /// Without a simulator: the largest stride per phase whose accelerated *median* speed stays
 /// within the speeds the demonstrator produced in that phase (its `quantile`-th percentile, e.g.
 /// 95). Speed = the Euclidean norm of the per-frame action change. Assumption: a speed the
@@ -163,6 +181,26 @@ mod tests {
         // (2,6) and (1,5) tie at 2.8: the smaller r_high wins.
         assert_eq!(pick(&s), Some(3));
         assert_eq!(pick(&[score(2, 4, 2.0, false)]), None);
+    }
+
+    #[test]
+    fn fallback_is_the_most_successful_replay() {
+        let replay = |r_low, r_high, speedup, success| CandidateScore {
+            admission: Admission::Replay {
+                success,
+                tracking_p99: 1.0,
+            },
+            ..score(r_low, r_high, speedup, false)
+        };
+        let s = [
+            replay(1, 4, 2.0, 0.5),
+            replay(2, 4, 3.0, 0.7),
+            replay(1, 6, 2.5, 0.7),
+        ];
+        assert_eq!(pick_or_closest(&s), Some((1, true)));
+        let mut ok = s.clone();
+        ok[0].admissible = true;
+        assert_eq!(pick_or_closest(&ok), Some((0, false)));
     }
 
     #[test]

@@ -38,6 +38,10 @@ pub const ARMS: [&str; 14] = [
     "no-high-gain",
 ];
 
+/// Arms built but not run by default (named in `--arms`): `demospeedup-auto`, DemoSpeedup with
+/// r_low / r_high chosen by `plan --auto` (the paper's comparison has no such row).
+pub const EXTRA_ARMS: [&str; 1] = ["demospeedup-auto"];
+
 /// Arms whose GIFs the report shows side by side, when they are compared.
 const FILMED: [&str; 3] = ["origin", "constant-3x", "demospeedup"];
 
@@ -92,6 +96,8 @@ enum Source {
     Entropy,
     /// DemoSpeedup's labels with the proxy's K (no geometric consistency).
     EntropyProxyChunk,
+    /// DemoSpeedup's labels with r_low / r_high from `plan --auto`.
+    EntropyAuto,
     /// AWE*'s waypoints, with the proxy's entropy as the error budget, at 2×.
     Awe,
     /// Precision around every change of the object contacts, the window matched to
@@ -143,6 +149,7 @@ fn arm_spec(name: &str, st: &Stages) -> Option<ArmSpec> {
             ..fast(Source::Entropy)
         },
         "no-high-gain" => arm(Source::Entropy, false),
+        "demospeedup-auto" => fast(Source::EntropyAuto),
         _ => return None,
     })
 }
@@ -332,6 +339,24 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
             let plan = match spec.source {
                 Source::Origin => None,
                 Source::Entropy => Some(label(&mut g)),
+                Source::EntropyAuto => {
+                    let req = cells::Label::new(
+                        &origin,
+                        &demos,
+                        cells::Labelling {
+                            auto_rates: true,
+                            ..st.labelling(seed, None)
+                        },
+                        &st.assets,
+                    );
+                    Some(g.add(
+                        "label",
+                        &req,
+                        Job::Label(req.clone()),
+                        format!("label (automatic rates) seed {seed}"),
+                        800.0,
+                    ))
+                }
                 Source::Phases {
                     r_low,
                     r_high,
@@ -715,10 +740,11 @@ pub fn run(args: Args) -> Result<()> {
         args.arms.clone()
     };
     for a in &arms {
-        if !ARMS.contains(&a.as_str()) {
+        if !ARMS.contains(&a.as_str()) && !EXTRA_ARMS.contains(&a.as_str()) {
             bail!(
-                "--arms: unknown arm `{a}`, expected some of: {}",
-                ARMS.join(", ")
+                "--arms: unknown arm `{a}`, expected some of: {}, {}",
+                ARMS.join(", "),
+                EXTRA_ARMS.join(", ")
             );
         }
     }

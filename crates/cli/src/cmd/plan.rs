@@ -327,7 +327,7 @@ fn awe(args: &Args, label_run: &Path, dataset: &Path) -> Result<()> {
 /// `--auto`: every candidate's score, and the pick.
 fn auto_rates(args: &Args, phases: &[Vec<Phase>], dataset: &Path) -> Result<AutoRates> {
     use demospeedup_core::rates::{
-        candidates, pick, replay_admissible, velocity_limits, Admission, CandidateScore,
+        candidates, pick_or_closest, replay_admissible, velocity_limits, Admission, CandidateScore,
     };
     if args.options.walk != Walk::Paper {
         bail!("--auto: the official walks hard-code r_low 2 and r_high 4; use --walk paper");
@@ -488,15 +488,22 @@ fn auto_rates(args: &Args, phases: &[Vec<Phase>], dataset: &Path) -> Result<Auto
             serde_json::json!({"quantile": 95.0, "max_r_low": max_lo, "max_r_high": max_hi}),
         )
     };
-    let Some(i) = pick(&scores) else {
+    let Some((i, fallback)) = pick_or_closest(&scores) else {
         bail!(
             "--auto: no candidate passed the {by} test (reference {reference}); pass --r-low / --r-high"
         );
     };
+    if fallback {
+        eprintln!(
+            "plan --auto: no candidate passed the replay test; taking the most successful, r_low {} r_high {} (auto.json: \"fallback\": true)",
+            scores[i].r_low, scores[i].r_high
+        );
+    }
     Ok(AutoRates {
         by,
         r_low: scores[i].r_low,
         r_high: scores[i].r_high,
+        fallback,
         reference,
         candidates: scores,
     })
@@ -509,6 +516,9 @@ pub struct AutoRates {
     pub by: String,
     pub r_low: usize,
     pub r_high: usize,
+    /// Nothing was admissible: the most successful replay was taken instead.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub fallback: bool,
     /// The unaccelerated replay (sim) or the speed rule's limits (demos).
     pub reference: serde_json::Value,
     pub candidates: Vec<demospeedup_core::rates::CandidateScore>,
