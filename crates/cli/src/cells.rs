@@ -215,11 +215,13 @@ impl ProxyOptions {
     }
 }
 
-fn is_zero(v: &f64) -> bool {
+/// serde `skip_serializing_if`: an option that is off at 0.
+pub fn is_zero(v: &f64) -> bool {
     *v == 0.0
 }
 
-fn is_zero_steps(v: &usize) -> bool {
+/// serde `skip_serializing_if`: a step count that is off at 0.
+pub fn is_zero_steps(v: &usize) -> bool {
     *v == 0
 }
 

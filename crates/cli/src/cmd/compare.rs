@@ -287,28 +287,28 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
             format!("train origin seed {seed}"),
             st.proxy_steps as f64,
         );
-        let mut label_dir = None;
         for arm in arms {
             let spec = arm_spec(arm, st).context("arm")?;
-            let mut label = |g: &mut Graph| {
-                label_dir
-                    .get_or_insert_with(|| {
-                        let req = cells::Label::new(
-                            &origin,
-                            &demos,
-                            st.labelling(seed, None),
-                            &st.assets,
-                        );
-                        g.add(
-                            "label",
-                            &req,
-                            Job::Label(req.clone()),
-                            format!("label seed {seed}"),
-                            500.0,
-                        )
-                    })
-                    .clone()
+            // The label cell of this seed (with `auto_rates`: plan --auto's rates); the graph
+            // keeps one cell per request, so arms that share it get the same folder.
+            let label_with = |g: &mut Graph, auto_rates: bool| {
+                let req = cells::Label::new(
+                    &origin,
+                    &demos,
+                    cells::Labelling {
+                        auto_rates,
+                        ..st.labelling(seed, None)
+                    },
+                    &st.assets,
+                );
+                let (what, cost) = if auto_rates {
+                    (format!("label (automatic rates) seed {seed}"), 800.0)
+                } else {
+                    (format!("label seed {seed}"), 500.0)
+                };
+                g.add("label", &req, Job::Label(req.clone()), what, cost)
             };
+            let label = |g: &mut Graph| label_with(g, false);
             let plan_req = |phases_from: Option<&Path>,
                             labels: Option<&Path>,
                             r_low,
@@ -339,24 +339,7 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
             let plan = match spec.source {
                 Source::Origin => None,
                 Source::Entropy => Some(label(&mut g)),
-                Source::EntropyAuto => {
-                    let req = cells::Label::new(
-                        &origin,
-                        &demos,
-                        cells::Labelling {
-                            auto_rates: true,
-                            ..st.labelling(seed, None)
-                        },
-                        &st.assets,
-                    );
-                    Some(g.add(
-                        "label",
-                        &req,
-                        Job::Label(req.clone()),
-                        format!("label (automatic rates) seed {seed}"),
-                        800.0,
-                    ))
-                }
+                Source::EntropyAuto => Some(label_with(&mut g, true)),
                 Source::Phases {
                     r_low,
                     r_high,

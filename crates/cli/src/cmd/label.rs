@@ -182,7 +182,7 @@ pub fn run(args: Args) -> Result<()> {
     write_config(
         &args.out,
         "label",
-        &LabelToml::new(&args, &dataset, &estimator, h),
+        &LabelToml::new(&args, &dataset, &estimator, h, rule),
     )?;
     let frames = ds.total_frames();
     super::record_metrics(
@@ -240,7 +240,7 @@ struct LabelToml<'a> {
 }
 
 impl<'a> LabelToml<'a> {
-    fn new(a: &'a Args, dataset: &'a Path, estimator: &'a str, h: f64) -> Self {
+    fn new(a: &'a Args, dataset: &'a Path, estimator: &'a str, h: f64, rule: Bandwidth) -> Self {
         Self {
             proxy: &a.proxy,
             dataset,
@@ -251,11 +251,7 @@ impl<'a> LabelToml<'a> {
             seed: a.seed,
             estimator,
             bandwidth: h,
-            bandwidth_rule: a
-                .bandwidth
-                .parse::<f64>()
-                .is_err()
-                .then_some(a.bandwidth.as_str()),
+            bandwidth_rule: (!matches!(rule, Bandwidth::Fixed(_))).then_some(a.bandwidth.as_str()),
         }
     }
 }

@@ -538,12 +538,26 @@ fn score_cell(
         .collect::<Result<_>>()?;
     let mut rows = Vec::new();
     let segs = segment_variants();
+    let true_share = precision_share(truth);
+    // The N-sample subsets and their spread, once per distinct N (the variants share them).
+    let mut subsets: Vec<(usize, Vec<ChunkSamples>, f64)> = Vec::new();
     for v in estimator_variants(samples, max_samples) {
-        let subset: Vec<ChunkSamples> = all
+        if !subsets.iter().any(|(n, _, _)| *n == v.samples) {
+            let subset: Vec<ChunkSamples> = all
+                .iter()
+                .map(|s| s.first_samples(v.samples))
+                .collect::<Result<_, _>>()?;
+            let mut spreads: Vec<f64> = subset.par_iter().map(|s| s.sample_spread()).collect();
+            spreads.sort_by(f64::total_cmp);
+            let spread = spreads[spreads.len() / 2];
+            subsets.push((v.samples, subset, spread));
+        }
+        let (_, subset, spread) = subsets
             .iter()
-            .map(|s| s.first_samples(v.samples))
-            .collect::<Result<_, _>>()?;
-        let h = dataset_bandwidth(v.bandwidth, v.estimator, &subset)?;
+            .find(|(n, _, _)| *n == v.samples)
+            .expect("inserted just above");
+        let spread = *spread;
+        let h = dataset_bandwidth(v.bandwidth, v.estimator, subset)?;
         let config = EntropyConfig {
             estimator: v.estimator,
             bandwidth: h,
@@ -553,9 +567,6 @@ fn score_cell(
             .iter()
             .map(|s| entropy_curve(s, &config))
             .collect::<Result<_, _>>()?;
-        let mut spreads: Vec<f64> = subset.par_iter().map(|s| s.sample_spread()).collect();
-        spreads.sort_by(f64::total_cmp);
-        let spread = spreads[spreads.len() / 2];
         for sv in &segs {
             let sc = SegmentConfig {
                 outliers: sv.isolation_forest.then(|| IsolationForestConfig {
@@ -582,7 +593,7 @@ fn score_cell(
                 precision_f1: sc.f1,
                 auc: sc.auc,
                 precision_share: sc.share,
-                true_share: precision_share(truth),
+                true_share,
                 planned_speedup: sc.speedup,
                 proxy_kl: kl,
                 sample_spread: spread,

@@ -319,9 +319,9 @@ struct TrainToml {
     preset: String,
     chunk: Option<usize>,
     kl_weight: Option<f64>,
-    #[serde(skip_serializing_if = "is_zero")]
+    #[serde(skip_serializing_if = "crate::cells::is_zero")]
     kl_free_bits: f64,
-    #[serde(skip_serializing_if = "is_zero_steps")]
+    #[serde(skip_serializing_if = "crate::cells::is_zero_steps")]
     kl_anneal_steps: usize,
     steps: usize,
     batch_size: usize,
@@ -337,14 +337,6 @@ struct TrainToml {
     lr_backbone: Option<f64>,
     no_rbd: bool,
     seed: u64,
-}
-
-fn is_zero(v: &f64) -> bool {
-    *v == 0.0
-}
-
-fn is_zero_steps(v: &usize) -> bool {
-    *v == 0
 }
 
 impl From<&Args> for TrainToml {
