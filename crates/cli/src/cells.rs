@@ -64,10 +64,7 @@ fn leaf_pair<S: Serializer>(p: &Option<(PathBuf, PathBuf)>, ser: S) -> Result<S:
 /// FNV-1a (64 bit) of a request's JSON: a stable name for its cell.
 pub fn hash<T: Serialize>(request: &T) -> String {
     let text = serde_json::to_string(request).unwrap_or_default();
-    let h = text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
-    });
-    format!("{h:016x}")
+    crate::shard::fnv(text.bytes())
 }
 
 fn is_one(v: &usize) -> bool {
@@ -152,6 +149,15 @@ pub struct Training {
     pub seed: u64,
     /// Observe the `top` camera (and qpos, without the object state).
     pub camera: bool,
+    /// The GPU it trains on (None: the CPU, and no part of the request's name, so every
+    /// earlier cell keeps its name).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cuda: Option<usize>,
+}
+
+/// `--device` for a cell's GPU (or the CPU).
+pub fn device_arg(cuda: Option<usize>) -> String {
+    cuda.map_or("cpu".into(), |i| format!("cuda:{i}"))
 }
 
 /// `demospeedup train`: on the demonstrations with chunk K (Origin, the proxy), or on a plan's
@@ -272,6 +278,7 @@ impl Train {
         if self.no_rbd {
             v.push("--no-rbd".into());
         }
+        v.extend(["--device".into(), device_arg(t.cuda)]);
         v.extend(self.proxy.argv());
         crate::cmd::train::run(stage_args(v)?)
     }
@@ -295,6 +302,9 @@ pub struct Labelling {
     /// name when false).
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub auto_rates: bool,
+    /// The GPU the proxy is sampled on (None: the CPU, not part of the name).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cuda: Option<usize>,
 }
 
 /// `demospeedup label`: the proxy's samples → entropy → labels → plan.
@@ -399,6 +409,7 @@ impl Label {
             v.extend(["--chunk".into(), k.to_string()]);
         }
         v.extend(["--checkpoint".into(), kebab_name(self.checkpoint)]);
+        v.extend(["--device".into(), device_arg(l.cuda)]);
         if l.auto_rates {
             v.extend(["--auto-rates".into(), "--assets".into(), s(&self.assets)]);
         }
@@ -498,6 +509,9 @@ pub struct Eval {
     /// request's name then, so cells named before the option existed keep their names).
     #[serde(skip_serializing_if = "is_one")]
     pub test_time_stride: usize,
+    /// The GPU the policy runs on (None: the CPU, not part of the name).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cuda: Option<usize>,
     /// GIFs of the first rollouts (0: none).
     pub video: usize,
     #[serde(skip)]
@@ -536,6 +550,7 @@ impl Eval {
             "--benchmark".into(),
             kebab_name(self.benchmark),
         ];
+        v.extend(["--device".into(), device_arg(self.cuda)]);
         if self.test_time_stride > 1 {
             v.extend([
                 "--test-time-stride".into(),

@@ -4,10 +4,12 @@
 
 mod cells;
 mod cmd;
+mod outdir;
 mod plot;
 mod progress;
 mod report;
 mod run;
+mod shard;
 mod stages;
 mod synthetic;
 
@@ -62,6 +64,7 @@ enum Command {
 
 fn main() -> ExitCode {
     demospeedup_policy::keep_freed_memory();
+    demospeedup_data::quiet_contained_panics();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Inspect(a) => cmd::inspect::run(a),

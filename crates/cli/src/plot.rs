@@ -2,7 +2,12 @@
 
 use std::path::Path;
 
-use anyhow::{anyhow, Result};
+use anyhow::{anyhow, Context, Result};
+
+/// A plotting error naming the plot's file (the backend's own message names none).
+fn drawing<E: std::fmt::Display>(path: &Path) -> impl Fn(E) -> anyhow::Error + '_ {
+    move |e| anyhow!("{}: drawing the plot: {e}", path.display())
+}
 use demospeedup_core::Phase;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
@@ -37,7 +42,7 @@ pub fn entropy_plot(
     let tmp = path.with_extension("tmp.png");
     {
         let root = BitMapBackend::new(&tmp, (1000, 360)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+        root.fill(&WHITE).map_err(drawing(path))?;
         let t = z_entropy.len().max(1);
         let (lo, hi) = z_entropy
             .iter()
@@ -61,14 +66,14 @@ pub fn entropy_plot(
             .x_label_area_size(35)
             .y_label_area_size(50)
             .build_cartesian_2d(0f64..t as f64, (lo - strip)..hi)
-            .map_err(|e| anyhow!("{e}"))?;
+            .map_err(drawing(path))?;
         chart
             .configure_mesh()
             .x_desc("frame")
             .y_desc("z-entropy")
             .disable_mesh()
             .draw()
-            .map_err(|e| anyhow!("{e}"))?;
+            .map_err(drawing(path))?;
         let shade = |p: Phase| {
             if p == Phase::Precision {
                 PRECISION.mix(0.18)
@@ -80,7 +85,7 @@ pub fn entropy_plot(
             .draw_series(labels.iter().enumerate().map(|(i, &p)| {
                 Rectangle::new([(i as f64, lo), (i as f64 + 1.0, hi)], shade(p).filled())
             }))
-            .map_err(|e| anyhow!("{e}"))?;
+            .map_err(drawing(path))?;
         if let Some(tr) = truth {
             chart
                 .draw_series(tr.iter().enumerate().map(|(i, &p)| {
@@ -93,7 +98,7 @@ pub fn entropy_plot(
                         },
                     )
                 }))
-                .map_err(|e| anyhow!("{e}"))?;
+                .map_err(drawing(path))?;
         }
         chart
             .draw_series(LineSeries::new(
@@ -103,7 +108,7 @@ pub fn entropy_plot(
                     .map(|(i, &v)| (i as f64 + 0.5, v)),
                 BLACK.stroke_width(2),
             ))
-            .map_err(|e| anyhow!("{e}"))?
+            .map_err(drawing(path))?
             .label("entropy (z)")
             .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK));
         if let Some(sp) = z_spread {
@@ -113,7 +118,7 @@ pub fn entropy_plot(
                     sp.iter().enumerate().map(|(i, &v)| (i as f64 + 0.5, v)),
                     grey.stroke_width(1),
                 ))
-                .map_err(|e| anyhow!("{e}"))?
+                .map_err(drawing(path))?
                 .label("sample spread (z)")
                 .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], grey));
         }
@@ -125,7 +130,7 @@ pub fn entropy_plot(
                     .filter(|(_, &o)| o)
                     .map(|(i, _)| Cross::new((i as f64 + 0.5, z_entropy[i]), 4, BLUE)),
             )
-            .map_err(|e| anyhow!("{e}"))?
+            .map_err(drawing(path))?
             .label("replaced outlier")
             .legend(|(x, y)| Cross::new((x + 10, y), 4, BLUE));
         chart
@@ -133,10 +138,10 @@ pub fn entropy_plot(
             .background_style(WHITE.mix(0.8))
             .border_style(BLACK)
             .draw()
-            .map_err(|e| anyhow!("{e}"))?;
-        root.present().map_err(|e| anyhow!("{e}"))?;
+            .map_err(drawing(path))?;
+        root.present().map_err(drawing(path))?;
     }
-    std::fs::rename(&tmp, path)?;
+    std::fs::rename(&tmp, path).with_context(|| format!("{}: writing the plot", path.display()))?;
     Ok(())
 }
 
@@ -146,7 +151,7 @@ pub fn loss_plot(path: &Path, title: &str, points: &[(usize, f64, Option<f64>)])
     let tmp = path.with_extension("tmp.png");
     {
         let root = BitMapBackend::new(&tmp, (800, 400)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+        root.fill(&WHITE).map_err(drawing(path))?;
         let vals = points
             .iter()
             .flat_map(|&(_, t, v)| std::iter::once(t).chain(v))
@@ -166,7 +171,7 @@ pub fn loss_plot(path: &Path, title: &str, points: &[(usize, f64, Option<f64>)])
             .x_label_area_size(35)
             .y_label_area_size(60)
             .build_cartesian_2d(0..x_max, (lo..hi).log_scale())
-            .map_err(|e| anyhow!("{e}"))?;
+            .map_err(drawing(path))?;
         chart
             .configure_mesh()
             .x_desc("step")
@@ -177,11 +182,11 @@ pub fn loss_plot(path: &Path, title: &str, points: &[(usize, f64, Option<f64>)])
             })
             .light_line_style(WHITE)
             .draw()
-            .map_err(|e| anyhow!("{e}"))?;
+            .map_err(drawing(path))?;
         let train: Vec<(usize, f64)> = points.iter().map(|&(s, t, _)| (s, t)).collect();
         chart
             .draw_series(LineSeries::new(train, BLUE.stroke_width(2)))
-            .map_err(|e| anyhow!("{e}"))?
+            .map_err(drawing(path))?
             .label("train")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
         let val: Vec<(usize, f64)> = points
@@ -191,7 +196,7 @@ pub fn loss_plot(path: &Path, title: &str, points: &[(usize, f64, Option<f64>)])
         if !val.is_empty() {
             chart
                 .draw_series(LineSeries::new(val, CASUAL.stroke_width(2)))
-                .map_err(|e| anyhow!("{e}"))?
+                .map_err(drawing(path))?
                 .label("validation")
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], CASUAL));
         }
@@ -200,10 +205,10 @@ pub fn loss_plot(path: &Path, title: &str, points: &[(usize, f64, Option<f64>)])
             .background_style(WHITE.mix(0.8))
             .border_style(BLACK)
             .draw()
-            .map_err(|e| anyhow!("{e}"))?;
-        root.present().map_err(|e| anyhow!("{e}"))?;
+            .map_err(drawing(path))?;
+        root.present().map_err(drawing(path))?;
     }
-    std::fs::rename(&tmp, path)?;
+    std::fs::rename(&tmp, path).with_context(|| format!("{}: writing the plot", path.display()))?;
     Ok(())
 }
 
@@ -214,7 +219,7 @@ pub fn pareto_plot(path: &Path, title: &str, pooled: &[crate::cmd::compare::Pool
     let tmp = path.with_extension("tmp.png");
     {
         let root = BitMapBackend::new(&tmp, (900, 600)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+        root.fill(&WHITE).map_err(drawing(path))?;
         let points: Vec<_> = pooled
             .iter()
             .filter(|p| p.checkpoint == "last")
@@ -234,14 +239,14 @@ pub fn pareto_plot(path: &Path, title: &str, pooled: &[crate::cmd::compare::Pool
             .x_label_area_size(40)
             .y_label_area_size(50)
             .build_cartesian_2d(0f64..x_max, 0f64..1.05)
-            .map_err(|e| anyhow!("{e}"))?;
+            .map_err(drawing(path))?;
         chart
             .configure_mesh()
             .x_desc("mean successful episode length (control steps)")
             .y_desc("success rate (95 % CI)")
             .light_line_style(WHITE)
             .draw()
-            .map_err(|e| anyhow!("{e}"))?;
+            .map_err(drawing(path))?;
         for &(arm, len, rate, [lo, hi]) in &points {
             let color = if arm == "demospeedup" {
                 PRECISION
@@ -255,20 +260,20 @@ pub fn pareto_plot(path: &Path, title: &str, pooled: &[crate::cmd::compare::Pool
                     vec![(len, lo), (len, hi)],
                     color.stroke_width(2),
                 )))
-                .map_err(|e| anyhow!("{e}"))?;
+                .map_err(drawing(path))?;
             chart
                 .draw_series(std::iter::once(Circle::new((len, rate), 5, color.filled())))
-                .map_err(|e| anyhow!("{e}"))?;
+                .map_err(drawing(path))?;
             chart
                 .draw_series(std::iter::once(Text::new(
                     arm.to_string(),
                     (len + x_max * 0.01, rate + 0.015),
                     ("sans-serif", 15),
                 )))
-                .map_err(|e| anyhow!("{e}"))?;
+                .map_err(drawing(path))?;
         }
-        root.present().map_err(|e| anyhow!("{e}"))?;
+        root.present().map_err(drawing(path))?;
     }
-    std::fs::rename(&tmp, path)?;
+    std::fs::rename(&tmp, path).with_context(|| format!("{}: writing the plot", path.display()))?;
     Ok(())
 }

@@ -1150,3 +1150,274 @@ fn numeric_flags_are_range_checked() {
         assert!(!run.exists(), "{args:?} wrote {}", run.display());
     }
 }
+
+#[test]
+fn progress_is_plain_lines_off_a_terminal() {
+    // Under a scheduler stderr is a file: each stage prints plain lines (every 5 % or 30 s), not
+    // a bar's escape codes.
+    let tmp = tempfile::tempdir().unwrap();
+    let o = demo(&tmp.path().join("r"));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!e.contains('\x1b'), "escape codes in a log: {e:?}");
+    for line in [
+        "samples: 1/3 (33 %) · ",
+        "samples: 3/3 (100 %) · ",
+        "samples: 3/3 done in ",
+        "entropy: 3/3 done in ",
+        "plots: 3/3 done in ",
+    ] {
+        assert!(e.contains(line), "expected `{line}` in:\n{e}");
+    }
+    let quiet = bin()
+        .env("DEMOSPEEDUP_PROGRESS", "none")
+        .args(["demo", "--episodes", "2", "--frames", "40", "--out"])
+        .arg(tmp.path().join("q"))
+        .output()
+        .unwrap();
+    assert!(quiet.status.success() && quiet.stderr.is_empty());
+    // Rollouts report as they finish.
+    let o = bin()
+        .args([
+            "eval",
+            "--task",
+            "transfer_cube",
+            "--policy",
+            "scripted",
+            "--episodes",
+            "2",
+            "--max-steps",
+            "40",
+            "--out",
+        ])
+        .arg(tmp.path().join("ev"))
+        .arg("--assets")
+        .arg(assets())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("eval: 2/2 done in "));
+}
+
+#[test]
+fn label_shards_merge_to_the_unsharded_files_byte_for_byte() {
+    let tmp = tempfile::tempdir().unwrap();
+    let r = tmp.path().join("r");
+    assert!(demo(&r).status.success());
+    let proxy = tmp.path().join("proxy");
+    let o = bin()
+        .args([
+            "train",
+            "--steps",
+            "6",
+            "--chunk",
+            "12",
+            "--val-every",
+            "3",
+            "--checkpoint-every",
+            "3",
+            "--dataset",
+        ])
+        .arg(r.join("dataset"))
+        .arg("--out")
+        .arg(&proxy)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // Fixed h (scored in the shards) and Scott's h (the merge scores the shards' samples).
+    for bandwidth in ["1", "scott"] {
+        let label = |out: &Path, extra: &[&str]| {
+            bin()
+                .args([
+                    "label",
+                    "--samples",
+                    "3",
+                    "--bandwidth",
+                    bandwidth,
+                    "--proxy",
+                ])
+                .arg(&proxy)
+                .arg("--out")
+                .arg(out)
+                .args(extra)
+                .output()
+                .unwrap()
+        };
+        let whole = tmp.path().join(format!("whole-{bandwidth}"));
+        let o = label(&whole, &[]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let sharded = tmp.path().join(format!("sharded-{bandwidth}"));
+        // Shard 1 of 2 and a merge before shard 0 exists: the merge names what is missing.
+        assert!(label(&sharded, &["--shard", "1/2"]).status.success());
+        let o = label(&sharded, &["--merge"]);
+        assert!(!o.status.success());
+        assert!(String::from_utf8_lossy(&o.stderr).contains("shard(s) 0-of-2 missing"));
+        // Shard 0 through the scheduler's variable; a re-run of a finished shard keeps it.
+        let o = bin()
+            .env("SLURM_ARRAY_TASK_ID", "0")
+            .args([
+                "label",
+                "--samples",
+                "3",
+                "--bandwidth",
+                bandwidth,
+                "--shard",
+                "auto/2",
+                "--proxy",
+            ])
+            .arg(&proxy)
+            .arg("--out")
+            .arg(&sharded)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let again = label(&sharded, &["--shard", "1/2"]);
+        assert!(String::from_utf8_lossy(&again.stdout).contains("kept"));
+        // A merge with other sampling settings is refused.
+        let o = bin()
+            .args([
+                "label",
+                "--samples",
+                "4",
+                "--bandwidth",
+                bandwidth,
+                "--merge",
+                "--proxy",
+            ])
+            .arg(&proxy)
+            .arg("--out")
+            .arg(&sharded)
+            .output()
+            .unwrap();
+        assert!(String::from_utf8_lossy(&o.stderr).contains("other sampling or entropy settings"));
+        let o = label(&sharded, &["--merge"]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        for f in ["entropy.json", "labels.json", "plan.json"] {
+            assert_eq!(
+                std::fs::read(whole.join(f)).unwrap(),
+                std::fs::read(sharded.join(f)).unwrap(),
+                "{f} ({bandwidth})"
+            );
+        }
+    }
+}
+
+#[test]
+fn diffusion_policy_trains_from_the_command_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let r = tmp.path().join("r");
+    assert!(demo(&r).status.success());
+    let train = |out: &str, extra: &[&str]| {
+        bin()
+            .args([
+                "train",
+                "--policy",
+                "diffusion",
+                "--steps",
+                "4",
+                "--val-every",
+                "2",
+            ])
+            .args(["--checkpoint-every", "2", "--dataset"])
+            .arg(r.join("dataset"))
+            .arg("--out")
+            .arg(tmp.path().join(out))
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let o = train("dp", &["--chunk", "16"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let policy = read_json(&tmp.path().join("dp/policy.json"));
+    assert_eq!(policy["policy"], "diffusion");
+    assert_eq!(policy["config"]["horizon"], 16);
+    assert_eq!(policy["execution"]["kind"], "chunk");
+    let loss = read_json(&tmp.path().join("dp/loss.json"));
+    assert!(loss[1]["train_mse"].as_f64().is_some() && loss[1]["train_kld"].is_null());
+    // It labels: N samples per frame from DDIM, each sample's noise seeded by (episode, frame,
+    // sample). The same run twice is identical; another batching draws the same noise, and the
+    // values agree to float rounding (libtorch picks convolution kernels by batch size).
+    let label = |out: &str, fpb: &str| {
+        bin()
+            .args([
+                "label",
+                "--samples",
+                "3",
+                "--frames-per-batch",
+                fpb,
+                "--proxy",
+            ])
+            .arg(tmp.path().join("dp"))
+            .arg("--out")
+            .arg(tmp.path().join(out))
+            .output()
+            .unwrap()
+    };
+    for (out, fpb) in [("l1", "32"), ("l1b", "32"), ("l2", "5")] {
+        let o = label(out, fpb);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let bytes = |d: &str| std::fs::read(tmp.path().join(d).join("entropy.json")).unwrap();
+    assert!(bytes("l1") == bytes("l1b"), "same seed, other entropy");
+    let curves = |d: &str| -> Vec<f64> {
+        read_json(&tmp.path().join(d).join("entropy.json"))["episodes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .flat_map(|e| e["entropy"].as_array().unwrap().clone())
+            .map(|v| v.as_f64().unwrap())
+            .collect()
+    };
+    let (a, b) = (curves("l1"), curves("l2"));
+    assert_eq!(a.len(), b.len());
+    let worst = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-5, "batching moved the entropy by {worst}");
+    assert_eq!(read_json(&tmp.path().join("l1/entropy.json"))["chunk"], 16);
+    // It runs in the simulator: chunks sampled per query, executed open loop; a rollout repeats.
+    let eval = |out: &str| {
+        bin()
+            .args([
+                "eval",
+                "--task",
+                "transfer_cube",
+                "--episodes",
+                "2",
+                "--max-steps",
+                "40",
+            ])
+            .arg("--policy")
+            .arg(tmp.path().join("dp"))
+            .arg("--out")
+            .arg(tmp.path().join(out))
+            .arg("--assets")
+            .arg(assets())
+            .output()
+            .unwrap()
+    };
+    for out in ["ev1", "ev2"] {
+        let o = eval(out);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let (m1, m2) = (
+        read_json(&tmp.path().join("ev1/metrics.json")),
+        read_json(&tmp.path().join("ev2/metrics.json")),
+    );
+    assert_eq!(m1["policy"], "diffusion");
+    assert_eq!(m1["per_episode"], m2["per_episode"]);
+    // What it can never do is refused.
+    for (extra, needle) in [
+        (&["--chunk", "12"][..], "horizon"),
+        (&["--kl-weight", "1"][..], "no KL term"),
+    ] {
+        let o = train("bad", extra);
+        assert!(!o.status.success());
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains(needle),
+            "{needle}"
+        );
+    }
+}

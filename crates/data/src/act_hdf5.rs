@@ -108,10 +108,43 @@ pub(crate) fn read_matrix(
             format!("shape {shape:?}"),
         ));
     }
-    let data = ds
-        .read_raw::<f32>()
-        .map_err(|e| DataError::corrupt(path, name, e))?;
+    let data = read_bounded::<f32>(&ds, path, name)?;
     Ok(Matrix::new(shape[0], shape[1], data))
+}
+
+/// The most a dataset may expand to in memory, as a multiple of its file's size: generous for
+/// compressed chunks, and it stops a corrupt header that claims petabytes before allocating them.
+const MAX_EXPANSION: u64 = 1000;
+
+/// `ds` read as `T`s, after checking that its claimed size is possible for the file it is in.
+pub(crate) fn read_bounded<T: hdf5::H5Type>(
+    ds: &hdf5::Dataset,
+    path: &Path,
+    field: &str,
+) -> Result<Vec<T>, DataError> {
+    let file_len = std::fs::metadata(path)
+        .map_err(|e| DataError::io(path, e))?
+        .len();
+    let bytes = ds
+        .shape()
+        .iter()
+        .try_fold(std::mem::size_of::<T>() as u64, |a, &d| {
+            a.checked_mul(d as u64)
+        });
+    let limit = file_len.max(1 << 20).saturating_mul(MAX_EXPANSION);
+    match bytes {
+        Some(b) if b <= limit => {}
+        _ => {
+            return Err(DataError::invalid(
+                path,
+                field,
+                format!("at most {limit} bytes of data ({MAX_EXPANSION}× the file's size)"),
+                format!("shape {:?}", ds.shape()),
+            ))
+        }
+    }
+    ds.read_raw::<T>()
+        .map_err(|e| DataError::corrupt(path, field, e))
 }
 
 /// Reads 0/1 phase labels stored as any integer type.
@@ -123,9 +156,7 @@ pub(crate) fn read_phases(
     let Ok(ds) = group.dataset(name) else {
         return Ok(None);
     };
-    let raw = ds
-        .read_raw::<i64>()
-        .map_err(|e| DataError::corrupt(path, name, e))?;
+    let raw = read_bounded::<i64>(&ds, path, name)?;
     raw.iter()
         .enumerate()
         .map(|(t, &v)| {
@@ -192,9 +223,7 @@ fn read_episode(file: &File, index: usize, path: &Path) -> Result<Episode, DataE
                     format!("{shape:?}"),
                 ));
             }
-            let raw = ds
-                .read_raw::<f64>()
-                .map_err(|e| DataError::corrupt(path, "compress_len", e))?;
+            let raw = read_bounded::<f64>(&ds, path, "compress_len")?;
             Some((shape[1], raw))
         } else {
             None

@@ -10,7 +10,8 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DataError> {
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).map_err(|e| DataError::io(parent, e))?;
     }
-    std::fs::write(&tmp, bytes).map_err(|e| DataError::io(&tmp, e))?;
+    // Errors name the destination: the temporary name means nothing to the user.
+    std::fs::write(&tmp, bytes).map_err(|e| DataError::io(path, e))?;
     std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))
 }
 
@@ -48,7 +49,8 @@ impl AtomicDir {
             std::fs::create_dir_all(parent).map_err(|e| DataError::io(parent, e))?;
         }
         let _ = std::fs::remove_dir_all(&tmp);
-        std::fs::create_dir_all(&tmp).map_err(|e| DataError::io(&tmp, e))?;
+        remove_stale_temps(dest);
+        std::fs::create_dir_all(&tmp).map_err(|e| DataError::io(dest, e))?;
         Ok(Self {
             tmp,
             dest: dest.to_path_buf(),
@@ -72,5 +74,74 @@ impl Drop for AtomicDir {
         if !self.committed {
             let _ = std::fs::remove_dir_all(&self.tmp);
         }
+    }
+}
+
+/// Removes the temporary folders of earlier builds of `dest` whose process is gone (killed before
+/// commit or drop). Only where `/proc` tells which processes live.
+fn remove_stale_temps(dest: &Path) {
+    if !cfg!(target_os = "linux") || !Path::new("/proc/self").exists() {
+        return;
+    }
+    let Some(name) = dest.file_name().map(|n| n.to_string_lossy().into_owned()) else {
+        return;
+    };
+    let prefix = format!(".{name}.tmp-");
+    let parent = match dest.parent().filter(|p| !p.as_os_str().is_empty()) {
+        Some(p) => p.to_path_buf(),
+        None => PathBuf::from("."),
+    };
+    let Ok(entries) = std::fs::read_dir(&parent) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let file = e.file_name().to_string_lossy().into_owned();
+        let Some(pid) = file
+            .strip_prefix(&prefix)
+            .and_then(|p| p.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_killed_builds_temporary_folder_is_removed_by_the_next_build() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dest = tmp.path().join("out");
+        // Above any pid_max: no such process. Another live process's folder stays.
+        let dead = tmp.path().join(".out.tmp-4294967");
+        let live = tmp.path().join(format!(".out.tmp-{}", 1));
+        for d in [&dead, &live] {
+            std::fs::create_dir_all(d.join("data")).unwrap();
+        }
+        let dir = AtomicDir::new(&dest).unwrap();
+        std::fs::write(dir.path().join("x"), "1").unwrap();
+        dir.commit().unwrap();
+        assert!(dest.join("x").is_file());
+        if cfg!(target_os = "linux") {
+            assert!(!dead.exists());
+            assert!(live.exists(), "pid 1 is alive");
+        }
+    }
+
+    #[test]
+    fn write_errors_name_the_destination() {
+        let tmp = tempfile::tempdir().unwrap();
+        let file = tmp.path().join("f");
+        std::fs::write(&file, "x").unwrap();
+        // A file where a folder should be.
+        let e = write_atomic(&file.join("a.json"), b"{}")
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with(&file.display().to_string()), "{e}");
+        assert!(!e.contains(".tmp-"), "{e}");
     }
 }

@@ -160,9 +160,7 @@ impl CameraStream {
                 let ds = f
                     .dataset(dataset)
                     .map_err(|e| DataError::corrupt(file, dataset.clone(), e))?;
-                let arr = ds
-                    .read_raw::<u8>()
-                    .map_err(|e| DataError::corrupt(file, dataset.clone(), e))?;
+                let arr = crate::act_hdf5::read_bounded::<u8>(&ds, file, dataset)?;
                 if arr.len() != self.frames * n {
                     return Err(DataError::invalid(
                         file,

@@ -21,13 +21,14 @@ pub enum DataError {
         /// What is there.
         found: String,
     },
-    /// The operating system refused.
-    #[error("{file}: {source}")]
+    /// The operating system refused. The cause is part of the message, not a separate source,
+    /// so a chain printed with `{:#}` says it once.
+    #[error("{file}: {cause}")]
     Io {
         /// The path.
         file: PathBuf,
         /// The cause.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The file is not readable as HDF5 / Parquet / JSON (truncated or corrupt).
     #[error("{file}: {what} (truncated or corrupt?): {detail}")]
@@ -70,7 +71,7 @@ impl DataError {
     pub fn io(file: &Path, source: std::io::Error) -> Self {
         DataError::Io {
             file: file.to_path_buf(),
-            source,
+            cause: source,
         }
     }
     /// A library error while parsing.

@@ -79,8 +79,11 @@ fn format_template(template: &str, values: &[(&str, String)]) -> String {
         let width: usize = fmt
             .trim_end_matches('d')
             .trim_start_matches('0')
-            .parse()
-            .unwrap_or(0);
+            .parse::<usize>()
+            .unwrap_or(0)
+            // A corrupt template's width (`{episode_index:099999999999d}`) would abort the
+            // formatter; past 64 digits no real path exists, and the missing file is the error.
+            .min(64);
         out.push_str(&format!("{value:0>width$}"));
         rest = &rest[start + end + 1..];
     }
@@ -90,12 +93,16 @@ fn format_template(template: &str, values: &[(&str, String)]) -> String {
 
 fn read_parquet(path: &Path) -> Result<Vec<RecordBatch>, DataError> {
     let file = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
-    let reader = ParquetRecordBatchReaderBuilder::try_new(file)
-        .and_then(|b| b.build())
-        .map_err(|e| DataError::corrupt(path, "parquet file", e))?;
-    reader
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| DataError::corrupt(path, "parquet data", e))
+    // The parquet and arrow decoders panic on some corrupt files (an RLE run past its buffer, an
+    // integer width of 2^24 in the schema): contained here and reported as a corrupt file.
+    crate::contain_panics(path, "parquet file", || {
+        let reader = ParquetRecordBatchReaderBuilder::try_new(file)
+            .and_then(|b| b.build())
+            .map_err(|e| DataError::corrupt(path, "parquet file", e))?;
+        reader
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| DataError::corrupt(path, "parquet data", e))
+    })
 }
 
 /// A column as i64 values.

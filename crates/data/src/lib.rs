@@ -267,15 +267,78 @@ impl Dataset {
     }
 }
 
+thread_local! {
+    static CONTAINING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs a third-party decoder that may panic on corrupt input; a panic becomes
+/// [`DataError::Corrupt`] naming `file`.
+pub(crate) fn contain_panics<T>(
+    file: &Path,
+    what: &str,
+    f: impl FnOnce() -> Result<T, DataError>,
+) -> Result<T, DataError> {
+    let was = CONTAINING.with(|c| c.replace(true));
+    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+    CONTAINING.with(|c| c.set(was));
+    r.unwrap_or_else(|p| {
+        let msg = p
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| p.downcast_ref::<&str>().copied())
+            .unwrap_or("a panic");
+        Err(DataError::corrupt(
+            file,
+            what,
+            format!("the decoder failed: {msg}"),
+        ))
+    })
+}
+
+/// Keeps the default panic message off stderr for panics [`contain_panics`] turns into errors
+/// (the binary installs it once; every other panic prints as before).
+pub fn quiet_contained_panics() {
+    let previous = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if !CONTAINING.with(|c| c.get()) {
+            previous(info);
+        }
+    }));
+}
+
 /// Reads a dataset, detecting its format: a folder with `meta/info.json` is LeRobot (version from
 /// `codebase_version`), a folder of `episode_*.hdf5` is ACT/ALOHA, an `.hdf5` file with a `data`
 /// group is robomimic.
 pub fn read_any(path: &Path) -> Result<Dataset, DataError> {
-    match detect(path)? {
+    let ds = match detect(path)? {
         Format::ActHdf5 => act_hdf5::read(path),
         Format::LerobotV30 | Format::LerobotV21 => lerobot::read(path),
         Format::Robomimic => robomimic::read(path),
+    }?;
+    unique_ids(&ds)?;
+    Ok(ds)
+}
+
+/// Episodes are matched by id everywhere (labels, plans, samples), so an id twice — e.g.
+/// `episode_1.hdf5` and `episode_01.hdf5` — is an error rather than a guess. Gaps are kept: ids
+/// stay as the files name them.
+fn unique_ids(ds: &Dataset) -> Result<(), DataError> {
+    let mut seen: std::collections::HashMap<usize, &Path> = std::collections::HashMap::new();
+    for e in &ds.episodes {
+        if let Some(first) = seen.insert(e.index, &e.source) {
+            return Err(DataError::invalid(
+                &e.source,
+                "episode id",
+                format!(
+                    "an id no other episode has ({} is {})",
+                    e.index,
+                    first.display()
+                ),
+                format!("episode {} again", e.index),
+            ));
+        }
     }
+    Ok(())
 }
 
 /// Detects the format of `path` without reading the data.

@@ -160,8 +160,6 @@ fn read_matrix_1d(
     let ds = g
         .dataset(key)
         .map_err(|e| DataError::corrupt(path, field, e))?;
-    let data = ds
-        .read_raw::<f32>()
-        .map_err(|e| DataError::corrupt(path, field, e))?;
+    let data = crate::act_hdf5::read_bounded::<f32>(&ds, path, field)?;
     Ok(Matrix::new(t, 1, data))
 }

@@ -92,7 +92,7 @@ fn main() {
         .and_then(|n| n.with_cameras(&ds, &cams))
         .expect("stats");
     let data = TrainingData::new(&ds, &norm, 50, None).expect("data");
-    let spec = norm.spec();
+    let spec = demospeedup_policy::act::ActSpec::of(&norm);
     let mut vs = tch::nn::VarStore::new(tch::Device::Cpu);
     let act = Act::new(vs.root() / "model", &ActConfig::preset(preset), spec).expect("model");
     let n: i64 = vs

@@ -19,7 +19,12 @@ pub fn save_tensors(path: &Path, named: &[(String, Tensor)]) -> Result<(), Polic
         .unwrap_or_default();
     // The extension must stay `.safetensors`: tch picks the format from it.
     let tmp = dir.join(format!(".{name}.tmp.safetensors"));
-    Tensor::write_safetensors(named, &tmp).map_err(|e| PolicyError::file(&tmp, e))?;
+    // Written from host memory whatever the device (a shallow handle for CPU tensors).
+    let host: Vec<(String, Tensor)> = named
+        .iter()
+        .map(|(n, t)| (n.clone(), t.to_device(tch::Device::Cpu)))
+        .collect();
+    Tensor::write_safetensors(&host, &tmp).map_err(|e| PolicyError::file(&tmp, e))?;
     std::fs::rename(&tmp, path).map_err(|e| PolicyError::file(path, e))
 }
 

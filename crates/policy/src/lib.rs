@@ -12,7 +12,10 @@
 
 pub mod act;
 pub mod checkpoint;
+pub mod diffusion;
 pub mod error;
+pub mod execution;
+pub mod model;
 pub mod nn;
 pub mod normalize;
 pub mod resnet;
@@ -21,6 +24,18 @@ pub mod sample;
 pub mod train;
 
 pub use error::PolicyError;
+/// The device type of `--device`, so callers need not depend on `tch` themselves.
+pub use tch::Device;
+
+/// libtorch's intra-op threads (`--threads`).
+pub fn set_threads(n: i32) {
+    tch::set_num_threads(n);
+}
+
+/// libtorch's current intra-op thread count.
+pub fn threads() -> i32 {
+    tch::get_num_threads()
+}
 
 /// Lets freed memory stay in the process heap for reuse (glibc). libtorch allocates every
 /// activation afresh; blocks above glibc's mmap threshold become a new mapping each time, whose

@@ -48,7 +48,8 @@ impl Dropout {
         let threshold = (self.p * 65536.0).round() as i64 - 32768;
         let keep = Tensor::from_slice(&u)
             .view(x.size().as_slice())
-            .ge(threshold);
+            .ge(threshold)
+            .to_device(x.device());
         x * keep * (1.0 / (1.0 - self.p))
     }
 }
@@ -235,15 +236,26 @@ pub fn sinusoidal_table(n: usize, dim: usize) -> Tensor {
 }
 
 /// `relu` (ACT's default feed-forward activation) — kept as a function so a config can pick others.
-pub fn activation(x: Tensor, kind: crate::act::Activation) -> Tensor {
+/// Feed-forward activation of transformer layers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Activation {
+    /// ACT's choice.
+    Relu,
+    /// Offered by LeRobot.
+    Gelu,
+}
+
+/// `kind` applied to `x`.
+pub fn activation(x: Tensor, kind: Activation) -> Tensor {
     match kind {
         // In place: `x` is a fresh linear output, and ReLU's backward needs only its output.
-        crate::act::Activation::Relu => {
+        Activation::Relu => {
             let mut x = x;
             let _ = x.relu_();
             x
         }
-        crate::act::Activation::Gelu => x.gelu("none"),
+        Activation::Gelu => x.gelu("none"),
     }
 }
 

@@ -12,14 +12,19 @@ use crate::error::PolicyError;
 /// Names under which datasets carry the environment (object) state.
 pub const ENV_STATE_NAMES: [&str; 2] = ["env_state", "observation.environment_state"];
 
-/// How actions are scaled.
+/// How actions (and, with `MinMax`, the state) are scaled. The entropy is computed in these
+/// units, so a proxy's labels depend on the choice.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ActionNorm {
-    /// `(a − mean) / std` (ACT, LeRobot).
+    /// `(a − mean) / std` (ACT, LeRobot's ACT).
     Std,
     /// `(a − mean) / (2·std)`: the official DemoSpeedup ALOHA code's `action_std`.
     TwoStd,
+    /// Each dimension of the actions, the state and the environment state to [−1, 1] by its
+    /// min / max over the dataset (LeRobot's Diffusion Policy, whose x̂₀ clip at ±1 then bounds
+    /// the actions to what the demonstrations did).
+    MinMax,
 }
 
 /// `x_n = (x − mean) / scale`, per dimension.
@@ -36,6 +41,30 @@ impl Affine {
         Self {
             mean: s.mean.iter().map(|&v| v as f32).collect(),
             scale: s.std.iter().map(|&v| (v * factor) as f32).collect(),
+        }
+    }
+
+    /// `[min, max] → [−1, 1]`: LeRobot's `(x − min) / (max − min + 1e-8) · 2 − 1` written as
+    /// `(x − centre) / half-range`. The half-range is floored at 1e-4 so a dimension that never
+    /// moves in the demonstrations maps to 0 rather than amplifying noise by 10⁸.
+    fn min_max(s: &FeatureStats) -> Self {
+        let half: Vec<f64> = s
+            .min
+            .iter()
+            .zip(&s.max)
+            .map(|(&lo, &hi)| ((hi - lo + 1e-8) / 2.0).max(1e-4))
+            .collect();
+        Self {
+            mean: s.min.iter().zip(&half).map(|(&lo, &h)| (lo + h) as f32).collect(),
+            scale: half.iter().map(|&h| h as f32).collect(),
+        }
+    }
+
+    /// By the rule of `norm`.
+    fn of(s: &FeatureStats, norm: ActionNorm, std_factor: f64) -> Self {
+        match norm {
+            ActionNorm::MinMax => Self::min_max(s),
+            _ => Self::from_stats(s, std_factor),
         }
     }
 
@@ -150,34 +179,70 @@ impl Normalizer {
                     PolicyError::file(&e.source, "field `env_state`: expected the environment (object) state per frame (or train without it: --no-env-state), found none")
                 })?);
             }
-            Some(Affine::from_stats(&FeatureStats::compute(parts), 1.0))
+            Some(Affine::of(&FeatureStats::compute(parts), action_norm, 1.0))
         } else {
             None
         };
         let factor = match action_norm {
-            ActionNorm::Std => 1.0,
             ActionNorm::TwoStd => 2.0,
+            _ => 1.0,
         };
         Ok(Self {
-            state: Affine::from_stats(&stats.state, 1.0),
+            state: Affine::of(&stats.state, action_norm, 1.0),
             env_state,
-            action: Affine::from_stats(&stats.action, factor),
+            action: Affine::of(&stats.action, action_norm, factor),
             action_norm,
             images: None,
         })
     }
 
-    /// The network's input and output widths, as this normalisation sees the data.
-    pub fn spec(&self) -> crate::act::ActSpec {
-        let img = self.images.as_ref();
-        crate::act::ActSpec {
-            state_dim: self.state.mean.len(),
-            env_state_dim: self.env_state.as_ref().map_or(0, |n| n.mean.len()),
-            action_dim: self.action.mean.len(),
-            n_cameras: img.map_or(0, |i| i.cameras.len()),
-            image_height: img.map_or(0, |i| i.height),
-            image_width: img.map_or(0, |i| i.width),
+    /// One observation as the network's batch-of-one inputs: `[1, S]` state, `[1, E]` object state
+    /// (when the policy sees it) and `[1, n_cameras, 3, H, W]` images (when it has cameras),
+    /// normalised; widths and camera sizes are checked against what it was trained on.
+    pub fn observation(
+        &self,
+        obs: &demospeedup_core::policy::Observation,
+    ) -> Result<(tch::Tensor, Option<tch::Tensor>, Option<tch::Tensor>), String> {
+        use tch::Tensor;
+        let width = |what: &str, want: usize, got: usize| {
+            (want != got)
+                .then(|| format!("observation `{what}`: expected {want} values, found {got}"))
+        };
+        if let Some(e) = width("qpos", self.state.mean.len(), obs.qpos.len()) {
+            return Err(e);
         }
+        let state = Tensor::from_slice(&self.state.apply_f64(&obs.qpos)).unsqueeze(0);
+        let env = match &self.env_state {
+            Some(n) => {
+                if let Some(e) = width("env_state", n.mean.len(), obs.env_state.len()) {
+                    return Err(e);
+                }
+                Some(Tensor::from_slice(&n.apply_f64(&obs.env_state)).unsqueeze(0))
+            }
+            None => None,
+        };
+        let images = match &self.images {
+            Some(img) => {
+                let mut px = Vec::with_capacity(img.frame_bytes());
+                for name in &img.cameras {
+                    let cam = obs.images.iter().find(|c| &c.name == name).ok_or_else(|| {
+                        format!("observation: expected an image of camera `{name}` (the policy sees it), found none — the runner must render it")
+                    })?;
+                    if (cam.height, cam.width) != (img.height, img.width)
+                        || cam.rgb.len() != img.height * img.width * 3
+                    {
+                        return Err(format!(
+                            "observation camera `{name}`: expected a {}×{} RGB image (the training size), found {}×{}",
+                            img.height, img.width, cam.height, cam.width
+                        ));
+                    }
+                    px.extend_from_slice(&cam.rgb);
+                }
+                Some(img.tensor(&px, 1))
+            }
+            None => None,
+        };
+        Ok((state, env, images))
     }
 
     /// Adds camera inputs: every episode of `ds` must have each of `cameras`, all of one size.
@@ -238,5 +303,30 @@ impl Normalizer {
         let text = std::fs::read_to_string(path).map_err(|e| PolicyError::file(path, e))?;
         serde_json::from_str(&text)
             .map_err(|e| PolicyError::file(path, format!("not a normalization file: {e}")))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn min_max_maps_the_range_to_plus_minus_one() {
+        let m = Matrix {
+            rows: 3,
+            cols: 2,
+            data: vec![1.0, 5.0, 3.0, 5.0, 5.0, 5.0],
+        };
+        let a = Affine::min_max(&FeatureStats::compute([&m]));
+        // Dimension 0 spans [1, 5]: LeRobot's (x − 1)/(4 + 1e-8)·2 − 1.
+        let got = a.apply(&m);
+        for (g, x) in got.iter().step_by(2).zip([1.0f64, 3.0, 5.0]) {
+            let want = (x - 1.0) / (4.0 + 1e-8) * 2.0 - 1.0;
+            assert!((*g as f64 - want).abs() < 1e-6, "{g} vs {want}");
+        }
+        // Dimension 1 never moves: 0, not ±1e8 on a small deviation.
+        assert_eq!(got[1], 0.0);
+        assert_eq!(a.scale[1], 1e-4);
+        assert!((a.invert(&[-1.0, 0.0])[0] - 1.0).abs() < 1e-6);
     }
 }

@@ -65,8 +65,13 @@ struct FrozenBatchNorm {
 
 impl FrozenBatchNorm {
     fn new(p: Path, c: i64) -> Self {
-        let buffer =
-            |name: &str, v: f64| p.add(name, Tensor::full([c], v, tch::kind::FLOAT_CPU), false);
+        let buffer = |name: &str, v: f64| {
+            p.add(
+                name,
+                Tensor::full([c], v, (tch::Kind::Float, p.device())),
+                false,
+            )
+        };
         Self {
             weight: buffer("weight", 1.0),
             bias: buffer("bias", 0.0),

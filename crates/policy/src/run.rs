@@ -10,17 +10,47 @@ use tch::Device;
 
 use crate::act::{Act, ActConfig, ActSpec, Execution};
 use crate::checkpoint::load_weights;
+use crate::diffusion::DiffusionConfig;
 use crate::error::PolicyError;
+use crate::model::Model;
 use crate::normalize::Normalizer;
 use crate::train::{CheckpointDir, TrainConfig};
+
+/// A policy family's network settings; `policy.json` tags them as `"policy": "act" |
+/// "diffusion"` followed by `"config": {…}` (an ACT file reads exactly as before families).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "policy", content = "config", rename_all = "kebab-case")]
+pub enum FamilyConfig {
+    /// ACT.
+    Act(ActConfig),
+    /// Diffusion Policy.
+    Diffusion(DiffusionConfig),
+}
+
+impl FamilyConfig {
+    /// The family's name in `policy.json` and `--policy`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            FamilyConfig::Act(_) => "act",
+            FamilyConfig::Diffusion(_) => "diffusion",
+        }
+    }
+
+    /// The predicted chunk's length K (Diffusion: its horizon).
+    pub fn chunk_size(&self) -> usize {
+        match self {
+            FamilyConfig::Act(c) => c.chunk_size,
+            FamilyConfig::Diffusion(c) => c.horizon,
+        }
+    }
+}
 
 /// `policy.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PolicyFile {
-    /// Policy family (`act`).
-    pub policy: String,
-    /// Network configuration.
-    pub config: ActConfig,
+    /// Family and network configuration (`policy` and `config`).
+    #[serde(flatten)]
+    pub family: FamilyConfig,
     /// Input/output widths.
     pub spec: ActSpec,
     /// Training settings.
@@ -37,6 +67,63 @@ pub struct PolicyFile {
     pub execution: Execution,
     /// Whether `eval` raises the gripper gain unless told otherwise (on for accelerated policies).
     pub high_gain_gripper: bool,
+    /// Where it was trained (`cpu`, `cuda:0`); a record only — the checkpoints load on any
+    /// device. Absent (CPU) in files written before devices.
+    #[serde(default = "cpu", skip_serializing_if = "is_cpu")]
+    pub trained_on: String,
+}
+
+fn cpu() -> String {
+    "cpu".into()
+}
+
+fn is_cpu(d: &String) -> bool {
+    d == "cpu"
+}
+
+/// `--device`: `cpu`, `cuda` (= `cuda:0`), `cuda:i`, or `auto` (CUDA when libtorch sees a GPU).
+/// Asking for a GPU that libtorch does not see is an error, never a silent CPU run.
+pub fn parse_device(text: &str) -> Result<Device, String> {
+    let gpus = tch::Cuda::device_count() as usize;
+    let cuda = |i: usize| {
+        if i < gpus {
+            Ok(Device::Cuda(i))
+        } else if gpus == 0 {
+            Err(format!(
+                "`{text}`: this libtorch sees no GPU (the CPU build, or no driver); build with scripts/fetch-libtorch.sh --cuda, or pass --device cpu"
+            ))
+        } else {
+            Err(format!(
+                "`{text}`: libtorch sees {gpus} GPU(s), cuda:0..cuda:{}",
+                gpus - 1
+            ))
+        }
+    };
+    match text {
+        "auto" => Ok(if gpus > 0 {
+            Device::Cuda(0)
+        } else {
+            Device::Cpu
+        }),
+        "cpu" => Ok(Device::Cpu),
+        "cuda" => cuda(0),
+        t => match t.strip_prefix("cuda:").and_then(|i| i.parse().ok()) {
+            Some(i) => cuda(i),
+            None => Err(format!(
+                "expected auto, cpu, cuda or cuda:N, found `{text}`"
+            )),
+        },
+    }
+}
+
+/// A device as `policy.json` records it.
+pub fn device_name(d: Device) -> String {
+    match d {
+        Device::Cuda(i) => format!("cuda:{i}"),
+        Device::Mps => "mps".into(),
+        Device::Vulkan => "vulkan".into(),
+        Device::Cpu => "cpu".into(),
+    }
 }
 
 /// Which checkpoint.
@@ -86,23 +173,59 @@ pub fn read_policy_file(run: &Path) -> Result<PolicyFile, PolicyError> {
             ),
         )
     })?;
-    let f: PolicyFile = serde_json::from_str(&text)
-        .map_err(|e| PolicyError::file(&p, format!("not a policy file: {e}")))?;
-    if f.policy != "act" {
-        return Err(PolicyError::file(
+    serde_json::from_str(&text).map_err(|e| {
+        PolicyError::file(
             &p,
-            format!("field `policy`: expected `act`, found `{}`", f.policy),
-        ));
-    }
-    Ok(f)
+            format!("not a policy file (field `policy`: expected `act` or `diffusion` with its `config`): {e}"),
+        )
+    })
 }
 
-/// Rebuilds the policy of `run` with the weights of checkpoint `which`.
+/// Rebuilds the policy of `run` with the weights of checkpoint `which`, on the CPU.
 pub fn load(run: &Path, which: Which) -> Result<Loaded, PolicyError> {
+    load_on(run, which, Device::Cpu)
+}
+
+/// [`load`] onto `device` (weights are copied there whatever device trained them); ACT only
+/// (what `eval` runs).
+pub fn load_on(run: &Path, which: Which, device: Device) -> Result<Loaded, PolicyError> {
+    let l = load_model(run, which, device)?;
+    match l.model {
+        Model::Act(act) => Ok(Loaded {
+            act,
+            vs: l.vs,
+            norm: l.norm,
+            file: l.file,
+        }),
+        _ => Err(PolicyError::file(
+            policy_json(run),
+            format!(
+                "field `policy`: `{}` policies can be trained and label a dataset but not yet be evaluated",
+                l.file.family.name()
+            ),
+        )),
+    }
+}
+
+/// A policy of any family rebuilt from its run directory.
+pub struct LoadedModel {
+    /// The network.
+    pub model: Model,
+    /// Its weights.
+    pub vs: VarStore,
+    /// Its normalisation.
+    pub norm: Normalizer,
+    /// `policy.json`.
+    pub file: PolicyFile,
+}
+
+/// Rebuilds the policy of `run`, whichever family, with the weights of checkpoint `which` on
+/// `device`.
+pub fn load_model(run: &Path, which: Which, device: Device) -> Result<LoadedModel, PolicyError> {
     let file = read_policy_file(run)?;
     let norm = Normalizer::load(&normalization_json(run))?;
-    let mut vs = VarStore::new(Device::Cpu);
-    let act = Act::new(vs.root() / "model", &file.config, file.spec)?;
+    let mut vs = VarStore::new(device);
+    let model = Model::build(&vs, &file.family, file.spec)?;
     let dir = checkpoints(run);
     let weights = match which {
         Which::Best => dir.best(),
@@ -111,10 +234,38 @@ pub fn load(run: &Path, which: Which) -> Result<Loaded, PolicyError> {
     .join("model.safetensors");
     load_weights(&mut vs, &weights)?;
     vs.freeze();
-    Ok(Loaded {
-        act,
+    Ok(LoadedModel {
+        model,
         vs,
         norm,
         file,
     })
+}
+
+#[cfg(test)]
+mod device_tests {
+    use super::*;
+
+    #[test]
+    fn devices_parse_and_a_missing_gpu_is_an_error() {
+        assert_eq!(parse_device("cpu"), Ok(Device::Cpu));
+        assert!(parse_device("cuda:x")
+            .unwrap_err()
+            .contains("expected auto, cpu, cuda"));
+        assert!(parse_device("gpu").is_err());
+        if tch::Cuda::device_count() == 0 {
+            // The CPU set of libtorch (this repository's default build).
+            assert_eq!(parse_device("auto"), Ok(Device::Cpu));
+            let e = parse_device("cuda").unwrap_err();
+            assert!(
+                e.contains("sees no GPU") && e.contains("fetch-libtorch.sh --cuda"),
+                "{e}"
+            );
+        } else {
+            assert_eq!(parse_device("auto"), Ok(Device::Cuda(0)));
+        }
+        assert_eq!(device_name(Device::Cuda(1)), "cuda:1");
+        // CPU-trained files do not carry the field, so they stay byte-identical to older ones.
+        assert!(is_cpu(&device_name(Device::Cpu)));
+    }
 }

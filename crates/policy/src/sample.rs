@@ -8,7 +8,9 @@ use rand_chacha::ChaCha8Rng;
 use tch::Tensor;
 
 use crate::act::Act;
+use crate::diffusion::Diffusion;
 use crate::error::PolicyError;
+use crate::model::Model;
 use crate::train::{normals, TrainingData};
 
 /// The latent generator of (episode, frame): a frame's samples do not depend on how frames are
@@ -31,25 +33,14 @@ pub fn sample_episode(
     frames_per_batch: usize,
     seed: u64,
 ) -> Result<ChunkSamples, PolicyError> {
-    if n == 0 || frames_per_batch == 0 {
-        return Err(PolicyError::Input(format!(
-            "samples per frame and frames per batch must be ≥ 1, found {n} and {frames_per_batch}"
-        )));
-    }
-    let len = data.episode_len(e);
     let (k, a, l) = (
         act.config().chunk_size,
         act.spec().action_dim,
         act.config().latent_dim,
     );
-    let mut out = Vec::with_capacity(len * n * k * a);
+    let kind = act.kind();
     let _g = tch::no_grad_guard();
-    let mut t0 = 0;
-    while t0 < len {
-        let t1 = (t0 + frames_per_batch).min(len);
-        let f = (t1 - t0) as i64;
-        let o = data.observations(e, t0..t1);
-        let kind = act.kind();
+    in_batches(data, e, n, frames_per_batch, (k, a), |frames, o| {
         let cast = |x: Option<&Tensor>| x.map(|x| x.to_kind(kind));
         // The observation tokens (backbone included) once per frame, shared by its N latents.
         let tokens = act.observe(
@@ -57,15 +48,94 @@ pub fn sample_episode(
             cast(o.env_state.as_ref()).as_ref(),
             cast(o.images.as_ref()).as_ref(),
         );
-        let z: Vec<Tensor> = (t0..t1)
+        let z: Vec<Tensor> = frames
             .map(|t| normals(&mut frame_rng(seed, e, t), n, l))
             .collect();
-        let chunk = act
-            .decode_observed(&tokens, &Tensor::cat(&z, 0).to_kind(kind), false)
-            .to_kind(tch::Kind::Float);
-        debug_assert_eq!(chunk.size()[0], f * n as i64);
-        out.extend(Vec::<f32>::try_from(chunk.flatten(0, -1))?);
+        act.decode_observed(&tokens, &Tensor::cat(&z, 0).to_kind(kind), false)
+            .to_kind(tch::Kind::Float)
+    })
+}
+
+/// The sampling loop every family shares: episode `e`'s frames `frames_per_batch` at a time,
+/// `chunks(frames, observations)` giving `[frames × n, K, A]` chunks (frame-major), gathered on
+/// the host as `[T, N, K, A]`.
+fn in_batches(
+    data: &TrainingData,
+    e: usize,
+    n: usize,
+    frames_per_batch: usize,
+    (k, a): (usize, usize),
+    mut chunks: impl FnMut(std::ops::Range<usize>, crate::train::Obs) -> Tensor,
+) -> Result<ChunkSamples, PolicyError> {
+    if n == 0 || frames_per_batch == 0 {
+        return Err(PolicyError::Input(format!(
+            "samples per frame and frames per batch must be ≥ 1, found {n} and {frames_per_batch}"
+        )));
+    }
+    let len = data.episode_len(e);
+    let mut out = Vec::with_capacity(len * n * k * a);
+    let mut t0 = 0;
+    while t0 < len {
+        let t1 = (t0 + frames_per_batch).min(len);
+        let chunk = chunks(t0..t1, data.observations(e, t0..t1));
+        debug_assert_eq!(chunk.size()[0], ((t1 - t0) * n) as i64);
+        out.extend(Vec::<f32>::try_from(
+            chunk.flatten(0, -1).to_device(tch::Device::Cpu),
+        )?);
         t0 = t1;
     }
     Ok(ChunkSamples::new(out, len, n, k, a)?)
+}
+
+/// The noise generator of sample `s` of frame `t` of episode `e` (Diffusion Policy: the initial
+/// noise and, for DDPM, every step's): a sample's noise does not depend on batching (its values
+/// agree across batchings to float rounding: libtorch picks convolution kernels by batch size).
+fn sample_rng(seed: u64, episode: usize, t: usize, s: usize) -> ChaCha8Rng {
+    let mut r = frame_rng(seed, episode, t);
+    r.set_stream(((t as u64) << 20) | s as u64);
+    r
+}
+
+/// `[T, N, K, A]` samples of a Diffusion Policy for episode `e`: each frame's observation
+/// condition repeated for its N samples, `frames_per_batch` frames per sampling run.
+pub fn sample_diffusion_episode(
+    dp: &Diffusion,
+    data: &TrainingData,
+    e: usize,
+    n: usize,
+    frames_per_batch: usize,
+    seed: u64,
+) -> Result<ChunkSamples, PolicyError> {
+    let (k, a) = (dp.config().horizon, dp.action_dim());
+    in_batches(data, e, n, frames_per_batch, (k, a), |frames, o| {
+        let cond = Diffusion::condition(&o.state, o.env_state.as_ref())
+            .repeat_interleave_self_int(n as i64, 0, None);
+        let mut rngs: Vec<ChaCha8Rng> = frames
+            .flat_map(|t| (0..n).map(move |s| sample_rng(seed, e, t, s)))
+            .collect();
+        // Each row draws its K·A normals from its own stream, call after call.
+        let mut noise = |shape: &[i64]| {
+            let rows: Vec<Tensor> = rngs
+                .iter_mut()
+                .map(|r| normals(r, k, a).unsqueeze(0))
+                .collect();
+            Tensor::cat(&rows, 0).view(shape)
+        };
+        dp.sample(&cond, &mut noise)
+    })
+}
+
+/// [`sample_episode`] for any family.
+pub fn sample_model_episode(
+    model: &Model,
+    data: &TrainingData,
+    e: usize,
+    n: usize,
+    frames_per_batch: usize,
+    seed: u64,
+) -> Result<ChunkSamples, PolicyError> {
+    match model {
+        Model::Act(act) => sample_episode(act, data, e, n, frames_per_batch, seed),
+        Model::Diffusion(dp) => sample_diffusion_episode(dp, data, e, n, frames_per_batch, seed),
+    }
 }

@@ -55,10 +55,96 @@ pub struct TrainConfig {
     /// 0 = off (ACT). Validation always uses the full weight.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub kl_anneal_steps: usize,
+    /// AdamW's (β₁, β₂) (ACT: PyTorch's 0.9 / 0.999; Diffusion Policy: 0.95 / 0.999).
+    #[serde(default = "adam_betas", skip_serializing_if = "is_adam_betas")]
+    pub betas: [f64; 2],
+    /// How the learning rate moves over the steps (ACT: constant).
+    #[serde(default, skip_serializing_if = "LrSchedule::is_constant")]
+    pub lr_schedule: LrSchedule,
+    /// An exponential moving average of the weights, which validation, `best` and inference use
+    /// (Diffusion Policy, Chi et al.); none: the trained weights themselves (ACT).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ema: Option<EmaConfig>,
 }
 
 fn is_zero(v: &usize) -> bool {
     *v == 0
+}
+
+/// PyTorch's AdamW default (β₁, β₂).
+fn adam_betas() -> [f64; 2] {
+    [0.9, 0.999]
+}
+
+fn is_adam_betas(b: &[f64; 2]) -> bool {
+    *b == adam_betas()
+}
+
+/// The learning rate's course over training, as a factor of the base rate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", tag = "kind")]
+pub enum LrSchedule {
+    /// The base rate throughout (ACT).
+    #[default]
+    Constant,
+    /// Linear warm-up from 0 over `warmup_steps`, then half a cosine down to 0 at the last step:
+    /// diffusers' `get_cosine_schedule_with_warmup`, which LeRobot's Diffusion Policy uses (500).
+    Cosine {
+        /// Steps of the linear warm-up.
+        warmup_steps: usize,
+    },
+}
+
+impl LrSchedule {
+    fn is_constant(&self) -> bool {
+        *self == Self::Constant
+    }
+
+    /// The factor for update `step` (0-based) of `total`; as with PyTorch's `LambdaLR` stepped
+    /// after each update, the first update uses the factor at 0.
+    pub fn factor(&self, step: usize, total: usize) -> f64 {
+        match *self {
+            Self::Constant => 1.0,
+            Self::Cosine { warmup_steps } => {
+                if step < warmup_steps {
+                    return step as f64 / warmup_steps.max(1) as f64;
+                }
+                let progress = (step - warmup_steps) as f64
+                    / total.saturating_sub(warmup_steps).max(1) as f64;
+                (0.5 * (1.0 + (std::f64::consts::PI * progress).cos())).max(0.0)
+            }
+        }
+    }
+}
+
+/// The weights' exponential moving average with Chi et al.'s warm-up: the k-th update (0-based)
+/// moves the average by `1 − decay(k)`, `decay(k) = clamp(1 − k^−power, 0, max_decay)` and 0 for
+/// the first two (their `EMAModel` with `inv_gamma` 1, `update_after_step` 0, `min_value` 0).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EmaConfig {
+    /// Warm-up power (Chi: 0.75).
+    pub power: f64,
+    /// The decay's ceiling (Chi: 0.9999).
+    pub max_decay: f64,
+}
+
+impl EmaConfig {
+    /// Diffusion Policy's settings (power 0.75, ceiling 0.9999).
+    pub fn chi() -> Self {
+        Self {
+            power: 0.75,
+            max_decay: 0.9999,
+        }
+    }
+
+    /// The decay of update `k` (0-based).
+    pub fn decay(&self, k: usize) -> f64 {
+        if k < 2 {
+            return 0.0;
+        }
+        (1.0 - (k as f64).powf(-self.power)).clamp(0.0, self.max_decay)
+    }
 }
 
 impl Default for TrainConfig {
@@ -76,6 +162,9 @@ impl Default for TrainConfig {
             checkpoint_every: 500,
             seed: 0,
             kl_anneal_steps: 0,
+            betas: adam_betas(),
+            lr_schedule: LrSchedule::Constant,
+            ema: None,
         }
     }
 }
@@ -385,19 +474,120 @@ pub fn split_episodes(n: usize, val_fraction: f64, seed: u64) -> (Vec<usize>, Ve
     (train, val)
 }
 
-/// One point of the loss curve.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// One point of the loss curve: the total and whatever named parts the family's loss has
+/// (ACT: `l1`, `kld`), written as `train_<part>` keys between `train_loss` and `val_loss`.
+#[derive(Debug, Clone, PartialEq)]
 pub struct LossPoint {
     /// Steps done.
     pub step: usize,
     /// Mean training loss since the previous point.
     pub train_loss: f64,
-    /// Mean training L1 since the previous point.
-    pub train_l1: f64,
-    /// Mean training KL since the previous point.
-    pub train_kld: f64,
+    /// Mean of each named part of the training loss since the previous point, in the family's
+    /// order.
+    pub parts: Vec<(String, f64)>,
     /// Validation loss at this step (no dropout), if there is a validation set.
     pub val_loss: Option<f64>,
+}
+
+impl LossPoint {
+    /// The mean of part `name` (e.g. `kld`), if the family's loss has it.
+    pub fn part(&self, name: &str) -> Option<f64> {
+        self.parts.iter().find(|(n, _)| n == name).map(|(_, v)| *v)
+    }
+}
+
+impl Serialize for LossPoint {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut m = s.serialize_map(Some(3 + self.parts.len()))?;
+        m.serialize_entry("step", &self.step)?;
+        m.serialize_entry("train_loss", &self.train_loss)?;
+        for (name, v) in &self.parts {
+            m.serialize_entry(&format!("train_{name}"), v)?;
+        }
+        m.serialize_entry("val_loss", &self.val_loss)?;
+        m.end()
+    }
+}
+
+impl<'de> Deserialize<'de> for LossPoint {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visit;
+        impl<'de> serde::de::Visitor<'de> for Visit {
+            type Value = LossPoint;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a loss point (step, train_loss, train_<part>…, val_loss)")
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                mut a: A,
+            ) -> Result<LossPoint, A::Error> {
+                let (mut step, mut train_loss, mut val_loss) = (None, None, None);
+                let mut parts = Vec::new();
+                while let Some(key) = a.next_key::<String>()? {
+                    match key.as_str() {
+                        "step" => step = Some(a.next_value()?),
+                        "train_loss" => train_loss = Some(a.next_value()?),
+                        "val_loss" => val_loss = Some(a.next_value()?),
+                        k => match k.strip_prefix("train_") {
+                            Some(part) => parts.push((part.to_string(), a.next_value()?)),
+                            None => {
+                                a.next_value::<serde::de::IgnoredAny>()?;
+                            }
+                        },
+                    }
+                }
+                Ok(LossPoint {
+                    step: step.ok_or_else(|| serde::de::Error::missing_field("step"))?,
+                    train_loss: train_loss
+                        .ok_or_else(|| serde::de::Error::missing_field("train_loss"))?,
+                    parts,
+                    val_loss: val_loss.unwrap_or(None),
+                })
+            }
+        }
+        d.deserialize_map(Visit)
+    }
+}
+
+/// A batch's loss as a family computes it: the tensor to minimise and its named parts.
+pub struct FamilyLoss {
+    /// The total, with gradients.
+    pub total: Tensor,
+    /// Named parts for the loss curve (ACT: `l1`, `kld`), in a fixed order.
+    pub parts: Vec<(&'static str, f64)>,
+}
+
+/// A policy family as the training loop sees it.
+pub trait Trainable {
+    /// The loss on batch `b`. `rng` is the step's generator after the batch's frames were drawn
+    /// (or validation's own): the family draws its randomness from it in a fixed order. `train`
+    /// switches dropout; `warmup` ∈ (0, 1] scales a regulariser during a warm-up (ACT: the KL).
+    fn batch_loss(&self, b: &Batch, rng: &mut ChaCha8Rng, train: bool, warmup: f64) -> FamilyLoss;
+}
+
+impl Trainable for Act {
+    fn batch_loss(&self, b: &Batch, rng: &mut ChaCha8Rng, train: bool, warmup: f64) -> FamilyLoss {
+        // Latent noise first, then (training only) the dropout stream's seed.
+        let noise = normals(rng, b.action.size()[0] as usize, self.config().latent_dim);
+        if train {
+            self.seed_dropout(rng.gen());
+        }
+        let out = self.forward(
+            &b.obs.state,
+            b.obs.env_state.as_ref(),
+            b.obs.images.as_ref(),
+            &b.action,
+            &b.action_is_pad,
+            &noise,
+            train,
+        );
+        let ActLoss { l1, kld, loss } = self.loss(&out, &b.action, &b.action_is_pad, warmup);
+        FamilyLoss {
+            total: loss,
+            parts: vec![("l1", l1), ("kld", kld)],
+        }
+    }
 }
 
 /// What a checkpoint remembers besides the weights.
@@ -434,14 +624,13 @@ struct AdamW {
     m: Vec<Tensor>,
     v: Vec<Tensor>,
     step: i64,
+    betas: [f64; 2],
 }
 
-const BETA1: f64 = 0.9;
-const BETA2: f64 = 0.999;
 const EPS: f64 = 1e-8;
 
 impl AdamW {
-    fn new(vs: &VarStore) -> Self {
+    fn new(vs: &VarStore, betas: [f64; 2]) -> Self {
         let params: Vec<(String, Tensor)> = named_variables(vs)
             .into_iter()
             .filter(|(_, t)| t.requires_grad())
@@ -453,6 +642,7 @@ impl AdamW {
             m,
             v,
             step: 0,
+            betas,
         }
     }
 
@@ -497,8 +687,9 @@ impl AdamW {
     fn update(&mut self, lr: f64, lr_backbone: f64, wd: f64) {
         let _g = tch::no_grad_guard();
         self.step += 1;
-        let bc1 = 1.0 - BETA1.powi(self.step as i32);
-        let bc2 = 1.0 - BETA2.powi(self.step as i32);
+        let [beta1, beta2] = self.betas;
+        let bc1 = 1.0 - beta1.powi(self.step as i32);
+        let bc2 = 1.0 - beta2.powi(self.step as i32);
         for ((name, p), (m, v)) in self
             .params
             .iter_mut()
@@ -514,10 +705,10 @@ impl AdamW {
                 lr
             };
             let _ = p.g_mul_scalar_(1.0 - lr * wd);
-            let _ = m.g_mul_scalar_(BETA1);
-            let _ = m.g_add_(&(&g * (1.0 - BETA1)));
-            let _ = v.g_mul_scalar_(BETA2);
-            let _ = v.g_add_(&(&g * &g * (1.0 - BETA2)));
+            let _ = m.g_mul_scalar_(beta1);
+            let _ = m.g_add_(&(&g * (1.0 - beta1)));
+            let _ = v.g_mul_scalar_(beta2);
+            let _ = v.g_add_(&(&g * &g * (1.0 - beta2)));
             let denom = v.sqrt() / bc2.sqrt() + EPS;
             let _ = p.g_add_(&(&*m / denom * (-lr / bc1)));
         }
@@ -557,6 +748,67 @@ impl AdamW {
     }
 }
 
+/// The moving average of every variable of a store (Chi's `EMAModel`: trainable ones averaged,
+/// the rest copied).
+struct Ema {
+    config: EmaConfig,
+    vars: Vec<Tensor>,
+    shadow: Vec<Tensor>,
+}
+
+impl Ema {
+    fn new(vs: &VarStore, config: EmaConfig) -> Self {
+        let _g = tch::no_grad_guard();
+        let vars: Vec<Tensor> = named_variables(vs).into_iter().map(|(_, t)| t).collect();
+        let shadow = vars.iter().map(|v| v.detach().copy()).collect();
+        Self {
+            config,
+            vars,
+            shadow,
+        }
+    }
+
+    /// Update `k` (0-based): `shadow ← decay·shadow + (1 − decay)·weights`.
+    fn update(&mut self, k: usize) {
+        let _g = tch::no_grad_guard();
+        let decay = self.config.decay(k);
+        for (v, s) in self.vars.iter().zip(self.shadow.iter_mut()) {
+            if v.requires_grad() {
+                let _ = s.g_mul_scalar_(decay);
+                let _ = s.g_add_(&(v * (1.0 - decay)));
+            } else {
+                s.copy_(v);
+            }
+        }
+    }
+
+    /// Exchanges the store's weights and the average (twice restores them); the tensors keep
+    /// their storage, so the optimiser's references stay valid.
+    fn swap(&mut self) {
+        let _g = tch::no_grad_guard();
+        for (v, s) in self.vars.iter_mut().zip(self.shadow.iter_mut()) {
+            let held = v.detach().copy();
+            v.copy_(s);
+            s.copy_(&held);
+        }
+    }
+}
+
+/// Runs `f` with the average's weights in the store when there is one.
+fn with_average<T>(
+    ema: &mut Option<Ema>,
+    f: impl FnOnce() -> Result<T, PolicyError>,
+) -> Result<T, PolicyError> {
+    if let Some(e) = ema.as_mut() {
+        e.swap();
+    }
+    let out = f();
+    if let Some(e) = ema.as_mut() {
+        e.swap();
+    }
+    out
+}
+
 fn step_rng(seed: u64, step: usize) -> ChaCha8Rng {
     let mut r = ChaCha8Rng::seed_from_u64(seed);
     r.set_stream(step as u64 + 1);
@@ -590,19 +842,27 @@ impl CheckpointDir {
     }
 }
 
+/// Where `last` keeps the trained weights when `model.safetensors` holds their average.
+const TRAINED_WEIGHTS: &str = "train.safetensors";
+
 fn write_last(
     dir: &CheckpointDir,
-    vs: &VarStore,
+    vs: &mut VarStore,
+    ema: &mut Option<Ema>,
     opt: &AdamW,
     state: &TrainState,
 ) -> Result<(), PolicyError> {
-    // The three files go into a fresh folder that replaces `last` by renames, so a kill leaves
-    // either the old or the new checkpoint, never a mix.
+    // The files go into a fresh folder that replaces `last` by renames, so a kill leaves
+    // either the old or the new checkpoint, never a mix. `model.safetensors` is always what
+    // inference loads (the average, with one); the trained weights go beside it to resume.
     let tmp = dir.0.join(".last.tmp");
     let old = dir.0.join(".last.old");
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).map_err(|e| PolicyError::file(&tmp, e))?;
-    save_weights(vs, &tmp.join("model.safetensors"))?;
+    if ema.is_some() {
+        save_weights(vs, &tmp.join(TRAINED_WEIGHTS))?;
+    }
+    with_average(ema, || save_weights(vs, &tmp.join("model.safetensors")))?;
     opt.save(&tmp.join("optimizer.safetensors"))?;
     let json = serde_json::to_string_pretty(state).map_err(|e| PolicyError::file(&tmp, e))?;
     std::fs::write(tmp.join("state.json"), json).map_err(|e| PolicyError::file(&tmp, e))?;
@@ -617,21 +877,8 @@ fn write_last(
 }
 
 /// The loss of one batch (`noise`: the CVAE's ε; `train` switches dropout).
-fn batch_loss(act: &Act, b: &Batch, noise: &Tensor, train: bool, kl_scale: f64) -> ActLoss {
-    let out = act.forward(
-        &b.obs.state,
-        b.obs.env_state.as_ref(),
-        b.obs.images.as_ref(),
-        &b.action,
-        &b.action_is_pad,
-        noise,
-        train,
-    );
-    act.loss(&out, &b.action, &b.action_is_pad, kl_scale)
-}
-
 fn validation_loss(
-    act: &Act,
+    model: &impl Trainable,
     data: &TrainingData,
     frames: &[(usize, usize)],
     seed: u64,
@@ -644,9 +891,9 @@ fn validation_loss(
     let (mut sum, mut n) = (0.0, 0usize);
     for part in frames.chunks(256) {
         let b = data.batch(part);
-        let noise = normals(&mut rng, part.len(), act.config().latent_dim);
-        sum += batch_loss(act, &b, &noise, false, 1.0)
-            .loss
+        sum += model
+            .batch_loss(&b, &mut rng, false, 1.0)
+            .total
             .double_value(&[])
             * part.len() as f64;
         n += part.len();
@@ -654,10 +901,10 @@ fn validation_loss(
     Some(sum / n as f64)
 }
 
-/// Trains `act` (whose weights live in `vs`) and writes checkpoints under `dir`; with `resume`
-/// and a `last` checkpoint there, continues from it. Returns the final state.
+/// Trains `model` (any family; its weights live in `vs`) and writes checkpoints under `dir`;
+/// with `resume` and a `last` checkpoint there, continues from it. Returns the final state.
 pub fn train(
-    act: &Act,
+    model: &impl Trainable,
     vs: &mut VarStore,
     data: &TrainingData,
     cfg: &TrainConfig,
@@ -680,7 +927,8 @@ pub fn train(
     let all_val = data.frames_of(&val_eps);
     let stride = all_val.len().div_ceil(cfg.val_frames.max(1)).max(1);
     let val_frames: Vec<_> = all_val.into_iter().step_by(stride).collect();
-    let mut opt = AdamW::new(vs);
+    let mut opt = AdamW::new(vs, cfg.betas);
+    let mut ema = cfg.ema.map(|c| Ema::new(vs, c));
     let mut state = TrainState {
         step: 0,
         best: None,
@@ -691,6 +939,11 @@ pub fn train(
     if resume && dir.resumable() {
         let last = dir.last();
         load_weights(vs, &last.join("model.safetensors"))?;
+        if let Some(e) = ema.as_mut() {
+            // The average was loaded into the store: move it into place, then the weights.
+            e.swap();
+            load_weights(vs, &last.join(TRAINED_WEIGHTS))?;
+        }
         opt.load(&last.join("optimizer.safetensors"))?;
         let p = last.join("state.json");
         let text = std::fs::read_to_string(&p).map_err(|e| PolicyError::file(&p, e))?;
@@ -707,25 +960,32 @@ pub fn train(
         }
         state = saved;
     }
-    let (mut acc, mut acc_l1, mut acc_kl, mut acc_n) = (0.0, 0.0, 0.0, 0usize);
+    let (mut acc, mut acc_n) = (0.0, 0usize);
+    let mut acc_parts: Vec<(&'static str, f64)> = Vec::new();
     while state.step < cfg.steps {
         let mut rng = step_rng(cfg.seed, state.step);
         let frames: Vec<(usize, usize)> = (0..cfg.batch_size)
             .map(|_| train_frames[rng.gen_range(0..train_frames.len())])
             .collect();
-        let noise = normals(&mut rng, frames.len(), act.config().latent_dim);
-        act.seed_dropout(rng.gen());
         let b = data.batch(&frames);
-        let kl_scale = match cfg.kl_anneal_steps {
+        let warmup = match cfg.kl_anneal_steps {
             0 => 1.0,
             n => ((state.step + 1) as f64 / n as f64).min(1.0),
         };
-        let l = batch_loss(act, &b, &noise, true, kl_scale);
+        let l = model.batch_loss(&b, &mut rng, true, warmup);
         opt.zero_grad();
-        l.loss.backward();
+        l.total.backward();
         opt.clip(cfg.grad_clip_norm);
-        opt.update(cfg.lr, cfg.lr_backbone.unwrap_or(cfg.lr), cfg.weight_decay);
-        let lv = l.loss.double_value(&[]);
+        let f = cfg.lr_schedule.factor(state.step, cfg.steps);
+        opt.update(
+            cfg.lr * f,
+            cfg.lr_backbone.unwrap_or(cfg.lr) * f,
+            cfg.weight_decay,
+        );
+        if let Some(e) = ema.as_mut() {
+            e.update(state.step);
+        }
+        let lv = l.total.double_value(&[]);
         if !lv.is_finite() {
             return Err(PolicyError::Input(format!(
                 "training diverged at step {}: loss {lv} (try a lower --lr)",
@@ -733,25 +993,35 @@ pub fn train(
             )));
         }
         acc += lv;
-        acc_l1 += l.l1;
-        acc_kl += l.kld;
+        if acc_parts.is_empty() {
+            acc_parts = l.parts.iter().map(|(n, _)| (*n, 0.0)).collect();
+        }
+        for ((_, sum), (_, v)) in acc_parts.iter_mut().zip(&l.parts) {
+            *sum += v;
+        }
         acc_n += 1;
         state.step += 1;
         let at_end = state.step == cfg.steps;
         if state.step.is_multiple_of(cfg.val_every) || at_end {
-            let val_loss = validation_loss(act, data, &val_frames, cfg.seed);
+            let val_loss = with_average(&mut ema, || {
+                Ok(validation_loss(model, data, &val_frames, cfg.seed))
+            })?;
             let n = acc_n.max(1) as f64;
             state.history.push(LossPoint {
                 step: state.step,
                 train_loss: acc / n,
-                train_l1: acc_l1 / n,
-                train_kld: acc_kl / n,
+                parts: acc_parts
+                    .iter()
+                    .map(|(name, sum)| (name.to_string(), sum / n))
+                    .collect(),
                 val_loss,
             });
             let score = val_loss.unwrap_or(acc / n);
             if state.best.is_none_or(|(b, _)| score < b) {
                 state.best = Some((score, state.step));
-                save_weights(vs, &dir.best().join("model.safetensors"))?;
+                with_average(&mut ema, || {
+                    save_weights(vs, &dir.best().join("model.safetensors"))
+                })?;
             }
             progress(Progress {
                 step: state.step,
@@ -759,10 +1029,11 @@ pub fn train(
                 loss: acc / n,
                 val_loss,
             });
-            (acc, acc_l1, acc_kl, acc_n) = (0.0, 0.0, 0.0, 0);
+            (acc, acc_n) = (0.0, 0);
+            acc_parts.clear();
         }
         if state.step.is_multiple_of(cfg.checkpoint_every) || at_end {
-            write_last(dir, vs, &opt, &state)?;
+            write_last(dir, vs, &mut ema, &opt, &state)?;
         }
     }
     Ok(state)
@@ -771,6 +1042,34 @@ pub fn train(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn loss_points_keep_a_familys_parts_in_order() {
+        // The layout ACT's loss.json always had: parts as `train_<name>` between the totals.
+        let text =
+            r#"{"step":10,"train_loss":1.5,"train_l1":0.25,"train_kld":0.125,"val_loss":null}"#;
+        let p: LossPoint = serde_json::from_str(text).unwrap();
+        assert_eq!(p.parts, vec![("l1".into(), 0.25), ("kld".into(), 0.125)]);
+        assert_eq!(
+            (p.part("kld"), p.part("mse"), p.val_loss),
+            (Some(0.125), None, None)
+        );
+        assert_eq!(serde_json::to_string(&p).unwrap(), text);
+        // Another family's parts.
+        let q = LossPoint {
+            step: 3,
+            train_loss: 2.0,
+            parts: vec![("mse".into(), 2.0)],
+            val_loss: Some(1.0),
+        };
+        let t = serde_json::to_string(&q).unwrap();
+        assert_eq!(
+            t,
+            r#"{"step":3,"train_loss":2.0,"train_mse":2.0,"val_loss":1.0}"#
+        );
+        assert_eq!(serde_json::from_str::<LossPoint>(&t).unwrap(), q);
+        assert!(serde_json::from_str::<LossPoint>(r#"{"train_loss":1.0}"#).is_err());
+    }
 
     #[test]
     fn split_is_seeded_and_disjoint() {

@@ -5,14 +5,13 @@
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
-use demospeedup_data::{Dataset, Episode, Feature, Matrix};
 use demospeedup_policy::act::{Act, ActConfig, ActSpec, Activation, Preset};
 use demospeedup_policy::checkpoint::{load_weights, named_variables, read_tensors, save_weights};
 use demospeedup_policy::normalize::{ActionNorm, Normalizer};
 use demospeedup_policy::sample::sample_episode;
 use demospeedup_policy::train::{train, CheckpointDir, TrainConfig, TrainingData};
 mod common;
-use common::{max_diff, tiny_config, torch_rng};
+use common::{max_diff, tiny_config, torch_rng, toy_dataset};
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
@@ -118,36 +117,6 @@ fn wrong_checkpoint_names_the_tensor() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("n_heads"), "{err}");
-}
-
-/// A tiny dataset: the action is a smooth function of the state, the env state a constant per
-/// episode.
-fn toy_dataset(episodes: usize, len: usize) -> Dataset {
-    let eps = (0..episodes)
-        .map(|e| {
-            let (mut st, mut ac, mut env) = (Vec::new(), Vec::new(), Vec::new());
-            for t in 0..len {
-                let x = t as f32 / len as f32 + e as f32 * 0.1;
-                st.extend([x, (3.0 * x).sin(), 1.0 - x]);
-                ac.extend([x + 0.05, (3.0 * x + 0.1).sin()]);
-                env.extend([e as f32, 0.5]);
-            }
-            Episode {
-                index: e,
-                state: Matrix::new(len, 3, st),
-                action: Matrix::new(len, 2, ac),
-                extra: vec![Feature {
-                    name: "env_state".into(),
-                    values: Matrix::new(len, 2, env),
-                }],
-                cameras: vec![],
-                phases: None,
-                source: PathBuf::from(format!("toy/episode_{e}.hdf5")),
-                provenance: None,
-            }
-        })
-        .collect();
-    common::dataset(eps)
 }
 
 /// Callers hold `torch_rng()`.

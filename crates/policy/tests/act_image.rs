@@ -276,7 +276,7 @@ fn images_are_normalised_with_imagenet_statistics() {
         .unwrap();
     let img = norm.images.as_ref().unwrap();
     assert_eq!((img.height, img.width), (H, W));
-    assert_eq!(norm.spec(), image_spec(2, 0, 2, H, W));
+    assert_eq!(ActSpec::of(&norm), image_spec(2, 0, 2, H, W));
     // One 1×1 pixel (255, 0, 128): ((x/255) − mean) / std per channel, channel-first.
     let one = demospeedup_policy::normalize::ImageNorm {
         height: 1,

@@ -208,13 +208,25 @@ pub fn evaluate<'p>(
     max_steps: usize,
     camera: Option<CameraSpec>,
 ) -> Result<Vec<EpisodeResult>, SimError> {
+    evaluate_with_progress(model, make_policy, poses, max_steps, camera, &|| {})
+}
+
+/// [`evaluate`], calling `done` as each rollout finishes (from the worker threads).
+pub fn evaluate_with_progress<'p>(
+    model: &AlohaModel,
+    make_policy: &(dyn Fn(usize) -> Result<Box<dyn Policy + 'p>, String> + Sync),
+    poses: &[Vec<f64>],
+    max_steps: usize,
+    camera: Option<CameraSpec>,
+    done: &(dyn Fn() + Sync),
+) -> Result<Vec<EpisodeResult>, SimError> {
     poses
         .par_iter()
         .enumerate()
         .map(|(i, pose)| {
             let mut policy = make_policy(i).map_err(SimError::Input)?;
             let mut cam = camera.map(|c| c.open(model)).transpose()?;
-            Ok(run_episode(
+            let r = run_episode(
                 model,
                 policy.as_mut(),
                 i,
@@ -223,7 +235,9 @@ pub fn evaluate<'p>(
                 cam.as_mut(),
                 None,
             )?
-            .0)
+            .0;
+            done();
+            Ok(r)
         })
         .collect()
 }

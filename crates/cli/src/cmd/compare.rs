@@ -734,6 +734,7 @@ pub fn run(args: Args) -> Result<()> {
     if args.seeds.is_empty() {
         bail!("--seeds: expected at least one seed");
     }
+    crate::outdir::prepare(&args.out, crate::outdir::Kind::Compare, &[])?;
     let started = Instant::now();
     let Comparison {
         graph,

@@ -12,16 +12,16 @@ pub struct Args {
     #[arg(long, default_value = "runs/demo")]
     pub out: PathBuf,
     /// Episodes to generate.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = |s: &str| super::usize_in(s, 1, 10_000))]
     pub episodes: usize,
     /// Frames per episode.
-    #[arg(long, default_value_t = 400)]
+    #[arg(long, default_value_t = 400, value_parser = |s: &str| super::usize_in(s, 10, 100_000))]
     pub frames: usize,
     /// Proxy samples per frame N.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
     pub samples: usize,
     /// Proxy chunk K.
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = 50, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
     pub chunk: usize,
     /// Seed of everything generated.
     #[arg(long, default_value_t = 0)]
@@ -37,7 +37,7 @@ pub fn run(args: Args) -> Result<()> {
             args.out.display()
         );
     }
-    std::fs::create_dir_all(&args.out)?;
+    crate::outdir::prepare(&args.out, crate::outdir::Kind::Run, &[])?;
     let ds = synthetic::dataset(args.episodes, args.frames, 14, args.seed);
     let data_dir = args.out.join("dataset");
     if !data_dir.exists() {

@@ -23,7 +23,7 @@ pub struct Args {
     #[arg(long, default_value = "paper", value_parser = |s: &str| super::parse_kebab::<Estimator>(s, &super::ESTIMATORS))]
     pub estimator: Estimator,
     /// Kernel bandwidth h: a number, or `scott` / `silverman` (computed once for the dataset).
-    #[arg(long, default_value = "1.0")]
+    #[arg(long, default_value = "1.0", allow_hyphen_values = true, value_parser = super::bandwidth_text)]
     pub bandwidth: String,
 }
 
@@ -47,6 +47,16 @@ pub fn sample_files(dir: &Path) -> Result<Vec<(usize, PathBuf)>> {
     out.sort();
     if out.is_empty() {
         bail!("{}: no episode_<i>.npy files", dir.display());
+    }
+    // `episode_1.npy` and `episode_01.npy` would both be episode 1.
+    if let Some(w) = out.windows(2).find(|w| w[0].0 == w[1].0) {
+        bail!(
+            "{}: episode {} twice ({} and {}); keep one",
+            dir.display(),
+            w[0].0,
+            w[0].1.display(),
+            w[1].1.display()
+        );
     }
     Ok(out)
 }
@@ -77,6 +87,7 @@ pub fn load_samples(path: &Path, expect: Option<(usize, usize, usize)>) -> Resul
 }
 
 pub fn run(args: Args) -> Result<()> {
+    crate::outdir::prepare(&args.out, crate::outdir::Kind::Run, &[&args.samples])?;
     let files = sample_files(&args.samples)?;
     let rule = super::parse_bandwidth(&args.bandwidth)?;
     let first = load_samples(&files[0].1, None)?;
@@ -129,6 +140,7 @@ pub fn run(args: Args) -> Result<()> {
         samples_per_frame: shape.0,
         episodes,
     };
+    crate::run::clear_after(&args.out, crate::run::Stage::Entropy)?;
     write_json(&args.out.join("entropy.json"), &file)?;
     #[derive(Serialize)]
     struct Config<'a> {

@@ -4,9 +4,14 @@ use anyhow::{bail, Context, Result};
 use demospeedup_core::policy::Policy;
 use demospeedup_data::read_any;
 use demospeedup_policy::act::{ActPolicy, Execution};
-use demospeedup_policy::run::{load, read_policy_file, Which};
+use demospeedup_policy::diffusion::DiffusionPolicy;
+use demospeedup_policy::model::Model;
+use demospeedup_policy::normalize::env_state_of;
+use demospeedup_policy::run::{load_model, read_policy_file, PolicyFile, Which};
 use demospeedup_sim::render::{Camera, Quality};
-use demospeedup_sim::rollout::{evaluate, metrics, object_poses, rollout_rendered, CameraSpec};
+use demospeedup_sim::rollout::{
+    evaluate_with_progress, metrics, object_poses, rollout_rendered, CameraSpec,
+};
 use demospeedup_sim::scripted::{Plan, ScriptedPolicy};
 use demospeedup_sim::{AlohaModel, ReplayPolicy, Task};
 
@@ -28,10 +33,10 @@ pub struct Args {
     #[arg(long)]
     pub execution: Option<String>,
     /// Temporal-ensembling decay: weights exp(−coeff·m), m = 0 the oldest prediction.
-    #[arg(long, default_value_t = 0.01)]
+    #[arg(long, default_value_t = 0.01, value_parser = super::non_negative)]
     pub coeff: f64,
     /// Actions executed per query with `--execution chunk` (default: the whole chunk).
-    #[arg(long)]
+    #[arg(long, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
     pub n_action_steps: Option<usize>,
     /// Trained policies: execute every N-th action of each predicted chunk (the test-time
     /// speed-up baseline, `chunk[0::N]`, one action per control step; no retraining).
@@ -44,17 +49,17 @@ pub struct Args {
     #[arg(long)]
     pub dataset: Option<PathBuf>,
     /// Rollouts (replay: at most the dataset's episodes).
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = 50, value_parser = |s: &str| super::usize_in(s, 1, 100000))]
     pub episodes: usize,
     /// Finger kp 400 (the paper's setting for accelerated policies): `--high-gain-gripper
     /// [true|false]`; default on for policies trained on a plan, off otherwise.
     #[arg(long, num_args = 0..=1, default_missing_value = "true")]
     pub high_gain_gripper: Option<bool>,
     /// Step budget (default: the task's, 400 / 500).
-    #[arg(long)]
+    #[arg(long, value_parser = |s: &str| super::usize_in(s, 1, 100000))]
     pub max_steps: Option<usize>,
     /// Also write GIFs of the first K rollouts to `RUN/videos/` (needs EGL rendering).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, value_parser = |s: &str| super::usize_in(s, 0, 1000))]
     pub video: usize,
     /// Video frame size, "WxH".
     #[arg(long, default_value = "320x240")]
@@ -66,6 +71,10 @@ pub struct Args {
     /// Run directory for `metrics.json`.
     #[arg(long)]
     pub out: PathBuf,
+    /// Device of a trained policy: `auto` (CUDA when libtorch sees a GPU, else the CPU), `cpu`,
+    /// `cuda` or `cuda:N`.
+    #[arg(long, default_value = "auto", value_parser = |s: &str| demospeedup_policy::run::parse_device(s))]
+    pub device: demospeedup_policy::Device,
     /// Benchmark setting (`standard`, `servo-lag`, `realistic`; README "Benchmark settings").
     /// Default: the one the demonstrations were recorded in (their `summary.json`), else `standard`.
     #[arg(long, value_parser = |s: &str| super::parse_kebab::<demospeedup_sim::Benchmark>(s, &demospeedup_sim::BENCHMARKS))]
@@ -77,6 +86,11 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let trained = !matches!(args.policy.as_str(), "replay" | "scripted");
+    let mut sources: Vec<&Path> = args.dataset.iter().map(PathBuf::as_path).collect();
+    if trained {
+        sources.push(Path::new(&args.policy));
+    }
+    crate::outdir::prepare(&args.out, crate::outdir::Kind::Eval, &sources)?;
     if !trained && args.test_time_stride > 1 {
         bail!(
             "--test-time-stride: applies to a trained policy's chunks, not to `--policy {}`",
@@ -100,6 +114,7 @@ pub fn run(args: Args) -> Result<()> {
         (None, Some(d)) if args.policy == "replay" => super::recorded_benchmark(d),
         _ => None,
     };
+    check_task(&args, policy_file.as_ref())?;
     let benchmark = args
         .benchmark
         .or(recorded)
@@ -112,6 +127,19 @@ pub fn run(args: Args) -> Result<()> {
                 bail!("--policy replay needs --dataset DIR (demonstrations recorded by `demospeedup record`)");
             };
             let ds = read_any(path)?;
+            let dim = args.task.env_state_dim();
+            if let Some(e) = ds
+                .episodes
+                .iter()
+                .find(|e| env_state_of(e).is_some_and(|m| m.cols != dim))
+            {
+                bail!(
+                    "{}: field `env_state`: expected {dim} values per frame (the object poses of --task {}), found {}",
+                    e.source.display(),
+                    args.task.name(),
+                    env_state_of(e).map_or(0, |m| m.cols)
+                );
+            }
             let episodes: Vec<_> = ds.episodes.into_iter().take(args.episodes).collect();
             let poses: Vec<Vec<f64>> = episodes
                 .iter()
@@ -129,7 +157,7 @@ pub fn run(args: Args) -> Result<()> {
             };
             write_videos(&args, &model, &make, &poses, max_steps, None)?;
             (
-                evaluate(&model, &make, &poses, max_steps, None)?,
+                rollouts(&model, &make, &poses, max_steps, None)?,
                 "replay".to_string(),
             )
         }
@@ -143,7 +171,7 @@ pub fn run(args: Args) -> Result<()> {
             };
             write_videos(&args, &model, &make, &poses, max_steps, None)?;
             (
-                evaluate(&model, &make, &poses, max_steps, None)?,
+                rollouts(&model, &make, &poses, max_steps, None)?,
                 "scripted".to_string(),
             )
         }
@@ -153,26 +181,38 @@ pub fn run(args: Args) -> Result<()> {
                 None => file.execution,
                 Some("ensemble") => Execution::TemporalEnsemble { coeff: args.coeff },
                 Some("chunk") => Execution::Chunk {
-                    n_action_steps: args.n_action_steps.unwrap_or(file.config.chunk_size),
+                    n_action_steps: args.n_action_steps.unwrap_or(file.family.chunk_size()),
                 },
                 Some(o) => bail!("--execution: expected `ensemble` or `chunk`, found `{o}`"),
             };
             // Load once up front so a broken checkpoint is one error, not one per rollout.
-            load(Path::new(dir), args.checkpoint)?;
+            load_model(Path::new(dir), args.checkpoint, args.device)?;
             let poses = object_poses(args.task, args.episodes, args.seed);
             let stride = args.test_time_stride as usize;
+            let family = file.family.name();
             let name = match (file.plan.is_some(), stride) {
-                (true, 1) => "act (accelerated)".to_string(),
-                (false, 1) => "act".to_string(),
-                (true, k) => format!("act (accelerated, test-time {k}×)"),
-                (false, k) => format!("act (test-time {k}×)"),
+                (true, 1) => format!("{family} (accelerated)"),
+                (false, 1) => family.to_string(),
+                (true, k) => format!("{family} (accelerated, test-time {k}×)"),
+                (false, k) => format!("{family} (test-time {k}×)"),
             };
             let make = |_: usize| -> Result<Box<dyn Policy>, String> {
-                let l = load(Path::new(dir), args.checkpoint).map_err(|e| e.to_string())?;
-                Ok(Box::new(
-                    ActPolicy::new(l.act, l.vs, l.norm, execution, name.clone())
-                        .with_test_time_stride(stride),
-                ))
+                let l = load_model(Path::new(dir), args.checkpoint, args.device)
+                    .map_err(|e| e.to_string())?;
+                Ok(match l.model {
+                    Model::Act(act) => Box::new(
+                        ActPolicy::new(act, l.vs, l.norm, execution, name.clone())
+                            .with_test_time_stride(stride),
+                    ),
+                    Model::Diffusion(dp) => Box::new(DiffusionPolicy::new(
+                        dp,
+                        l.vs,
+                        l.norm,
+                        (execution, stride),
+                        name.clone(),
+                        args.seed,
+                    )),
+                })
             };
             let spec = file.spec;
             let camera = (spec.n_cameras > 0).then_some(CameraSpec {
@@ -182,10 +222,10 @@ pub fn run(args: Args) -> Result<()> {
             });
             write_videos(&args, &model, &make, &poses, max_steps, camera)?;
             // One libtorch thread per rollout: rollouts already run in parallel.
-            let threads = tch::get_num_threads();
-            tch::set_num_threads(1);
-            let r = evaluate(&model, &make, &poses, max_steps, camera);
-            tch::set_num_threads(threads);
+            let threads = demospeedup_policy::threads();
+            demospeedup_policy::set_threads(1);
+            let r = rollouts(&model, &make, &poses, max_steps, camera);
+            demospeedup_policy::set_threads(threads);
             (r?, name)
         }
     };
@@ -290,4 +330,51 @@ struct EvalToml<'a> {
     benchmark: String,
     /// Test-time stride of each predicted chunk (1: as trained).
     test_time_stride: u64,
+}
+
+/// Refuses `--task` where the demonstrations (replayed, or a policy's training set) were
+/// recorded for the other task, or where a policy reads object poses of another width.
+fn check_task(args: &Args, policy: Option<&PolicyFile>) -> Result<()> {
+    let (dataset, whose) = match (policy, &args.dataset) {
+        (Some(f), _) => (Some(f.dataset.as_path()), "the policy was trained on"),
+        (None, Some(d)) if args.policy == "replay" => (Some(d.as_path()), "replayed"),
+        _ => (None, ""),
+    };
+    if let Some(d) = dataset {
+        if let Ok((task, _)) = super::recorded_task(d, "--task") {
+            if task != args.task {
+                bail!(
+                    "--task {}: the demonstrations {whose} ({}) were recorded for {} (summary.json)",
+                    args.task.name(),
+                    d.display(),
+                    task.name()
+                );
+            }
+        }
+    }
+    if let Some(f) = policy {
+        let (have, want) = (f.spec.env_state_dim, args.task.env_state_dim());
+        if have != 0 && have != want {
+            bail!(
+                "--task {}: {}/policy.json reads {have} object-pose values, the task has {want}",
+                args.task.name(),
+                args.policy
+            );
+        }
+    }
+    Ok(())
+}
+
+/// The rollouts, in parallel, with progress (plain `eval: 12/50 …` lines off a terminal).
+fn rollouts<'p>(
+    model: &AlohaModel,
+    make: &(dyn Fn(usize) -> Result<Box<dyn Policy + 'p>, String> + Sync),
+    poses: &[Vec<f64>],
+    max_steps: usize,
+    camera: Option<CameraSpec>,
+) -> Result<Vec<demospeedup_sim::rollout::EpisodeResult>> {
+    let pb = crate::progress::bar(poses.len() as u64, "eval");
+    let r = evaluate_with_progress(model, make, poses, max_steps, camera, &|| pb.inc(1));
+    pb.finish_and_clear();
+    Ok(r?)
 }

@@ -26,6 +26,14 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    match (args.format.as_str(), args.drop_cameras) {
+        ("act-hdf5", true) => bail!(
+            "--drop-cameras: only for --format lerobot (act-hdf5 keeps the cameras as image datasets)"
+        ),
+        ("act-hdf5" | "lerobot", _) => {}
+        (o, _) => bail!("--format: expected act-hdf5 or lerobot, found `{o}`"),
+    }
+    crate::outdir::refuse_sources(&args.out, &[&args.dataset])?;
     let labels: LabelsFile = read_json(&require(&args.run, "labels.json", "segment")?)?;
     let plan: PlanFile = read_json(&require(&args.run, "plan.json", "plan")?)?;
     let walk: Walk = super::parse_kebab(&plan.walk, &super::WALKS).map_err(|e| {
@@ -42,12 +50,11 @@ pub fn run(args: Args) -> Result<()> {
     };
     let ds = read_any(&args.dataset)?;
     ds.validate(1)?;
-    let phases: Vec<_> = labels.episodes.iter().map(|e| e.labels.clone()).collect();
+    let phases = labels.phases_of(&ds, &args.run.join("labels.json"))?;
     let (fast, summary) = accelerate(&ds, &phases, &config)?;
     match args.format.as_str() {
         "act-hdf5" => act_hdf5::write(&fast, &args.out)?,
-        "lerobot" => lerobot::write_v30(&fast, &args.out, args.drop_cameras)?,
-        o => bail!("--format: expected act-hdf5 or lerobot, found `{o}`"),
+        _ => lerobot::write_v30(&fast, &args.out, args.drop_cameras)?,
     };
     super::record_metrics(&args.run, "export", serde_json::to_value(summary)?)?;
     println!(

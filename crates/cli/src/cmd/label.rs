@@ -6,12 +6,14 @@ use demospeedup_core::entropy::dataset_bandwidth;
 use demospeedup_core::{episode_entropy, Bandwidth, ChunkSamples, Estimator, PrecisionRule};
 use demospeedup_data::npy::write_npy;
 use demospeedup_data::read_any;
-use demospeedup_policy::run::{load, Which};
-use demospeedup_policy::sample::sample_episode;
+use demospeedup_policy::model::Model;
+use demospeedup_policy::run::{load_model, Which};
+use demospeedup_policy::sample::sample_model_episode;
 use demospeedup_policy::train::TrainingData;
 use serde::Serialize;
 
-use crate::run::{write_config, write_json, EntropyFile, EpisodeEntropy};
+use crate::run::{read_json, write_config, write_json, EntropyFile, EpisodeEntropy};
+use crate::shard::{Manifest, Part, Shard};
 
 #[derive(clap::Args, Clone)]
 pub struct Args {
@@ -22,7 +24,7 @@ pub struct Args {
     #[arg(long)]
     pub dataset: Option<PathBuf>,
     /// Samples per frame N (z ~ N(0, I)).
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
     pub samples: usize,
     /// Run directory for entropy.json, labels.json, plan.json and the plots.
     #[arg(long)]
@@ -31,7 +33,7 @@ pub struct Args {
     #[arg(long, default_value = "best", value_parser = |s: &str| super::parse_kebab::<Which>(s, &["best", "last"]))]
     pub checkpoint: Which,
     /// Frames decoded together (× N samples per forward pass).
-    #[arg(long, default_value_t = 32)]
+    #[arg(long, default_value_t = 32, value_parser = |s: &str| super::usize_in(s, 1, 65536))]
     pub frames_per_batch: usize,
     /// Seed of the latent samples.
     #[arg(long, default_value_t = 0)]
@@ -43,7 +45,7 @@ pub struct Args {
     /// Kernel bandwidth h in the proxy's normalised action units: a number (the paper's is 1),
     /// or `scott` (the default) / `silverman`, computed once over the whole dataset's samples,
     /// which are then held in memory (~T·N·K·A·4 bytes).
-    #[arg(long, default_value = "scott")]
+    #[arg(long, default_value = "scott", allow_hyphen_values = true, value_parser = super::bandwidth_text)]
     pub bandwidth: String,
     /// Also keep the samples as `samples/episode_<i>.npy` ([T, N, K, A]) for `demospeedup entropy`.
     #[arg(long)]
@@ -52,10 +54,10 @@ pub struct Args {
     #[arg(long, default_value = "paper", value_parser = |s: &str| super::parse_kebab::<PrecisionRule>(s, &super::RULES))]
     pub rule: PrecisionRule,
     /// HDBSCAN min_cluster_size.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, value_parser = |s: &str| super::usize_in(s, 2, 100000))]
     pub min_cluster_size: usize,
     /// HDBSCAN min_samples.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, value_parser = |s: &str| super::usize_in(s, 1, 100000))]
     pub min_samples: usize,
     #[command(flatten)]
     pub plan: super::plan::Options,
@@ -71,103 +73,338 @@ pub struct Args {
     /// With `--auto-rates`: the task assets of the simulator.
     #[arg(long, default_value = "third_party/aloha-assets")]
     pub assets: PathBuf,
+    /// Device of the proxy: `auto` (CUDA when libtorch sees a GPU, else the CPU), `cpu`, `cuda` or `cuda:N`.
+    #[arg(long, default_value = "auto", value_parser = |s: &str| demospeedup_policy::run::parse_device(s))]
+    pub device: demospeedup_policy::Device,
     /// Threads for libtorch (default: all cores).
     #[arg(long, value_parser = super::threads)]
     pub threads: Option<i32>,
+    /// Label one shard of whole episodes, balanced by frames: `I/N` (0 ≤ I < N), or `auto/N`
+    /// with I from `SLURM_ARRAY_TASK_ID` or `JOB_COMPLETION_INDEX`. Writes
+    /// `OUT/shards/I-of-N/`; `--merge` with the same flags then writes the labelling.
+    #[arg(long, conflicts_with = "merge")]
+    pub shard: Option<String>,
+    /// Merge every shard under `OUT/shards/` into entropy.json, labels.json and plan.json,
+    /// identical to an unsharded `label` with the same flags.
+    #[arg(long)]
+    pub merge: bool,
+}
+
+/// What every part of a labelling reads: the proxy, the dataset and the resolved settings.
+struct Setup {
+    proxy: demospeedup_policy::run::LoadedModel,
+    dataset: PathBuf,
+    ds: demospeedup_data::Dataset,
+    rule: Bandwidth,
+    k: usize,
+}
+
+impl Setup {
+    fn new(args: &Args) -> Result<Self> {
+        let mut proxy = load_model(&args.proxy, args.checkpoint, args.device)?;
+        if args.precision == "bf16" {
+            if !matches!(proxy.model, Model::Act(_)) {
+                bail!(
+                    "--precision bf16: for ACT proxies only (this one is `{}`)",
+                    proxy.file.family.name()
+                );
+            }
+            proxy.vs.bfloat16();
+        }
+        let dataset = args
+            .dataset
+            .clone()
+            .unwrap_or_else(|| proxy.file.dataset.clone());
+        crate::outdir::prepare(
+            &args.out,
+            crate::outdir::Kind::Run,
+            &[&args.proxy, &dataset],
+        )?;
+        let ds = read_any(&dataset)
+            .with_context(|| format!("the dataset to label ({})", dataset.display()))?;
+        ds.validate(1)?;
+        let spec = proxy.file.spec;
+        if (ds.state_dim(), ds.action_dim()) != (spec.state_dim, spec.action_dim) {
+            bail!(
+                "{}: state/action widths {} / {} differ from the proxy's {} / {} ({})",
+                dataset.display(),
+                ds.state_dim(),
+                ds.action_dim(),
+                spec.state_dim,
+                spec.action_dim,
+                args.proxy.display()
+            );
+        }
+        let rule = super::parse_bandwidth(&args.bandwidth)?;
+        let k = proxy.file.family.chunk_size();
+        Ok(Self {
+            proxy,
+            dataset,
+            ds,
+            rule,
+            k,
+        })
+    }
+
+    /// What shards of this labelling must share (`shard` / `episodes` filled per part).
+    fn manifest(&self, args: &Args, shard: Shard, episodes: Vec<usize>) -> Result<Manifest> {
+        let dir = demospeedup_policy::run::checkpoints(&args.proxy);
+        let weights = match args.checkpoint {
+            Which::Best => dir.best(),
+            Which::Last => dir.last(),
+        }
+        .join("model.safetensors");
+        let bytes =
+            std::fs::read(&weights).with_context(|| format!("reading {}", weights.display()))?;
+        let data = self.ds.episodes.iter().flat_map(|e| {
+            let head = [e.index as u64, e.len() as u64];
+            head.into_iter()
+                .flat_map(u64::to_le_bytes)
+                .chain(e.state.data.iter().flat_map(|v| v.to_le_bytes()))
+                .chain(e.action.data.iter().flat_map(|v| v.to_le_bytes()))
+        });
+        let settings = serde_json::json!({
+            "samples": args.samples, "checkpoint": super::kebab_name(args.checkpoint),
+            "frames_per_batch": args.frames_per_batch, "precision": args.precision,
+            "seed": args.seed, "estimator": super::kebab_name(args.estimator),
+            "bandwidth": args.bandwidth,
+        })
+        .to_string();
+        Ok(Manifest {
+            shard: shard.index,
+            shards: shard.count,
+            proxy: crate::shard::fnv(bytes),
+            dataset: crate::shard::fnv(data),
+            settings: crate::shard::fnv(settings.bytes()),
+            device: demospeedup_policy::run::device_name(args.device),
+            episodes,
+        })
+    }
+}
+
+/// Sampled episodes: scored at once with a fixed h, held for a dataset-wide one.
+#[derive(Default)]
+struct Sampled {
+    scored: Vec<EpisodeEntropy>,
+    held: Vec<(usize, ChunkSamples)>,
+    sample_s: f64,
+    entropy_s: f64,
+}
+
+impl Sampled {
+    fn score(&mut self, args: &Args, s: &ChunkSamples, h: f64, index: usize) -> Result<()> {
+        let t1 = Instant::now();
+        let entropy = episode_entropy(s, args.estimator, h)?;
+        self.entropy_s += t1.elapsed().as_secs_f64();
+        self.scored.push(EpisodeEntropy {
+            episode: index,
+            entropy,
+            spread: s.frame_spread(),
+        });
+        Ok(())
+    }
+
+    /// With a dataset-wide rule: h from every held sample (in dataset order), then each
+    /// episode's curve. Returns h.
+    fn resolve(&mut self, args: &Args, rule: Bandwidth) -> Result<f64> {
+        match rule {
+            Bandwidth::Fixed(h) => Ok(h),
+            _ => {
+                let held = std::mem::take(&mut self.held);
+                let h = dataset_bandwidth(rule, args.estimator, held.iter().map(|(_, s)| s))?;
+                for (index, s) in &held {
+                    self.score(args, s, h, *index)?;
+                }
+                Ok(h)
+            }
+        }
+    }
 }
 
 pub fn run(args: Args) -> Result<()> {
     if let Some(n) = args.threads {
-        tch::set_num_threads(n);
+        demospeedup_policy::set_threads(n);
     }
+    let shard = args.shard.as_deref().map(Shard::parse).transpose()?;
     if args.out.join("entropy.json").exists() {
         bail!(
             "{}: already holds a labelling; choose another --out or remove it",
             args.out.display()
         );
     }
-    let mut proxy = load(&args.proxy, args.checkpoint)?;
-    if args.precision == "bf16" {
-        proxy.vs.bfloat16();
+    let setup = Setup::new(&args)?;
+    if args.merge {
+        return merge(&args, setup);
     }
-    let dataset = args
-        .dataset
-        .clone()
-        .unwrap_or_else(|| proxy.file.dataset.clone());
-    let ds = read_any(&dataset)
-        .with_context(|| format!("the dataset to label ({})", dataset.display()))?;
-    ds.validate(1)?;
-    let spec = proxy.act.spec();
-    if (ds.state_dim(), ds.action_dim()) != (spec.state_dim, spec.action_dim) {
-        bail!(
-            "{}: state/action widths {} / {} differ from the proxy's {} / {} ({})",
-            dataset.display(),
-            ds.state_dim(),
-            ds.action_dim(),
-            spec.state_dim,
-            spec.action_dim,
-            args.proxy.display()
-        );
-    }
-    let rule = super::parse_bandwidth(&args.bandwidth)?;
-    let k = proxy.act.config().chunk_size;
-    let data = TrainingData::new(&ds, &proxy.norm, k, None)?;
-    std::fs::create_dir_all(&args.out)?;
-    let pb = crate::progress::bar(ds.total_frames() as u64, "label");
-    let (mut sample_s, mut entropy_s) = (0.0, 0.0);
-    let mut episodes = Vec::with_capacity(ds.episodes.len());
-    // A fixed h scores each episode as it is sampled; a dataset-wide one needs every sample
-    // first.
-    let mut held = Vec::new();
-    let mut score = |s: &ChunkSamples, h: f64, index: usize| -> Result<()> {
-        let t1 = Instant::now();
-        let entropy = episode_entropy(s, args.estimator, h)?;
-        entropy_s += t1.elapsed().as_secs_f64();
-        episodes.push(EpisodeEntropy {
-            episode: index,
-            entropy,
-            spread: s.frame_spread(),
-        });
-        Ok(())
+    let lengths: Vec<usize> = setup.ds.episodes.iter().map(|e| e.len()).collect();
+    let positions: Vec<usize> = match shard {
+        Some(s) => s.positions(&lengths),
+        None => (0..lengths.len()).collect(),
     };
-    for (i, ep) in ds.episodes.iter().enumerate() {
+    if let Some(s) = shard {
+        let dir = s.dir(&args.out);
+        if dir.join("part.json").is_file() {
+            let part: Part = read_json(&dir.join("part.json"))?;
+            let want = setup.manifest(&args, s, part.manifest.episodes.clone())?;
+            if part.manifest != want {
+                bail!(
+                    "{}: shard {}-of-{} was labelled with other settings; remove it to label it again",
+                    dir.display(),
+                    s.index,
+                    s.count
+                );
+            }
+            println!(
+                "label: shard {}-of-{} kept from an earlier run ({})",
+                s.index,
+                s.count,
+                dir.display()
+            );
+            return Ok(());
+        }
+    }
+    // Samples go into the shard's part when the merge needs them (a dataset-wide h), or when
+    // asked to keep them; unsharded, into OUT/samples.
+    let atomic = shard
+        .map(|s| demospeedup_data::AtomicDir::new(&s.dir(&args.out)))
+        .transpose()?;
+    let keep_samples = match &atomic {
+        Some(_) => args.save_samples || !matches!(setup.rule, Bandwidth::Fixed(_)),
+        None => args.save_samples,
+    };
+    let samples_dir = match &atomic {
+        Some(a) => a.path().join("samples"),
+        None => args.out.join("samples"),
+    };
+    let data = TrainingData::new(&setup.ds, &setup.proxy.norm, setup.k, None)?;
+    let frames: usize = positions.iter().map(|&p| lengths[p]).sum();
+    let pb = crate::progress::bar(frames as u64, "label");
+    let mut sampled = Sampled::default();
+    for &i in &positions {
+        let ep = &setup.ds.episodes[i];
         let t0 = Instant::now();
-        let s = sample_episode(
-            &proxy.act,
+        let s = sample_model_episode(
+            &setup.proxy.model,
             &data,
             i,
             args.samples,
             args.frames_per_batch,
             args.seed,
         )?;
-        sample_s += t0.elapsed().as_secs_f64();
-        if args.save_samples {
+        sampled.sample_s += t0.elapsed().as_secs_f64();
+        if keep_samples {
             write_npy(
-                &args
-                    .out
-                    .join("samples")
-                    .join(format!("episode_{}.npy", ep.index)),
+                &samples_dir.join(format!("episode_{}.npy", ep.index)),
                 &[s.frames(), s.samples(), s.chunk(), s.action_dim()],
                 s.as_slice(),
             )?;
         }
-        match rule {
-            Bandwidth::Fixed(h) => score(&s, h, ep.index)?,
-            _ => held.push((ep.index, s)),
+        match (setup.rule, &atomic) {
+            (Bandwidth::Fixed(h), _) => sampled.score(&args, &s, h, ep.index)?,
+            // A shard cannot know a dataset-wide h: the merge scores its saved samples.
+            (_, Some(_)) => {}
+            (_, None) => sampled.held.push((ep.index, s)),
         }
         pb.inc(ep.len() as u64);
     }
     pb.finish_and_clear();
-    let h = match rule {
-        Bandwidth::Fixed(h) => h,
-        _ => {
-            let h = dataset_bandwidth(rule, args.estimator, held.iter().map(|(_, s)| s))?;
-            for (index, s) in &held {
-                score(s, h, *index)?;
+    if let (Some(s), Some(atomic)) = (shard, atomic) {
+        let ids = positions
+            .iter()
+            .map(|&p| setup.ds.episodes[p].index)
+            .collect();
+        let part = Part {
+            manifest: setup.manifest(&args, s, ids)?,
+            episodes: sampled.scored,
+            sampling_seconds: sampled.sample_s,
+            entropy_seconds: sampled.entropy_s,
+        };
+        write_json(&atomic.path().join("part.json"), &part)?;
+        let dir = atomic.commit()?;
+        println!(
+            "label: shard {}-of-{}: {} episodes, {frames} frames in {:.1} s → {} (then `label --merge`)",
+            s.index,
+            s.count,
+            positions.len(),
+            sampled.sample_s,
+            dir.display()
+        );
+        return Ok(());
+    }
+    let h = sampled.resolve(&args, setup.rule)?;
+    finish(&args, &setup, h, sampled)
+}
+
+/// `--merge`: every shard's part, checked against this merge's own manifest, into the
+/// labelling an unsharded `label` writes.
+fn merge(args: &Args, setup: Setup) -> Result<()> {
+    // The shard count comes from the parts; proxy, dataset and settings must match what this
+    // merge would have labelled.
+    let expect = setup.manifest(args, Shard { index: 0, count: 1 }, Vec::new())?;
+    let parts = crate::shard::read_parts(&args.out, &expect)?;
+    let mut sampled = Sampled::default();
+    let mut by_id = std::collections::HashMap::new();
+    let mut sample_files = std::collections::HashMap::new();
+    for (dir, part) in parts {
+        sampled.sample_s += part.sampling_seconds;
+        sampled.entropy_s += part.entropy_seconds;
+        for id in &part.manifest.episodes {
+            if sample_files
+                .insert(*id, dir.join("samples").join(format!("episode_{id}.npy")))
+                .is_some()
+            {
+                bail!("{}: episode {id} is in two shards", dir.display());
             }
-            h
         }
-    };
+        for e in part.episodes {
+            by_id.insert(e.episode, e);
+        }
+    }
+    for e in &setup.ds.episodes {
+        let Some(file) = sample_files.get(&e.index) else {
+            bail!(
+                "{}: no shard labelled episode {}",
+                crate::shard::shards_dir(&args.out).display(),
+                e.index
+            );
+        };
+        if args.save_samples {
+            let to = args
+                .out
+                .join("samples")
+                .join(format!("episode_{}.npy", e.index));
+            std::fs::create_dir_all(to.parent().unwrap_or(&args.out))?;
+            std::fs::copy(file, &to)
+                .with_context(|| format!("{} → {}", file.display(), to.display()))?;
+        }
+        match setup.rule {
+            Bandwidth::Fixed(_) => {
+                let got = by_id.remove(&e.index).with_context(|| {
+                    format!("{}: no entropy for episode {}", file.display(), e.index)
+                })?;
+                sampled.scored.push(got);
+            }
+            _ => sampled
+                .held
+                .push((e.index, super::entropy::load_samples(file, None)?)),
+        }
+    }
+    if sample_files.len() != setup.ds.episodes.len() {
+        bail!(
+            "{}: the shards hold {} episodes, the dataset {}",
+            crate::shard::shards_dir(&args.out).display(),
+            sample_files.len(),
+            setup.ds.episodes.len()
+        );
+    }
+    let h = sampled.resolve(args, setup.rule)?;
+    finish(args, &setup, h, sampled)
+}
+
+/// entropy.json, config, metrics, then `segment` and `plan` on the run folder.
+fn finish(args: &Args, setup: &Setup, h: f64, sampled: Sampled) -> Result<()> {
+    let (dataset, ds, rule, k) = (&setup.dataset, &setup.ds, setup.rule, setup.k);
+    let (sample_s, entropy_s) = (sampled.sample_s, sampled.entropy_s);
     let estimator = super::kebab_name(args.estimator);
     write_json(
         &args.out.join("entropy.json"),
@@ -176,13 +413,13 @@ pub fn run(args: Args) -> Result<()> {
             bandwidth: h,
             chunk: k,
             samples_per_frame: args.samples,
-            episodes,
+            episodes: sampled.scored,
         },
     )?;
     write_config(
         &args.out,
         "label",
-        &LabelToml::new(&args, &dataset, &estimator, h, rule),
+        &LabelToml::new(args, dataset, &estimator, h, rule),
     )?;
     let frames = ds.total_frames();
     super::record_metrics(

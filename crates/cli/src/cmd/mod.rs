@@ -64,6 +64,46 @@ pub fn usize_in(text: &str, lo: usize, hi: usize) -> Result<usize, String> {
         .ok_or_else(|| format!("expected an integer in {lo}..={hi}, found `{text}`"))
 }
 
+/// A number flag that must satisfy `ok`; `expected` says what in the message.
+fn number_where(text: &str, ok: impl Fn(f64) -> bool, expected: &str) -> Result<f64, String> {
+    text.parse::<f64>()
+        .ok()
+        .filter(|v| ok(*v))
+        .ok_or_else(|| format!("expected {expected}, found `{text}`"))
+}
+
+/// A finite number > 0 (a learning rate).
+pub fn positive(text: &str) -> Result<f64, String> {
+    number_where(text, |v| v.is_finite() && v > 0.0, "a finite number > 0")
+}
+
+/// A finite number ≥ 0 (a weight, a decay).
+pub fn non_negative(text: &str) -> Result<f64, String> {
+    number_where(text, |v| v.is_finite() && v >= 0.0, "a finite number ≥ 0")
+}
+
+/// A speed-up factor: a finite number > 1.
+pub fn speedup(text: &str) -> Result<f64, String> {
+    number_where(text, |v| v.is_finite() && v > 1.0, "a finite number > 1")
+}
+
+/// The Isolation Forest's contamination: a share in (0, 0.5].
+pub fn contamination(text: &str) -> Result<f64, String> {
+    number_where(text, |v| v > 0.0 && v <= 0.5, "a share in (0, 0.5]")
+}
+
+/// A count of steps, 1..=10⁹.
+pub fn steps(text: &str) -> Result<usize, String> {
+    usize_in(text, 1, 1_000_000_000)
+}
+
+/// `--bandwidth` kept as typed (for config.toml), checked where clap parses it.
+pub fn bandwidth_text(s: &str) -> Result<String, String> {
+    parse_bandwidth(s)
+        .map(|_| s.to_string())
+        .map_err(|e| e.to_string())
+}
+
 /// A thread count, 1..=1024 (libtorch panics on 0).
 pub fn threads(text: &str) -> Result<i32, String> {
     usize_in(text, 1, 1024).map(|v| v as i32)
@@ -86,15 +126,20 @@ pub const ESTIMATORS: [&str; 5] = [
     "paper-literal",
 ];
 
-/// `--bandwidth`: a number h, or `scott` / `silverman` (resolved once for the whole dataset).
+/// `--bandwidth`: a number h > 0, or `scott` / `silverman` (resolved once for the whole dataset).
 pub fn parse_bandwidth(s: &str) -> anyhow::Result<demospeedup_core::Bandwidth> {
     use demospeedup_core::Bandwidth;
     Ok(match s {
         "scott" => Bandwidth::Scott,
         "silverman" => Bandwidth::Silverman,
-        v => Bandwidth::Fixed(v.parse().map_err(|_| {
-            anyhow::anyhow!("--bandwidth: expected a number, scott or silverman, found `{v}`")
-        })?),
+        v => Bandwidth::Fixed(
+            v.parse::<f64>()
+                .ok()
+                .filter(|h| h.is_finite() && *h > 0.0)
+                .ok_or_else(|| {
+                    anyhow::anyhow!("expected a number > 0, scott or silverman, found `{v}`")
+                })?,
+        ),
     })
 }
 /// `--rule` values.

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use demospeedup_core::{Bandwidth, Estimator, PrecisionRule};
 use demospeedup_policy::act::Preset;
 use demospeedup_policy::normalize::ActionNorm;
@@ -25,7 +25,7 @@ pub struct Args {
     #[arg(long, default_value = "transfer_cube", value_parser = |s: &str| super::parse_kebab::<Task>(s, &super::TASKS))]
     pub task: Task,
     /// K of the fast policy (default: from the plan, geometric consistency).
-    #[arg(long)]
+    #[arg(long, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
     pub fast_chunk: Option<usize>,
     /// Gripper gain of the DemoSpeedup policy's evaluation (`true`: kp 400 as the paper).
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
@@ -44,11 +44,14 @@ pub struct Args {
 /// The stage settings `run` and `compare` share.
 #[derive(clap::Args, Clone)]
 pub struct Stages {
+    /// Device: `auto` (CUDA when libtorch sees a GPU, else the CPU), `cpu`, `cuda` or `cuda:N`.
+    #[arg(long, default_value = "auto", value_parser = |s: &str| demospeedup_policy::run::parse_device(s))]
+    pub device: demospeedup_policy::Device,
     /// Demonstration style: `human` (slow, varied) or `scripted`.
     #[arg(long, default_value = "human", value_parser = |s: &str| super::parse_kebab::<Style>(s, &["human", "scripted"]))]
     pub style: Style,
-    /// Demonstrations to record.
-    #[arg(long, default_value_t = 50)]
+    /// Demonstrations to record (at least 2: one is held out for validation).
+    #[arg(long, default_value_t = 50, value_parser = |s: &str| super::usize_in(s, 2, 10_000))]
     pub episodes: usize,
     /// ACT preset of every policy: `cpu` or `paper`.
     #[arg(long, default_value = "cpu", value_parser = |s: &str| super::parse_kebab::<Preset>(s, &["cpu", "paper"]))]
@@ -57,22 +60,22 @@ pub struct Stages {
     #[arg(long, default_value_t = 50, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
     pub chunk: usize,
     /// Training steps of the proxy (Origin).
-    #[arg(long, default_value_t = 4000)]
+    #[arg(long, default_value_t = 4000, value_parser = super::steps)]
     pub proxy_steps: usize,
     /// Training steps of each fast policy.
-    #[arg(long, default_value_t = 4000)]
+    #[arg(long, default_value_t = 4000, value_parser = super::steps)]
     pub fast_steps: usize,
     /// Batch size of every training.
-    #[arg(long, default_value_t = 32)]
+    #[arg(long, default_value_t = 32, value_parser = |s: &str| super::usize_in(s, 1, 65536))]
     pub batch_size: usize,
     /// Learning rate of every training.
-    #[arg(long, default_value_t = 3e-4)]
+    #[arg(long, default_value_t = 3e-4, allow_hyphen_values = true, value_parser = super::positive)]
     pub lr: f64,
     /// Action normalisation: `std` or `two-std` (official).
     #[arg(long, default_value = "std", value_parser = |s: &str| super::parse_kebab::<ActionNorm>(s, &["std", "two-std"]))]
     pub action_norm: ActionNorm,
     /// Proxy samples per frame N.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
     pub samples: usize,
     /// Entropy estimator: `centred` (the default, chosen by `study labels` on selection
     /// demonstrations), `paper` (the paper's pooled KDE), `official`, `chunk-spread`.
@@ -80,7 +83,7 @@ pub struct Stages {
     pub estimator: Estimator,
     /// KDE bandwidth: a number (normalised action units; the paper's is 1) or `scott` /
     /// `silverman` (once for the dataset; the default, with `centred`).
-    #[arg(long, default_value = "scott", value_parser = |s: &str| super::parse_bandwidth(s))]
+    #[arg(long, default_value = "scott", allow_hyphen_values = true, value_parser = |s: &str| super::parse_bandwidth(s))]
     pub bandwidth: Bandwidth,
     /// Precision rule.
     #[arg(long, default_value = "paper", value_parser = |s: &str| super::parse_kebab::<PrecisionRule>(s, &super::RULES))]
@@ -92,7 +95,7 @@ pub struct Stages {
     #[arg(long, default_value_t = 4, value_parser = |s: &str| super::usize_in(s, 1, 20))]
     pub r_high: usize,
     /// Rollouts per policy.
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = 50, value_parser = |s: &str| super::usize_in(s, 1, 100_000))]
     pub eval_episodes: usize,
     /// Seed of the evaluation's object poses.
     #[arg(long, default_value_t = 1000)]
@@ -138,6 +141,7 @@ impl Stages {
             action_norm: self.action_norm,
             seed,
             camera: self.image_size()?.is_some(),
+            cuda: self.cuda(),
         })
     }
 
@@ -180,6 +184,7 @@ impl Stages {
             r_high: self.r_high,
             chunk,
             auto_rates: false,
+            cuda: self.cuda(),
         }
     }
 
@@ -201,8 +206,17 @@ impl Stages {
             benchmark: self.benchmark,
             quality: self.quality,
             test_time_stride: 1,
+            cuda: self.cuda(),
             video: 0,
             assets: self.assets.clone(),
+        }
+    }
+
+    /// `--device` as the cells record it: the GPU's index, None on the CPU.
+    pub fn cuda(&self) -> Option<usize> {
+        match self.device {
+            demospeedup_policy::Device::Cuda(i) => Some(i),
+            _ => None,
         }
     }
 
@@ -217,12 +231,6 @@ impl Stages {
     /// Refuses flags that cannot work before any stage starts.
     pub fn check(&self) -> Result<()> {
         self.image_size()?;
-        if self.episodes < 2 {
-            bail!(
-                "--episodes: expected ≥ 2 (one is held out for validation), found {}",
-                self.episodes
-            );
-        }
         Ok(())
     }
 }
@@ -231,7 +239,7 @@ pub fn run(args: Args) -> Result<()> {
     let started = Instant::now();
     let out = &args.out;
     let st = &args.stages;
-    std::fs::create_dir_all(out)?;
+    crate::outdir::prepare(out, crate::outdir::Kind::Pipeline, &[])?;
     let demos = out.join("demos");
     let proxy = out.join("proxy");
     let label = out.join("label");

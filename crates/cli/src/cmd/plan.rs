@@ -39,7 +39,7 @@ pub struct Args {
     #[arg(long, conflicts_with_all = ["phases_from", "awe"])]
     pub contacts_from: Option<PathBuf>,
     /// With `--contacts-from`: the half-width of the precision window in frames.
-    #[arg(long, requires = "contacts_from", conflicts_with = "window_share_of")]
+    #[arg(long, requires = "contacts_from", conflicts_with = "window_share_of", value_parser = |s: &str| super::usize_in(s, 0, 10_000))]
     pub window: Option<usize>,
     /// With `--contacts-from`: choose the window whose precision share is closest to this
     /// labelled run's (labels.json), as the paper's contact oracle matches DemoSpeedup's.
@@ -64,7 +64,7 @@ pub struct Args {
     #[arg(long, requires = "auto", value_parser = ["sim", "demos"])]
     pub auto_by: Option<String>,
     /// With `--awe`: the speed-up η is bisected to (waypoints = frames / this).
-    #[arg(long, default_value_t = 2.0, requires = "awe")]
+    #[arg(long, default_value_t = 2.0, requires = "awe", value_parser = super::speedup)]
     pub awe_speedup: f64,
     #[command(flatten)]
     pub options: Options,
@@ -118,8 +118,8 @@ fn recorded_phases(dataset: &Path, invert: bool) -> Result<LabelsFile> {
     let episodes = ds
         .episodes
         .iter()
-        .enumerate()
-        .map(|(i, e)| {
+        .map(|e| {
+            let i = e.index;
             let Some(p) = &e.phases else {
                 bail!(
                     "{}: field `phase`: expected recorded phases in episode {i}, found none",
@@ -155,14 +155,14 @@ fn recorded_phases(dataset: &Path, invert: bool) -> Result<LabelsFile> {
 }
 
 /// `--phases-from` and `--awe` write a whole run of their own.
-fn require_empty(run: &Path, flag: &str) -> Result<()> {
+fn require_empty(run: &Path, flag: &str, sources: &[&Path]) -> Result<()> {
     if std::fs::read_dir(run).is_ok_and(|mut d| d.next().is_some()) {
         bail!(
             "{}: not empty; {flag} writes its own plan.json into a new run directory",
             run.display()
         );
     }
-    Ok(())
+    crate::outdir::prepare(run, crate::outdir::Kind::Run, sources)
 }
 
 /// The contact oracle's labels of a recorded dataset, and what chose them (contacts.json).
@@ -193,9 +193,9 @@ fn contact_labels(args: &Args, dataset: &Path) -> Result<(LabelsFile, serde_json
     };
     let episodes = events
         .iter()
-        .enumerate()
-        .map(|(i, e)| EpisodeLabels {
-            episode: i,
+        .zip(&ds.episodes)
+        .map(|(e, d)| EpisodeLabels {
+            episode: d.index,
             labels: window_labels(e, window),
             outliers: Vec::new(),
             clusters: Vec::new(),
@@ -223,22 +223,19 @@ fn contact_labels(args: &Args, dataset: &Path) -> Result<(LabelsFile, serde_json
 
 /// `plan --awe LABEL_RUN --dataset D`: AWE*'s waypoints as a plan (`walk = "awe"`).
 fn awe(args: &Args, label_run: &Path, dataset: &Path) -> Result<()> {
-    require_empty(&args.run, "--awe")?;
+    require_empty(&args.run, "--awe", &[label_run, dataset])?;
     let entropy: EntropyFile = read_json(&require(label_run, "entropy.json", "label")?)?;
     let ds = read_any(dataset)?;
-    if ds.episodes.len() != entropy.episodes.len() {
-        bail!(
-            "{}: {} episodes, but {} has entropy for {}",
-            dataset.display(),
-            ds.episodes.len(),
-            label_run.join("entropy.json").display(),
-            entropy.episodes.len()
-        );
-    }
+    let curves = crate::run::match_episodes(
+        &ds,
+        &entropy.episodes,
+        |e| e.episode,
+        &label_run.join("entropy.json"),
+    )?;
     let episodes: Vec<(Vec<Vec<f64>>, Vec<f64>)> = ds
         .episodes
         .iter()
-        .zip(&entropy.episodes)
+        .zip(curves)
         .map(|(e, h)| {
             let x = (0..e.len())
                 .map(|t| e.action.row(t).iter().map(|&v| v as f64).collect())
@@ -268,7 +265,7 @@ fn awe(args: &Args, label_run: &Path, dataset: &Path) -> Result<()> {
                 // AWE* has no phases.
                 precision_share: 0.0,
             };
-            EpisodePlanJson::new(i, &waypoint_plan(t, w, chunk), summary)
+            EpisodePlanJson::new(ds.episodes[i].index, &waypoint_plan(t, w, chunk), summary)
         })
         .collect();
     let file = PlanFile {
@@ -325,7 +322,7 @@ fn awe(args: &Args, label_run: &Path, dataset: &Path) -> Result<()> {
 }
 
 /// `--auto`: every candidate's score, and the pick.
-fn auto_rates(args: &Args, phases: &[Vec<Phase>], dataset: &Path) -> Result<AutoRates> {
+fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRates> {
     use demospeedup_core::rates::{
         candidates, pick_or_closest, replay_admissible, velocity_limits, Admission, CandidateScore,
     };
@@ -333,14 +330,7 @@ fn auto_rates(args: &Args, phases: &[Vec<Phase>], dataset: &Path) -> Result<Auto
         bail!("--auto: the official walks hard-code r_low 2 and r_high 4; use --walk paper");
     }
     let ds = read_any(dataset)?;
-    if ds.episodes.len() != phases.len() {
-        bail!(
-            "{}: {} episodes, but the labels cover {}",
-            dataset.display(),
-            ds.episodes.len(),
-            phases.len()
-        );
-    }
+    let phases = &labels.phases_of(&ds, &args.run.join("labels.json"))?[..];
     let actions: Vec<Vec<Vec<f64>>> = ds
         .episodes
         .iter()
@@ -534,7 +524,7 @@ pub fn run(args: Args) -> Result<()> {
     let mut contacts = None;
     let labels: LabelsFile = match (&args.phases_from, &args.contacts_from) {
         (_, Some(d)) => {
-            require_empty(&args.run, "--contacts-from")?;
+            require_empty(&args.run, "--contacts-from", &[d])?;
             if args.options.proxy_chunk.is_none() {
                 bail!("--contacts-from: pass --proxy-chunk K (the K a proxy would have; there is no entropy.json to take it from)");
             }
@@ -543,7 +533,7 @@ pub fn run(args: Args) -> Result<()> {
             labels
         }
         (Some(d), None) => {
-            require_empty(&args.run, "--phases-from")?;
+            require_empty(&args.run, "--phases-from", &[d])?;
             if args.options.proxy_chunk.is_none() {
                 bail!("--phases-from: pass --proxy-chunk K (the K a proxy would have; there is no entropy.json to take it from)");
             }
@@ -557,7 +547,7 @@ pub fn run(args: Args) -> Result<()> {
     };
     let phases: Vec<Vec<_>> = labels.episodes.iter().map(|e| e.labels.clone()).collect();
     let auto = match (&args.dataset, args.auto) {
-        (Some(d), true) => Some(auto_rates(&args, &phases, d)?),
+        (Some(d), true) => Some(auto_rates(&args, &labels, d)?),
         _ => None,
     };
     let (r_low, r_high) = auto
@@ -577,6 +567,8 @@ pub fn run(args: Args) -> Result<()> {
         ..probe
     };
     let plans = crate::stages::plan_all(&phases, &config)?;
+    // A new plan replaces the folder's earlier plan and whatever was made from it.
+    crate::run::clear_after(&args.run, crate::run::Stage::Segment)?;
     if args.phases_from.is_some() || contacts.is_some() {
         write_json(&args.run.join("labels.json"), &labels)?;
     }

@@ -13,7 +13,7 @@ pub struct Args {
     #[arg(long, value_parser = |s: &str| super::parse_kebab::<Task>(s, &super::TASKS))]
     pub task: Task,
     /// Demonstrations to record.
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = 50, value_parser = |s: &str| super::usize_in(s, 1, 10000))]
     pub episodes: usize,
     /// `human` (slow, varied casual phases) or `scripted` (brisk, deterministic).
     #[arg(long, default_value = "human", value_parser = |s: &str| super::parse_kebab::<Style>(s, &["human", "scripted"]))]

@@ -1,6 +1,6 @@
 use std::path::PathBuf;
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use demospeedup_core::{HdbscanConfig, IsolationForestConfig, PrecisionRule, SegmentConfig};
 use demospeedup_data::read_any;
 use serde::Serialize;
@@ -23,16 +23,16 @@ pub struct Args {
     #[arg(long, default_value = "auto")]
     pub outliers: String,
     /// Isolation Forest contamination.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = 0.1, value_parser = super::contamination)]
     pub contamination: f64,
     /// Isolation Forest trees.
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 100, value_parser = |s: &str| super::usize_in(s, 1, 10000))]
     pub trees: usize,
     /// HDBSCAN min_cluster_size.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, value_parser = |s: &str| super::usize_in(s, 2, 100000))]
     pub min_cluster_size: usize,
     /// HDBSCAN min_samples (neighbours excluding the point, as Python's hdbscan).
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, value_parser = |s: &str| super::usize_in(s, 1, 100000))]
     pub min_samples: usize,
     /// Seed of the Isolation Forest (episode i uses seed + i).
     #[arg(long, default_value_t = 0)]
@@ -74,18 +74,45 @@ pub fn run(args: Args) -> Result<()> {
                     entropy.episodes.len()
                 );
             }
-            Some(
-                ds.episodes
-                    .into_iter()
-                    .map(|e| e.phases)
-                    .collect::<Vec<_>>(),
-            )
+            // Matched by episode id, and every episode scored: a truth that does not cover the
+            // labelled frames is an error, not a missing score.
+            let mut by_id: std::collections::HashMap<usize, _> =
+                ds.episodes.into_iter().map(|e| (e.index, e)).collect();
+            let mut phases = Vec::with_capacity(entropy.episodes.len());
+            for e in &entropy.episodes {
+                let d = by_id.remove(&e.episode).with_context(|| {
+                    format!(
+                        "{}: no episode {} (entropy.json has it)",
+                        p.display(),
+                        e.episode
+                    )
+                })?;
+                let ph = d.phases.with_context(|| {
+                    format!(
+                        "{}: episode {}: field `phase`: expected recorded phases, found none",
+                        p.display(),
+                        e.episode
+                    )
+                })?;
+                if ph.len() != e.entropy.len() {
+                    bail!(
+                        "{}: episode {}: {} frames, but entropy.json has {} for it",
+                        p.display(),
+                        e.episode,
+                        ph.len(),
+                        e.entropy.len()
+                    );
+                }
+                phases.push(Some(ph));
+            }
+            Some(phases)
         }
         None => None,
     };
     let curves: Vec<Vec<f64>> = entropy.episodes.iter().map(|e| e.entropy.clone()).collect();
     let segs = crate::stages::segment_all(&curves, &config)?;
     let rule = super::kebab_name(args.rule);
+    crate::run::clear_after(&args.run, crate::run::Stage::Segment)?;
     std::fs::create_dir_all(args.run.join("plots"))?;
     let pb = crate::progress::bar(segs.len() as u64, "plots");
     let mut f1s = Vec::new();

@@ -24,7 +24,7 @@ pub struct Args {
     #[arg(long, default_value = "human", value_parser = |s: &str| super::parse_kebab::<Style>(s, &["human", "scripted"]))]
     pub style: Style,
     /// Demonstrations.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 20, value_parser = |s: &str| super::usize_in(s, 1, 10000))]
     pub episodes: usize,
     /// Seed of the demonstrations (as `record --seed`).
     #[arg(long, default_value_t = 0)]

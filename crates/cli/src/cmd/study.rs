@@ -395,6 +395,7 @@ fn labels(args: LabelsArgs) -> Result<()> {
         .iter()
         .map(|p| proxy_options(p, st.proxy_steps).map(|(o, s)| (p.clone(), o, s)))
         .collect::<Result<_>>()?;
+    crate::outdir::prepare(&args.out, crate::outdir::Kind::Study, &[])?;
     let root = args.out.join("cells");
     let cell = |kind: &str, hash: String| root.join(format!("{kind}-{hash}"));
     let plan = PlanConfig {

@@ -3,20 +3,23 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use demospeedup_data::read_any;
-use demospeedup_policy::act::{Act, ActConfig, Execution, Preset};
+use demospeedup_policy::act::{ActConfig, ActSpec, Execution, Preset};
+use demospeedup_policy::diffusion::DiffusionConfig;
+use demospeedup_policy::model::Model;
 use demospeedup_policy::normalize::{env_state_of, ActionNorm, Normalizer};
-use demospeedup_policy::run::{checkpoints, normalization_json, policy_json, PolicyFile};
+use demospeedup_policy::run::{
+    checkpoints, normalization_json, policy_json, FamilyConfig, PolicyFile,
+};
 use demospeedup_policy::train::{train, TrainConfig, TrainingData};
 use serde::Serialize;
-use tch::nn::VarStore;
-use tch::Device;
 
 use crate::run::{read_json, require, write_json, PlanFile};
 
 #[derive(clap::Args, Clone)]
 pub struct Args {
-    /// Policy family (`act`).
-    #[arg(long, default_value = "act")]
+    /// Policy family: `act`, or `diffusion` (Diffusion Policy on state observations; it trains,
+    /// `label` and `eval` do not take it yet).
+    #[arg(long, default_value = "act", value_parser = ["act", "diffusion"])]
     pub policy: String,
     /// Demonstrations (ACT HDF5, LeRobot, robomimic).
     #[arg(long)]
@@ -30,39 +33,39 @@ pub struct Args {
     /// `cpu` (small, for this machine) or `paper` (hidden 512, 4/7 layers, FFN 3200).
     #[arg(long, default_value = "cpu", value_parser = |s: &str| super::parse_kebab::<Preset>(s, &["cpu", "paper"]))]
     pub preset: Preset,
-    /// Chunk K (default 50, or the plan's K with --plan).
-    #[arg(long)]
+    /// Chunk K, 1–1000 (default 50, or the plan's K with --plan).
+    #[arg(long, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
     pub chunk: Option<usize>,
     /// KL weight of the loss.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::non_negative)]
     pub kl_weight: Option<f64>,
     /// Free bits λ: nats per latent dimension the KL term does not charge (0 = off, as ACT).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = super::non_negative)]
     pub kl_free_bits: f64,
     /// KL warm-up steps: the KL weight rises linearly from 0 over this many steps (0 = off).
     #[arg(long, default_value_t = 0)]
     pub kl_anneal_steps: usize,
     /// Gradient steps.
-    #[arg(long, default_value_t = 4000)]
+    #[arg(long, default_value_t = 4000, value_parser = super::steps)]
     pub steps: usize,
     /// Frames per batch.
-    #[arg(long, default_value_t = 32)]
+    #[arg(long, default_value_t = 32, value_parser = |s: &str| super::usize_in(s, 1, 65536))]
     pub batch_size: usize,
     /// AdamW learning rate (constant; 3e-4 suits the `cpu` preset's short schedule, ACT's
     /// paper setting is 1e-5 over ~100× more steps).
-    #[arg(long, default_value_t = 3e-4)]
+    #[arg(long, default_value_t = 3e-4, allow_hyphen_values = true, value_parser = super::positive)]
     pub lr: f64,
     /// AdamW weight decay.
-    #[arg(long, default_value_t = 1e-4)]
+    #[arg(long, default_value_t = 1e-4, allow_hyphen_values = true, value_parser = super::non_negative)]
     pub weight_decay: f64,
     /// Share of episodes held out for validation, in [0, 1).
     #[arg(long, default_value_t = 0.2, value_parser = |s: &str| s.parse::<f64>().ok().filter(|v| (0.0..1.0).contains(v)).ok_or_else(|| format!("expected a share in [0, 1), found `{s}`")))]
     pub val_fraction: f64,
     /// Steps between validations.
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 100, value_parser = super::steps)]
     pub val_every: usize,
     /// Steps between resumable checkpoints.
-    #[arg(long, default_value_t = 500)]
+    #[arg(long, default_value_t = 500, value_parser = super::steps)]
     pub checkpoint_every: usize,
     /// `std` ((a − mean)/std, ACT) or `two-std` (the official DemoSpeedup code's 2·std).
     #[arg(long, default_value = "std", value_parser = |s: &str| super::parse_kebab::<ActionNorm>(s, &["std", "two-std"]))]
@@ -79,12 +82,15 @@ pub struct Args {
     #[arg(long)]
     pub backbone_weights: Option<PathBuf>,
     /// Learning rate of the backbone (LeRobot's `optimizer_lr_backbone`; default: --lr).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::positive)]
     pub lr_backbone: Option<f64>,
     /// With `--plan`: train only on the observations of the walk from frame 0 (one shorter
     /// episode per demonstration), without replicate-before-downsample — the paper's ablation.
     #[arg(long, requires = "plan")]
     pub no_rbd: bool,
+    /// Device of the training: `auto` (CUDA when libtorch sees a GPU, else the CPU), `cpu`, `cuda` or `cuda:N`.
+    #[arg(long, default_value = "auto", value_parser = |s: &str| demospeedup_policy::run::parse_device(s))]
+    pub device: demospeedup_policy::Device,
     /// Continue from `OUT/checkpoints/last` (after a kill).
     #[arg(long)]
     pub resume: bool,
@@ -97,13 +103,23 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    if args.policy != "act" {
-        bail!("--policy: expected `act`, found `{}`", args.policy);
+    let diffusion = args.policy == "diffusion";
+    if diffusion {
+        if !args.cameras.is_empty() {
+            bail!("--camera: Diffusion Policy takes state observations only so far");
+        }
+        if args.kl_weight.is_some() || args.kl_free_bits > 0.0 || args.kl_anneal_steps > 0 {
+            bail!("--kl-weight / --kl-free-bits / --kl-anneal-steps: ACT's CVAE settings; Diffusion Policy has no KL term");
+        }
     }
     if let Some(n) = args.threads {
-        tch::set_num_threads(n);
+        demospeedup_policy::set_threads(n);
     }
     let started = Instant::now();
+    let mut sources: Vec<&Path> = vec![&args.dataset];
+    sources.extend(args.plan.as_deref());
+    sources.extend(args.backbone_weights.as_deref());
+    crate::outdir::prepare(&args.out, crate::outdir::Kind::Policy, &sources)?;
     let ds = read_any(&args.dataset)?;
     let plans = match &args.plan {
         Some(run) => {
@@ -115,7 +131,11 @@ pub fn run(args: Args) -> Result<()> {
     let chunk = args
         .chunk
         .or(plans.as_ref().map(|p| p.chunk))
-        .unwrap_or(ActConfig::preset(args.preset).chunk_size);
+        .unwrap_or(if diffusion {
+            DIFFUSION_HORIZON
+        } else {
+            ActConfig::preset(args.preset).chunk_size
+        });
     if let Some(p) = &plans {
         if p.chunk != chunk {
             bail!(
@@ -144,17 +164,17 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(w) = args.kl_weight {
         config.kl_weight = w;
     }
-    if !(args.kl_free_bits.is_finite() && args.kl_free_bits >= 0.0) {
-        bail!(
-            "--kl-free-bits: expected a number ≥ 0, found {}",
-            args.kl_free_bits
-        );
-    }
     config.kl_free_bits = args.kl_free_bits;
-    let spec = norm.spec();
-    let plan_vec: Option<Vec<demospeedup_core::EpisodePlan>> = plans
-        .as_ref()
-        .map(|p| p.episodes.iter().map(|e| e.to_plan(p.chunk)).collect());
+    let spec = ActSpec::of(&norm);
+    let plan_vec: Option<Vec<demospeedup_core::EpisodePlan>> = match (&plans, &args.plan) {
+        (Some(p), Some(run)) => Some(
+            crate::run::match_episodes(&ds, &p.episodes, |e| e.episode, &run.join("plan.json"))?
+                .into_iter()
+                .map(|e| e.to_plan(p.chunk))
+                .collect(),
+        ),
+        _ => None,
+    };
     let walk_frames: Option<Vec<Vec<usize>>> = match (&plan_vec, args.no_rbd) {
         (Some(p), true) => Some(p.iter().map(|e| e.walk_observations()).collect()),
         _ => None,
@@ -176,20 +196,52 @@ pub fn run(args: Args) -> Result<()> {
         kl_anneal_steps: args.kl_anneal_steps,
         ..TrainConfig::default()
     };
+    let (family, execution) = if diffusion {
+        let dp = DiffusionConfig {
+            horizon: chunk,
+            // ±2σ either way: the official ALOHA code's (a − μ)/2σ actions are clipped at ±1.
+            clip_sample_range: Some(match args.action_norm {
+                ActionNorm::TwoStd => 1.0,
+                _ => 2.0,
+            }),
+            ..DiffusionConfig::cpu()
+        };
+        dp.validate()?;
+        // The official code executes the whole chunk open loop, then queries again.
+        (
+            FamilyConfig::Diffusion(dp),
+            Execution::Chunk {
+                n_action_steps: chunk,
+            },
+        )
+    } else {
+        (
+            FamilyConfig::Act(config),
+            Execution::TemporalEnsemble { coeff: 0.01 },
+        )
+    };
     let file = PolicyFile {
-        policy: "act".into(),
-        config: config.clone(),
+        family: family.clone(),
         spec,
         train: train_cfg.clone(),
-        dataset: args.dataset.clone(),
-        plan: args.plan.clone(),
+        // Absolute, so `label --proxy` finds the demonstrations from any working directory.
+        dataset: absolute(&args.dataset),
+        plan: args.plan.as_deref().map(absolute),
         no_rbd: args.no_rbd,
-        execution: Execution::TemporalEnsemble { coeff: 0.01 },
+        execution,
         high_gain_gripper: args.plan.is_some(),
+        trained_on: demospeedup_policy::run::device_name(args.device),
     };
     let ckpt = checkpoints(&args.out);
-    if policy_json(&args.out).exists() {
-        let old: PolicyFile = read_json(&policy_json(&args.out))?;
+    // Without a checkpoint the folder holds only a start that failed or was killed before its
+    // first one: it starts over rather than poisoning the folder.
+    if policy_json(&args.out).exists() && ckpt.resumable() {
+        let mut old: PolicyFile = read_json(&policy_json(&args.out))?;
+        // Policies trained before paths were stored absolute.
+        old.dataset = absolute(&old.dataset);
+        old.plan = old.plan.as_deref().map(absolute);
+        // A run may resume on another device.
+        old.trained_on = file.trained_on.clone();
         if !args.resume {
             bail!(
                 "{}: already holds a trained policy; pass --resume to continue it, or choose another --out",
@@ -209,17 +261,7 @@ pub fn run(args: Args) -> Result<()> {
     norm.save(&normalization_json(&args.out))?;
     crate::run::write_config(&args.out, "train", &TrainToml::from(&args))?;
 
-    tch::manual_seed(args.seed as i64);
-    let mut vs = VarStore::new(Device::Cpu);
-    let act = Act::new(vs.root() / "model", &config, spec)?;
-    if let Some(w) = &config.pretrained_backbone_weights {
-        act.load_pretrained_backbone(w)?;
-    }
-    let params: i64 = vs
-        .trainable_variables()
-        .iter()
-        .map(|t| t.numel() as i64)
-        .sum();
+    let (mut vs, model, params) = Model::for_training(&family, spec, args.device, args.seed)?;
     let pb = crate::progress::bar(args.steps as u64, "train");
     let t0 = Instant::now();
     let resumed_from = if args.resume && ckpt.resumable() {
@@ -231,7 +273,7 @@ pub fn run(args: Args) -> Result<()> {
     };
     pb.reset_eta();
     let state = train(
-        &act,
+        &model,
         &mut vs,
         &data,
         &train_cfg,
@@ -259,8 +301,13 @@ pub fn run(args: Args) -> Result<()> {
     crate::plot::loss_plot(
         &args.out.join("plots/loss.png"),
         &format!(
-            "ACT ({} preset, K = {chunk}){}",
-            super::kebab_name(args.preset),
+            "{} ({}, K = {chunk}){}",
+            if diffusion { "Diffusion Policy" } else { "ACT" },
+            if diffusion {
+                "U-Net 64/128/256, DDIM 10".to_string()
+            } else {
+                format!("{} preset", super::kebab_name(args.preset))
+            },
             if args.plan.is_some() {
                 ", accelerated"
             } else {
@@ -291,8 +338,12 @@ pub fn run(args: Args) -> Result<()> {
         }),
     )?;
     println!(
-        "train: ACT {} ({params} parameters, K = {chunk}{}{}) {} steps in {secs:.0} s ({:.1} steps/s); loss {} (val {}, best {} at step {}) → {}",
-        super::kebab_name(args.preset),
+        "train: {} ({params} parameters, K = {chunk}{}{}) {} steps in {secs:.0} s ({:.1} steps/s); loss {} (val {}, best {} at step {}) → {}",
+        if diffusion {
+            "Diffusion Policy".to_string()
+        } else {
+            format!("ACT {}", super::kebab_name(args.preset))
+        },
         if use_env { ", env state" } else { "" },
         norm.images.as_ref().map_or(String::new(), |i| format!(
             ", cameras [{}] {}×{}",
@@ -342,8 +393,8 @@ struct TrainToml {
 impl From<&Args> for TrainToml {
     fn from(a: &Args) -> Self {
         Self {
-            dataset: a.dataset.clone(),
-            plan: a.plan.clone(),
+            dataset: absolute(&a.dataset),
+            plan: a.plan.as_deref().map(absolute),
             preset: super::kebab_name(a.preset),
             chunk: a.chunk,
             kl_weight: a.kl_weight,
@@ -366,3 +417,12 @@ impl From<&Args> for TrainToml {
         }
     }
 }
+
+/// A path made absolute against the working directory (not canonicalised: symlinks stay).
+fn absolute(p: &Path) -> PathBuf {
+    std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf())
+}
+
+/// Diffusion Policy's chunk when neither `--chunk` nor a plan gives one: the paper's proxy
+/// horizon (a multiple of 2³ for the three-level U-Net).
+const DIFFUSION_HORIZON: usize = 48;

@@ -4,15 +4,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::PolicyError;
 
-/// Feed-forward activation of the transformer layers.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Activation {
-    /// ACT's choice.
-    Relu,
-    /// Offered by LeRobot.
-    Gelu,
-}
+pub use crate::nn::Activation;
 
 /// Named configurations.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -191,6 +183,19 @@ pub struct ActSpec {
 }
 
 impl ActSpec {
+    /// The network's input and output widths, as a normalisation sees the data.
+    pub fn of(norm: &crate::normalize::Normalizer) -> Self {
+        let img = norm.images.as_ref();
+        Self {
+            state_dim: norm.state.mean.len(),
+            env_state_dim: norm.env_state.as_ref().map_or(0, |n| n.mean.len()),
+            action_dim: norm.action.mean.len(),
+            n_cameras: img.map_or(0, |i| i.cameras.len()),
+            image_height: img.map_or(0, |i| i.height),
+            image_width: img.map_or(0, |i| i.width),
+        }
+    }
+
     /// A state-only policy.
     pub fn state(state_dim: usize, env_state_dim: usize, action_dim: usize) -> Self {
         Self {

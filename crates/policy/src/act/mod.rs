@@ -4,6 +4,7 @@ pub mod config;
 pub mod model;
 pub mod policy;
 
+pub use crate::execution::{ensemble_weights, Execution, TemporalEnsembler};
 pub use config::{ActConfig, ActSpec, Activation, Preset};
 pub use model::{Act, ActLoss, ActOutput};
-pub use policy::{ensemble_weights, ActPolicy, Execution, TemporalEnsembler};
+pub use policy::ActPolicy;

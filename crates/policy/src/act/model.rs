@@ -243,7 +243,7 @@ impl Act {
                 ),
                 action_input_proj: Linear::new(&p / "vae_encoder_action_input_proj", a, d),
                 latent_output_proj: Linear::new(&p / "vae_encoder_latent_output_proj", d, 2 * l),
-                pos_enc: p.add("vae_encoder_pos_enc", table, false),
+                pos_enc: p.add("vae_encoder_pos_enc", table.to_device(p.device()), false),
             }
         });
         let n1d = 2 + (spec.env_state_dim > 0) as i64;
@@ -270,7 +270,9 @@ impl Act {
                     &[d],
                     torch_default(fan_in),
                 ),
-                pos: table.repeat([spec.n_cameras as i64, 1]),
+                pos: table
+                    .repeat([spec.n_cameras as i64, 1])
+                    .to_device(p.device()),
             })
         } else {
             None
@@ -319,6 +321,40 @@ impl Act {
         self.action_head.weight.kind()
     }
 
+    /// A fresh network for training: libtorch's generator seeded with `seed` (initialisation),
+    /// its own var store on `device`, the backbone from `config`'s pretrained weights if any.
+    /// Returns the store, the network and its trainable parameter count.
+    pub fn for_training(
+        config: &ActConfig,
+        spec: ActSpec,
+        device: Device,
+        seed: u64,
+    ) -> Result<(tch::nn::VarStore, Self, i64), PolicyError> {
+        tch::manual_seed(seed as i64);
+        let vs = tch::nn::VarStore::new(device);
+        let act = Act::new(vs.root() / "model", config, spec)?;
+        if let Some(w) = &config.pretrained_backbone_weights {
+            act.load_pretrained_backbone(w)?;
+        }
+        let params = vs
+            .trainable_variables()
+            .iter()
+            .map(|t| t.numel() as i64)
+            .sum();
+        Ok((vs, act, params))
+    }
+
+    /// Where its weights live (`VarStore::new`'s device): inputs are moved there on entry, so
+    /// callers build batches on the CPU whatever the device.
+    pub fn device(&self) -> Device {
+        self.action_head.weight.device()
+    }
+
+    /// `t` on the model's device (on the same device, a shallow handle: no copy).
+    fn on(&self, t: &Tensor) -> Tensor {
+        t.to_device(self.device())
+    }
+
     /// The configuration it was built from.
     pub fn config(&self) -> &ActConfig {
         &self.config
@@ -341,6 +377,8 @@ impl Act {
         train: bool,
     ) -> Option<(Tensor, Tensor)> {
         let vae = self.vae.as_ref()?;
+        let (state, action, action_is_pad) =
+            (&self.on(state), &self.on(action), &self.on(action_is_pad));
         let b = state.size()[0];
         let d = self.config.dim_model as i64;
         let cls = vae.cls_embed.unsqueeze(0).expand([b, 1, d], false);
@@ -375,13 +413,13 @@ impl Act {
     ) -> Tensor {
         let mut tokens = vec![self
             .encoder_robot_state_input_proj
-            .forward(state)
+            .forward(&self.on(state))
             .unsqueeze(1)];
         if let (Some(proj), Some(e)) = (&self.encoder_env_state_input_proj, env_state) {
-            tokens.push(proj.forward(e).unsqueeze(1));
+            tokens.push(proj.forward(&self.on(e)).unsqueeze(1));
         }
         if let Some(cams) = &self.cameras {
-            let img = images.expect("a policy with cameras needs images");
+            let img = &self.on(images.expect("a policy with cameras needs images"));
             let b = img.size()[0];
             let feat = cams.backbone.forward(&img.flatten(0, 1));
             let feat = feat.conv2d(
@@ -418,6 +456,7 @@ impl Act {
     /// The chunks for `[B·n, latent]` latents from `[B, T_obs, D]` observation tokens
     /// ([`Act::observe`]): rows `i·n .. (i+1)·n` of the latents share observation `i`.
     pub fn decode_observed(&self, obs: &Tensor, latent: &Tensor, train: bool) -> Tensor {
+        let latent = &self.on(latent);
         let (b_obs, b) = (obs.size()[0], latent.size()[0]);
         let obs = if b == b_obs {
             obs.shallow_clone()
@@ -481,7 +520,7 @@ impl Act {
     ) -> ActOutput {
         match self.encode_latent(state, action, action_is_pad, train) {
             Some((mu, ls)) => {
-                let z = &mu + (&ls / 2.0).exp() * noise;
+                let z = &mu + (&ls / 2.0).exp() * self.on(noise);
                 ActOutput {
                     chunk: self.decode(state, env_state, images, &z, train),
                     mu: Some(mu),
@@ -493,7 +532,7 @@ impl Act {
                     state,
                     env_state,
                     images,
-                    &self.zero_latent(state.size()[0], state.device()),
+                    &self.zero_latent(state.size()[0], self.device()),
                     train,
                 ),
                 mu: None,
@@ -518,6 +557,7 @@ impl Act {
         action_is_pad: &Tensor,
         kl_scale: f64,
     ) -> ActLoss {
+        let (action, action_is_pad) = (&self.on(action), &self.on(action_is_pad));
         let keep = action_is_pad
             .to_kind(Kind::Bool)
             .logical_not()

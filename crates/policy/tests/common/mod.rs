@@ -1,7 +1,9 @@
 //! What the policy test binaries share.
 #![allow(dead_code)]
 
-use demospeedup_data::{Dataset, Episode, Format};
+use std::path::PathBuf;
+
+use demospeedup_data::{Dataset, Episode, Feature, Format, Matrix};
 use demospeedup_policy::act::{ActConfig, Preset};
 use tch::Tensor;
 
@@ -44,4 +46,34 @@ pub fn tiny_config() -> ActConfig {
         latent_dim: 4,
         ..ActConfig::preset(Preset::Cpu)
     }
+}
+
+/// A tiny dataset: the action is a smooth function of the state (3 → 2), the env state (2) a
+/// constant per episode.
+pub fn toy_dataset(episodes: usize, len: usize) -> Dataset {
+    let eps = (0..episodes)
+        .map(|e| {
+            let (mut st, mut ac, mut env) = (Vec::new(), Vec::new(), Vec::new());
+            for t in 0..len {
+                let x = t as f32 / len as f32 + e as f32 * 0.1;
+                st.extend([x, (3.0 * x).sin(), 1.0 - x]);
+                ac.extend([x + 0.05, (3.0 * x + 0.1).sin()]);
+                env.extend([e as f32, 0.5]);
+            }
+            Episode {
+                index: e,
+                state: Matrix::new(len, 3, st),
+                action: Matrix::new(len, 2, ac),
+                extra: vec![Feature {
+                    name: "env_state".into(),
+                    values: Matrix::new(len, 2, env),
+                }],
+                cameras: vec![],
+                phases: None,
+                source: PathBuf::from(format!("toy/episode_{e}.hdf5")),
+                provenance: None,
+            }
+        })
+        .collect();
+    dataset(eps)
 }

@@ -1,0 +1,209 @@
+//! Diffusion Policy against LeRobot's own implementation (fixtures/diffusion_lerobot, made by
+//! scripts/make_diffusion_fixture.py with lerobot 0.4.4), and on toy data: it trains through the
+//! shared loop (loss falls, the curve carries its `mse` part), its samples follow their seeds,
+//! and every sampler runs.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use demospeedup_policy::checkpoint::{load_weights, named_variables, read_tensors};
+use demospeedup_policy::diffusion::{Diffusion, DiffusionConfig, Sampler};
+use demospeedup_policy::normalize::{ActionNorm, Normalizer};
+use demospeedup_policy::train::{train, CheckpointDir, TrainConfig, TrainingData};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use tch::nn::VarStore;
+use tch::{Device, Kind, Tensor};
+mod common;
+use common::{max_diff, torch_rng};
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../fixtures/diffusion_lerobot")
+        .join(name)
+}
+
+/// The fixture's network: state 14 + environment state 7, action 14, horizon 8, widths 16/32.
+fn lerobot_model(sampler: Sampler) -> (VarStore, Diffusion) {
+    let c = DiffusionConfig {
+        horizon: 8,
+        down_dims: vec![16, 32],
+        kernel_size: 5,
+        n_groups: 8,
+        diffusion_step_embed_dim: 16,
+        use_film_scale_modulation: true,
+        num_train_timesteps: 100,
+        sampler,
+        clip_sample_range: Some(1.0),
+    };
+    let mut vs = VarStore::new(Device::Cpu);
+    let dp = Diffusion::new(vs.root() / "diffusion", &c, 21, 14).unwrap();
+    load_weights(&mut vs, &fixture("model.safetensors")).unwrap();
+    (vs, dp)
+}
+
+#[test]
+fn parameter_names_and_shapes_are_lerobots() {
+    let (vs, _dp) = lerobot_model(Sampler::Ddim { steps: 10 });
+    let ours: BTreeSet<(String, Vec<i64>)> = named_variables(&vs)
+        .into_iter()
+        .map(|(n, t)| (n, t.size()))
+        .collect();
+    let theirs: BTreeSet<(String, Vec<i64>)> = read_tensors(&fixture("model.safetensors"))
+        .unwrap()
+        .into_iter()
+        .map(|(n, t)| (n, t.size()))
+        .collect();
+    assert_eq!(ours, theirs);
+}
+
+#[test]
+fn network_loss_and_samplers_match_lerobot() {
+    let io = read_tensors(&fixture("io.safetensors")).unwrap();
+    let t = |k: &str| io[k].shallow_clone();
+    let close = |what: &str, ours: &Tensor, theirs: &Tensor, tol: f64| {
+        assert_eq!(ours.size(), theirs.size(), "{what}");
+        let d = max_diff(ours, theirs);
+        assert!(d < tol, "{what}: max |ours − LeRobot| = {d}");
+    };
+    let (_vs, dp) = lerobot_model(Sampler::Ddim { steps: 10 });
+    let cond = Diffusion::condition(&t("state"), Some(&t("env_state")));
+    let ab: Vec<f32> = dp.alphas_cumprod().iter().map(|&v| v as f32).collect();
+    close("ᾱ", &Tensor::from_slice(&ab), &t("alphas_cumprod"), 1e-6);
+    tch::no_grad(|| {
+        // unet(x, t, cond), one timestep per row (0, 37, 99).
+        let eps = dp.denoise(&t("unet_x"), &t("unet_t"), &cond);
+        close("unet", &eps, &t("unet_out"), 1e-5);
+        // The loss with the noise and timesteps fixed.
+        let steps: Vec<i64> = Vec::<i64>::try_from(&t("loss_t")).unwrap();
+        let pad = t("action_is_pad").to_kind(Kind::Bool);
+        let none = pad.zeros_like();
+        let ours = dp.loss(&t("action"), &cond, &t("loss_eps"), &steps, &none);
+        close("loss", &ours.view([1]), &t("loss_unmasked"), 1e-5);
+        // LeRobot 0.4.4 divides the masked sum by every element; we divide by the valid ones.
+        let ours = dp.loss(&t("action"), &cond, &t("loss_eps"), &steps, &pad);
+        let valid = pad.logical_not().to_kind(Kind::Float).sum(Kind::Float).double_value(&[]);
+        let rescaled = t("loss_masked") * (3.0 * 8.0 / valid);
+        close("masked loss", &ours.view([1]), &rescaled, 1e-5);
+        // A whole DDIM generation (10 steps) from a fixed x_T.
+        let mut first = Some(t("ddim_xT"));
+        let out = dp.sample(&cond, &mut |_| first.take().expect("DDIM draws only x_T"));
+        close("DDIM", &out, &t("ddim_out"), 1e-5);
+    });
+    // A whole DDPM generation (100 steps), fed the noise LeRobot drew at each step.
+    let (_vs, dp) = lerobot_model(Sampler::Ddpm);
+    let mut draws = std::iter::once(t("ddpm_xT")).chain(t("ddpm_noise").unbind(0));
+    let out = dp.sample(&cond, &mut |_| draws.next().expect("x_T and 100 draws"));
+    close("DDPM", &out, &t("ddpm_out"), 1e-5);
+}
+
+fn tiny(sampler: Sampler) -> DiffusionConfig {
+    DiffusionConfig {
+        horizon: 8,
+        down_dims: vec![16, 32],
+        kernel_size: 3,
+        n_groups: 8,
+        diffusion_step_embed_dim: 16,
+        num_train_timesteps: 20,
+        sampler,
+        ..DiffusionConfig::cpu()
+    }
+}
+
+#[test]
+fn trains_through_the_shared_loop() {
+    let _rng = torch_rng();
+    tch::manual_seed(0);
+    let ds = common::toy_dataset(4, 40);
+    let norm = Normalizer::from_dataset(&ds, true, ActionNorm::Std).unwrap();
+    let data = TrainingData::new(&ds, &norm, 8, None).unwrap();
+    let mut vs = VarStore::new(Device::Cpu);
+    let dp = Diffusion::new(
+        vs.root() / "diffusion",
+        &tiny(Sampler::Ddim { steps: 5 }),
+        5,
+        2,
+    )
+    .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = TrainConfig {
+        steps: 120,
+        batch_size: 16,
+        lr: 3e-3,
+        val_every: 40,
+        checkpoint_every: 60,
+        ..TrainConfig::default()
+    };
+    let st = train(
+        &dp,
+        &mut vs,
+        &data,
+        &cfg,
+        &CheckpointDir(dir.path().join("checkpoints")),
+        false,
+        &mut |_| {},
+    )
+    .unwrap();
+    let first = st.history.first().unwrap();
+    let last = st.history.last().unwrap();
+    assert!(last.train_loss < first.train_loss * 0.7, "{:?}", st.history);
+    // The curve carries the family's own part, and it is the total (MSE is the whole loss).
+    assert_eq!(last.part("mse"), Some(last.train_loss));
+    assert!(last.part("kld").is_none());
+    assert!(dir
+        .path()
+        .join("checkpoints/last/model.safetensors")
+        .is_file());
+}
+
+#[test]
+fn samples_follow_their_noise_for_every_sampler() {
+    let _rng = torch_rng();
+    for sampler in [Sampler::Ddim { steps: 4 }, Sampler::Ddpm] {
+        tch::manual_seed(1);
+        let vs = VarStore::new(Device::Cpu);
+        let dp = Diffusion::new(vs.root() / "diffusion", &tiny(sampler), 5, 2).unwrap();
+        let cond = Tensor::randn([3, 5], (Kind::Float, Device::Cpu));
+        let draw = |seed: u64| {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let mut noise = |shape: &[i64]| {
+                let n: i64 = shape.iter().product();
+                demospeedup_policy::train::normals(&mut rng, n as usize, 1).view(shape)
+            };
+            dp.sample(&cond, &mut noise)
+        };
+        let (a, b, c) = (draw(7), draw(7), draw(8));
+        assert_eq!(a.size(), vec![3, 8, 2]);
+        assert!(a.equal(&b), "{sampler:?}: same noise, other samples");
+        assert!(!a.equal(&c), "{sampler:?}: other noise, same samples");
+        // x̂₀ is clipped to ±1 at every step, and the last step returns x̂₀.
+        assert!(a.abs().max().double_value(&[]) <= 1.0 + 1e-6);
+    }
+}
+
+#[test]
+fn settings_the_network_cannot_run_are_refused() {
+    let vs = VarStore::new(Device::Cpu);
+    for (c, field) in [
+        (
+            DiffusionConfig {
+                horizon: 6,
+                ..tiny(Sampler::Ddpm)
+            },
+            "horizon",
+        ),
+        (
+            DiffusionConfig {
+                down_dims: vec![12],
+                ..tiny(Sampler::Ddpm)
+            },
+            "down_dims",
+        ),
+        (tiny(Sampler::Ddim { steps: 50 }), "sampler.steps"),
+    ] {
+        let e = Diffusion::new(vs.root() / "d", &c, 5, 2)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(field), "{e}");
+    }
+}
