@@ -12,7 +12,7 @@ use clap::Parser;
 use demospeedup_core::{Bandwidth, Estimator, PrecisionRule};
 use demospeedup_policy::act::Preset;
 use demospeedup_policy::normalize::ActionNorm;
-use demospeedup_policy::run::Which;
+use demospeedup_policy::run::{Family, Which};
 use demospeedup_sim::render::Quality;
 use demospeedup_sim::{Benchmark, Style, Task};
 use serde::{Serialize, Serializer};
@@ -142,6 +142,9 @@ impl Record {
 /// The settings every training of an experiment shares.
 #[derive(Serialize, Clone, Copy)]
 pub struct Training {
+    /// The family (not part of the request's name for ACT, so every earlier cell keeps its name).
+    #[serde(skip_serializing_if = "is_act")]
+    pub policy: Family,
     pub preset: Preset,
     pub batch_size: usize,
     pub lr: f64,
@@ -153,6 +156,10 @@ pub struct Training {
     /// earlier cell keeps its name).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cuda: Option<usize>,
+}
+
+fn is_act(f: &Family) -> bool {
+    *f == Family::Act
 }
 
 /// `--device` for a cell's GPU (or the CPU).
@@ -248,6 +255,8 @@ impl Train {
         }
         let t = &self.training;
         let mut v = vec![
+            "--policy".into(),
+            kebab_name(t.policy),
             "--dataset".into(),
             s(&self.dataset),
             "--out".into(),

@@ -506,6 +506,73 @@ fn act_train_label_eval_and_run_are_deterministic() {
     assert!(tmp.path().join("run_a/report.html").is_file());
 }
 
+/// The main job with Diffusion Policy as proxy and fast policy, tiny: its table, its fast
+/// horizon (half the proxy's, a multiple of 8), and flags it cannot take refused up front.
+#[test]
+fn diffusion_run_end_to_end() {
+    let tmp = tempfile::tempdir().unwrap();
+    let assets = assets();
+    let out = tmp.path().join("run");
+    let tiny = [
+        "run",
+        "--policy",
+        "diffusion",
+        "--episodes",
+        "3",
+        "--style",
+        "scripted",
+        "--chunk",
+        "16",
+        "--proxy-steps",
+        "4",
+        "--fast-steps",
+        "4",
+        "--batch-size",
+        "8",
+        "--samples",
+        "2",
+        "--eval-episodes",
+        "1",
+    ];
+    let o = run_ok(&tiny, &[("--assets", &assets), ("--out", &out)]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("Diffusion Policy"), "{stdout}");
+    assert!(
+        stdout.lines().any(|l| l.starts_with("DemoSpeedup")),
+        "{stdout}"
+    );
+    let plan = read_json(&out.join("label/plan.json"));
+    assert_eq!(
+        (plan["proxy_chunk"].as_u64(), plan["chunk"].as_u64()),
+        (Some(16), Some(8))
+    );
+    for d in ["proxy", "fast"] {
+        let p = read_json(&out.join(d).join("policy.json"));
+        assert_eq!(p["policy"], "diffusion", "{d}");
+    }
+    assert!(
+        read_json(&out.join("fast/policy.json"))["high_gain_gripper"]
+            .as_bool()
+            .unwrap()
+    );
+    for (extra, needle) in [
+        (&["--chunk", "20"][..], "multiple of 8"),
+        (&["--image-size", "64x48"][..], "state observations"),
+    ] {
+        let o = bin()
+            .args(["run", "--policy", "diffusion"])
+            .args(extra)
+            .arg("--out")
+            .arg(tmp.path().join("bad"))
+            .output()
+            .unwrap();
+        assert!(!o.status.success());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(needle), "{err}");
+        assert!(!tmp.path().join("bad").exists());
+    }
+}
+
 /// The main job on the `top` camera (ResNet18 from scratch, tiny): record with rendering, train
 /// on images, label, train the fast policy, evaluate with a camera rendering every step; labels
 /// from the image proxy are reproduced exactly.
@@ -1332,6 +1399,22 @@ fn diffusion_policy_trains_from_the_command_line() {
     assert_eq!(policy["policy"], "diffusion");
     assert_eq!(policy["config"]["horizon"], 16);
     assert_eq!(policy["execution"]["kind"], "chunk");
+    // LeRobot's optimiser and scaling, Chi's EMA (the family's defaults).
+    assert_eq!(policy["train"]["lr"], 1e-4);
+    assert_eq!(policy["train"]["weight_decay"], 1e-6);
+    assert_eq!(policy["train"]["betas"], serde_json::json!([0.95, 0.999]));
+    assert_eq!(
+        policy["train"]["lr_schedule"],
+        serde_json::json!({"kind": "cosine", "warmup_steps": 500})
+    );
+    assert_eq!(policy["train"]["ema"]["power"], 0.75);
+    assert_eq!(policy["config"]["clip_sample_range"], 1.0);
+    let norm = read_json(&tmp.path().join("dp/normalization.json"));
+    assert_eq!(norm["action_norm"], "min-max");
+    assert!(tmp
+        .path()
+        .join("dp/checkpoints/last/train.safetensors")
+        .is_file());
     let loss = read_json(&tmp.path().join("dp/loss.json"));
     assert!(loss[1]["train_mse"].as_f64().is_some() && loss[1]["train_kld"].is_null());
     // It labels: N samples per frame from DDIM, each sample's noise seeded by (episode, frame,
@@ -1409,6 +1492,14 @@ fn diffusion_policy_trains_from_the_command_line() {
     assert_eq!(m1["policy"], "diffusion");
     assert_eq!(m1["per_episode"], m2["per_episode"]);
     // What it can never do is refused.
+    let o = bin()
+        .args(["train", "--no-ema", "--steps", "2", "--dataset"])
+        .arg(r.join("dataset"))
+        .arg("--out")
+        .arg(tmp.path().join("bad-act"))
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&o.stderr).contains("Diffusion Policy setting"));
     for (extra, needle) in [
         (&["--chunk", "12"][..], "horizon"),
         (&["--kl-weight", "1"][..], "no KL term"),

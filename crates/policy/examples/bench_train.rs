@@ -1,15 +1,19 @@
-//! Training steps/s of our ACT through the real training loop (batch assembly, AdamW, clipping),
-//! on random data shaped as ALOHA's (state 14, env state 7, action 14, K 50; with `--image HxW`
-//! one `top` camera of that size instead of the env state) — compare with
-//! `scripts/bench_act_torch.py` (BENCHMARKS.md).
+//! Training steps/s of our ACT or Diffusion Policy through the real training loop (batch
+//! assembly, AdamW, clipping; DP with its EMA and cosine schedule), on random data shaped as
+//! ALOHA's (state 14, env state 7, action 14, K 50 — DP 48; with `--image HxW` one `top` camera of
+//! that size instead of the env state) — compare with `scripts/bench_act_torch.py` and
+//! `scripts/bench_dp_torch.py` (BENCHMARKS.md).
 //!
-//!     cargo run --release -p demospeedup-policy --example bench_train -- --preset cpu --batch 32 --steps 30 [--image 96x128]
+//!     cargo run --release -p demospeedup-policy --example bench_train -- --preset cpu --batch 32 --steps 30 [--image 96x128] [--policy diffusion]
 
 use std::time::Instant;
 
 use demospeedup_data::{CameraSource, CameraStream, Dataset, Episode, Feature, Format, Matrix};
-use demospeedup_policy::act::{Act, ActConfig, Preset};
-use demospeedup_policy::normalize::{ActionNorm, Normalizer};
+use demospeedup_policy::act::{ActConfig, Preset};
+use demospeedup_policy::diffusion::DiffusionConfig;
+use demospeedup_policy::model::Model;
+use demospeedup_policy::normalize::Normalizer;
+use demospeedup_policy::run::{Family, FamilyConfig};
 use demospeedup_policy::train::{train, CheckpointDir, TrainConfig, TrainingData};
 use rand::{Rng, SeedableRng};
 
@@ -27,6 +31,10 @@ fn main() {
     let preset = match get("--preset", "cpu").as_str() {
         "paper" => Preset::Paper,
         _ => Preset::Cpu,
+    };
+    let family = match get("--policy", "act").as_str() {
+        "diffusion" => Family::Diffusion,
+        _ => Family::Act,
     };
     let batch: usize = get("--batch", "32").parse().unwrap_or(32);
     let steps: usize = get("--steps", "30").parse().unwrap_or(30);
@@ -88,13 +96,28 @@ fn main() {
         episodes,
     };
     let cams: Vec<String> = image.iter().map(|_| "top".to_string()).collect();
-    let norm = Normalizer::from_dataset(&ds, image.is_none(), ActionNorm::Std)
+    let defaults = family.defaults();
+    let norm = Normalizer::from_dataset(&ds, image.is_none(), defaults.action_norm)
         .and_then(|n| n.with_cameras(&ds, &cams))
         .expect("stats");
-    let data = TrainingData::new(&ds, &norm, 50, None).expect("data");
+    let chunk = match family {
+        Family::Act => 50,
+        Family::Diffusion => 48,
+    };
+    let data = TrainingData::new(&ds, &norm, chunk, None).expect("data");
     let spec = demospeedup_policy::act::ActSpec::of(&norm);
     let mut vs = tch::nn::VarStore::new(tch::Device::Cpu);
-    let act = Act::new(vs.root() / "model", &ActConfig::preset(preset), spec).expect("model");
+    let config = match family {
+        Family::Act => FamilyConfig::Act(ActConfig::preset(preset)),
+        Family::Diffusion => {
+            assert!(image.is_none(), "--image: Diffusion Policy is state-only");
+            FamilyConfig::Diffusion(DiffusionConfig {
+                horizon: chunk,
+                ..DiffusionConfig::preset(preset)
+            })
+        }
+    };
+    let model = Model::build(&vs, &config, spec).expect("model");
     let n: i64 = vs
         .trainable_variables()
         .iter()
@@ -108,13 +131,18 @@ fn main() {
         val_every: 1_000_000,
         checkpoint_every: 1_000_000,
         seed,
+        lr: defaults.lr,
+        weight_decay: defaults.weight_decay,
+        betas: defaults.betas,
+        lr_schedule: defaults.lr_schedule,
+        ema: defaults.ema,
         ..TrainConfig::default()
     };
     let ck = |name: &str| CheckpointDir(dir.path().join(name));
     // Warm-up (allocator, libtorch's first-call paths), then three timed rounds; each round ends
     // with one `last` checkpoint write, which is part of the loop.
     train(
-        &act,
+        &model,
         &mut vs,
         &data,
         &cfg(3, 99),
@@ -127,7 +155,7 @@ fn main() {
     for round in 0..3 {
         let t = Instant::now();
         train(
-            &act,
+            &model,
             &mut vs,
             &data,
             &cfg(steps, round),
@@ -140,8 +168,9 @@ fn main() {
     }
     rates.sort_by(f64::total_cmp);
     println!(
-        "tch {} threads ACT {:?}{}: {n} parameters, batch {batch}: {:.2} steps/s (rounds {})",
+        "tch {} threads {} {:?}{}: {n} parameters, batch {batch}: {:.2} steps/s (rounds {})",
         tch::get_num_threads(),
+        config.name(),
         preset,
         image.map_or(String::new(), |(h, w)| format!(" image {h}x{w}")),
         rates[rates.len() / 2],

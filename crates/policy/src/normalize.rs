@@ -45,7 +45,7 @@ impl Affine {
     }
 
     /// `[min, max] → [−1, 1]`: LeRobot's `(x − min) / (max − min + 1e-8) · 2 − 1` written as
-    /// `(x − centre) / half-range`. The half-range is floored at 1e-4 so a dimension that never
+    /// `(x − centre) / half-range` (equal up to the 1e-8). The half-range is floored at 1e-4 so a dimension that never
     /// moves in the demonstrations maps to 0 rather than amplifying noise by 10⁸.
     fn min_max(s: &FeatureStats) -> Self {
         let half: Vec<f64> = s
@@ -55,7 +55,12 @@ impl Affine {
             .map(|(&lo, &hi)| ((hi - lo + 1e-8) / 2.0).max(1e-4))
             .collect();
         Self {
-            mean: s.min.iter().zip(&half).map(|(&lo, &h)| (lo + h) as f32).collect(),
+            mean: s
+                .min
+                .iter()
+                .zip(&s.max)
+                .map(|(&lo, &hi)| ((lo + hi) / 2.0) as f32)
+                .collect(),
             scale: half.iter().map(|&h| h as f32).collect(),
         }
     }

@@ -13,8 +13,68 @@ use crate::checkpoint::load_weights;
 use crate::diffusion::DiffusionConfig;
 use crate::error::PolicyError;
 use crate::model::Model;
-use crate::normalize::Normalizer;
-use crate::train::{CheckpointDir, TrainConfig};
+use crate::normalize::{ActionNorm, Normalizer};
+use crate::train::{CheckpointDir, EmaConfig, LrSchedule, TrainConfig};
+
+/// A policy family, as `--policy` names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Family {
+    /// ACT (Zhao et al.): a CVAE transformer.
+    #[default]
+    Act,
+    /// Diffusion Policy (Chi et al.): a conditional 1-D U-Net denoiser.
+    Diffusion,
+}
+
+/// What a family trains with unless told otherwise — kept beside the families, as LeRobot keeps
+/// each policy's optimiser preset in its config.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FamilyDefaults {
+    /// AdamW learning rate.
+    pub lr: f64,
+    /// AdamW weight decay.
+    pub weight_decay: f64,
+    /// AdamW (β₁, β₂).
+    pub betas: [f64; 2],
+    /// The learning rate's course.
+    pub lr_schedule: LrSchedule,
+    /// The weights' moving average used for inference.
+    pub ema: Option<EmaConfig>,
+    /// The scaling of actions (and state).
+    pub action_norm: ActionNorm,
+    /// The proxy's chunk K.
+    pub chunk: usize,
+}
+
+impl Family {
+    /// The family's training defaults: ACT's `cpu` preset (3e-4 suits its short schedule; ACT's
+    /// paper setting is 1e-5 over ~100× more steps), and LeRobot's Diffusion Policy (AdamW 1e-4,
+    /// β 0.95 / 0.999, wd 1e-6, cosine with 500 warm-up steps, min–max scaling) with Chi's EMA
+    /// and the paper's proxy horizon 48.
+    pub fn defaults(self) -> FamilyDefaults {
+        match self {
+            Family::Act => FamilyDefaults {
+                lr: 3e-4,
+                weight_decay: 1e-4,
+                betas: [0.9, 0.999],
+                lr_schedule: LrSchedule::Constant,
+                ema: None,
+                action_norm: ActionNorm::Std,
+                chunk: 50,
+            },
+            Family::Diffusion => FamilyDefaults {
+                lr: 1e-4,
+                weight_decay: 1e-6,
+                betas: [0.95, 0.999],
+                lr_schedule: LrSchedule::Cosine { warmup_steps: 500 },
+                ema: Some(EmaConfig::chi()),
+                action_norm: ActionNorm::MinMax,
+                chunk: 48,
+            },
+        }
+    }
+}
 
 /// A policy family's network settings; `policy.json` tags them as `"policy": "act" |
 /// "diffusion"` followed by `"config": {…}` (an ACT file reads exactly as before families).

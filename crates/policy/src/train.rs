@@ -109,8 +109,8 @@ impl LrSchedule {
                 if step < warmup_steps {
                     return step as f64 / warmup_steps.max(1) as f64;
                 }
-                let progress = (step - warmup_steps) as f64
-                    / total.saturating_sub(warmup_steps).max(1) as f64;
+                let progress =
+                    (step - warmup_steps) as f64 / total.saturating_sub(warmup_steps).max(1) as f64;
                 (0.5 * (1.0 + (std::f64::consts::PI * progress).cos())).max(0.0)
             }
         }
@@ -1069,6 +1069,56 @@ mod tests {
         );
         assert_eq!(serde_json::from_str::<LossPoint>(&t).unwrap(), q);
         assert!(serde_json::from_str::<LossPoint>(r#"{"train_loss":1.0}"#).is_err());
+    }
+
+    #[test]
+    fn cosine_schedule_and_ema_decay_by_hand() {
+        let c = LrSchedule::Cosine { warmup_steps: 4 };
+        // Warm-up 0, 1/4, 2/4, 3/4; then ½(1 + cos(π·(k − 4)/8)) over the 8 steps left of 12.
+        let want = [0.0, 0.25, 0.5, 0.75, 1.0];
+        for (k, w) in want.iter().enumerate() {
+            assert_eq!(c.factor(k, 12), *w, "step {k}");
+        }
+        let half = 0.5 * (1.0 + (std::f64::consts::PI / 4.0).cos());
+        assert!((c.factor(6, 12) - half).abs() < 1e-15);
+        assert!((c.factor(8, 12) - 0.5).abs() < 1e-15);
+        assert!(c.factor(12, 12).abs() < 1e-15);
+        // No warm-up: the first update already runs at the full rate.
+        assert_eq!(LrSchedule::Cosine { warmup_steps: 0 }.factor(0, 10), 1.0);
+        assert_eq!(LrSchedule::Constant.factor(7, 10), 1.0);
+        // Chi's EMA: 0 for the first two updates, then 1 − k^−0.75, at most 0.9999.
+        let e = EmaConfig::chi();
+        assert_eq!((e.decay(0), e.decay(1)), (0.0, 0.0));
+        assert!((e.decay(2) - (1.0 - 2f64.powf(-0.75))).abs() < 1e-15);
+        assert!((e.decay(2) - 0.405_396_442_2).abs() < 1e-9);
+        assert!((e.decay(100) - 0.968_377_223_4).abs() < 1e-9);
+        assert_eq!(e.decay(1_000_000_000), 0.9999);
+    }
+
+    #[test]
+    fn a_config_without_the_new_fields_reads_as_before() {
+        // ACT's policy.json files predate betas / schedules / EMA: they read with the defaults
+        // and write back without them (so their bytes and cell names do not change).
+        let old = serde_json::to_value(TrainConfig::default()).unwrap();
+        assert!(
+            old.get("betas").is_none()
+                && old.get("lr_schedule").is_none()
+                && old.get("ema").is_none()
+        );
+        let back: TrainConfig = serde_json::from_value(old).unwrap();
+        assert_eq!(back, TrainConfig::default());
+        let dp = TrainConfig {
+            betas: [0.95, 0.999],
+            lr_schedule: LrSchedule::Cosine { warmup_steps: 500 },
+            ema: Some(EmaConfig::chi()),
+            ..TrainConfig::default()
+        };
+        let v = serde_json::to_value(&dp).unwrap();
+        assert_eq!(
+            v["lr_schedule"],
+            serde_json::json!({"kind": "cosine", "warmup_steps": 500})
+        );
+        assert_eq!(serde_json::from_value::<TrainConfig>(v).unwrap(), dp);
     }
 
     #[test]

@@ -9,7 +9,10 @@ use std::path::{Path, PathBuf};
 use demospeedup_policy::checkpoint::{load_weights, named_variables, read_tensors};
 use demospeedup_policy::diffusion::{Diffusion, DiffusionConfig, Sampler};
 use demospeedup_policy::normalize::{ActionNorm, Normalizer};
-use demospeedup_policy::train::{train, CheckpointDir, TrainConfig, TrainingData};
+use demospeedup_policy::sample::sample_diffusion_episode;
+use demospeedup_policy::train::{
+    train, CheckpointDir, EmaConfig, LrSchedule, TrainConfig, TrainingData,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use tch::nn::VarStore;
@@ -82,7 +85,11 @@ fn network_loss_and_samplers_match_lerobot() {
         close("loss", &ours.view([1]), &t("loss_unmasked"), 1e-5);
         // LeRobot 0.4.4 divides the masked sum by every element; we divide by the valid ones.
         let ours = dp.loss(&t("action"), &cond, &t("loss_eps"), &steps, &pad);
-        let valid = pad.logical_not().to_kind(Kind::Float).sum(Kind::Float).double_value(&[]);
+        let valid = pad
+            .logical_not()
+            .to_kind(Kind::Float)
+            .sum(Kind::Float)
+            .double_value(&[]);
         let rescaled = t("loss_masked") * (3.0 * 8.0 / valid);
         close("masked loss", &ours.view([1]), &rescaled, 1e-5);
         // A whole DDIM generation (10 steps) from a fixed x_T.
@@ -206,4 +213,175 @@ fn settings_the_network_cannot_run_are_refused() {
             .to_string();
         assert!(e.contains(field), "{e}");
     }
+}
+
+/// Trains the tiny network for `steps` with Diffusion Policy's optimiser (β 0.95, cosine with 4
+/// warm-up steps, EMA) into `dir`. The warm-up does not depend on the run's length, so a 4-step
+/// run is the first half of an 8-step one: a stand-in for a kill at step 4.
+fn tiny_dp_train(dir: &Path, steps: usize, resume: bool) -> demospeedup_policy::train::TrainState {
+    tch::manual_seed(3);
+    let ds = common::toy_dataset(4, 30);
+    let norm = Normalizer::from_dataset(&ds, true, ActionNorm::MinMax).unwrap();
+    let data = TrainingData::new(&ds, &norm, 8, None).unwrap();
+    let mut vs = VarStore::new(Device::Cpu);
+    let dp = Diffusion::new(
+        vs.root() / "diffusion",
+        &tiny(Sampler::Ddim { steps: 4 }),
+        5,
+        2,
+    )
+    .unwrap();
+    let cfg = TrainConfig {
+        steps,
+        batch_size: 8,
+        lr: 1e-3,
+        weight_decay: 1e-6,
+        betas: [0.95, 0.999],
+        lr_schedule: LrSchedule::Cosine { warmup_steps: 4 },
+        ema: Some(EmaConfig::chi()),
+        val_every: 2,
+        checkpoint_every: 2,
+        ..TrainConfig::default()
+    };
+    train(
+        &dp,
+        &mut vs,
+        &data,
+        &cfg,
+        &CheckpointDir(dir.join("checkpoints")),
+        resume,
+        &mut |_| {},
+    )
+    .unwrap()
+}
+
+fn weights(path: &Path) -> Vec<(String, Tensor)> {
+    let mut v: Vec<_> = read_tensors(path).unwrap().into_iter().collect();
+    v.sort_by(|a, b| a.0.cmp(&b.0));
+    v
+}
+
+#[test]
+fn the_moving_average_is_chis_and_resumes_exactly() {
+    let _rng = torch_rng();
+    // Three updates with a constant rate: the average is w₂ after the first two (decay 0),
+    // then d·w₂ + (1 − d)·w₃ with d = 1 − 2^−0.75.
+    let two = tempfile::tempdir().unwrap();
+    let three = tempfile::tempdir().unwrap();
+    let run = |dir: &Path, steps: usize| {
+        tch::manual_seed(3);
+        let ds = common::toy_dataset(4, 30);
+        let norm = Normalizer::from_dataset(&ds, true, ActionNorm::MinMax).unwrap();
+        let data = TrainingData::new(&ds, &norm, 8, None).unwrap();
+        let mut vs = VarStore::new(Device::Cpu);
+        let dp = Diffusion::new(
+            vs.root() / "diffusion",
+            &tiny(Sampler::Ddim { steps: 4 }),
+            5,
+            2,
+        )
+        .unwrap();
+        let cfg = TrainConfig {
+            steps,
+            batch_size: 8,
+            lr: 1e-2,
+            ema: Some(EmaConfig::chi()),
+            val_every: 1,
+            checkpoint_every: 1,
+            ..TrainConfig::default()
+        };
+        train(
+            &dp,
+            &mut vs,
+            &data,
+            &cfg,
+            &CheckpointDir(dir.join("checkpoints")),
+            false,
+            &mut |_| {},
+        )
+        .unwrap();
+    };
+    run(two.path(), 2);
+    run(three.path(), 3);
+    let last = |d: &Path, f: &str| weights(&d.join("checkpoints/last").join(f));
+    let w2 = last(two.path(), "train.safetensors");
+    assert_eq!(
+        w2.iter().map(|p| &p.0).collect::<Vec<_>>(),
+        last(two.path(), "model.safetensors")
+            .iter()
+            .map(|p| &p.0)
+            .collect::<Vec<_>>()
+    );
+    for ((_, a), (_, b)) in w2.iter().zip(last(two.path(), "model.safetensors")) {
+        assert!(a.equal(&b), "after two updates the average is the weights");
+    }
+    let d = 1.0 - 2f64.powf(-0.75);
+    let w3 = last(three.path(), "train.safetensors");
+    let avg = last(three.path(), "model.safetensors");
+    let mut moved = false;
+    for (((name, a2), (_, a3)), (_, e)) in w2.iter().zip(&w3).zip(&avg) {
+        let want = a2 * d + a3 * (1.0 - d);
+        assert!(max_diff(e, &want) < 1e-6, "{name}: {}", max_diff(e, &want));
+        moved |= !a2.equal(a3);
+    }
+    assert!(moved, "the third update changed the weights");
+
+    // Killed after 4 of 8 steps and resumed: the weights, the average, the optimiser and the
+    // curve are those of one uninterrupted run.
+    let whole = tempfile::tempdir().unwrap();
+    let parts = tempfile::tempdir().unwrap();
+    let a = tiny_dp_train(whole.path(), 8, false);
+    tiny_dp_train(parts.path(), 4, false);
+    let b = tiny_dp_train(parts.path(), 8, true);
+    assert_eq!(a, b);
+    for f in [
+        "train.safetensors",
+        "model.safetensors",
+        "optimizer.safetensors",
+    ] {
+        let (x, y) = (last(whole.path(), f), last(parts.path(), f));
+        assert_eq!(x.len(), y.len());
+        for ((n, p), (_, q)) in x.iter().zip(&y) {
+            assert!(p.equal(q), "{f} {n}");
+        }
+    }
+    for ((n, p), (_, q)) in weights(&whole.path().join("checkpoints/best/model.safetensors"))
+        .iter()
+        .zip(weights(
+            &parts.path().join("checkpoints/best/model.safetensors"),
+        ))
+    {
+        assert!(p.equal(&q), "best {n}");
+    }
+}
+
+#[test]
+fn samples_do_not_depend_on_the_batching() {
+    let _rng = torch_rng();
+    tch::manual_seed(4);
+    let ds = common::toy_dataset(2, 40);
+    let norm = Normalizer::from_dataset(&ds, true, ActionNorm::MinMax).unwrap();
+    let data = TrainingData::new(&ds, &norm, 8, None).unwrap();
+    let vs = VarStore::new(Device::Cpu);
+    let dp = Diffusion::new(
+        vs.root() / "diffusion",
+        &tiny(Sampler::Ddim { steps: 4 }),
+        5,
+        2,
+    )
+    .unwrap();
+    let one = sample_diffusion_episode(&dp, &data, 1, 3, 1, 9).unwrap();
+    let many = sample_diffusion_episode(&dp, &data, 1, 3, 32, 9).unwrap();
+    let again = sample_diffusion_episode(&dp, &data, 1, 3, 32, 9).unwrap();
+    let other = sample_diffusion_episode(&dp, &data, 1, 3, 32, 10).unwrap();
+    assert_eq!(one.as_slice().len(), 40 * 3 * 8 * 2);
+    let d = one
+        .as_slice()
+        .iter()
+        .zip(many.as_slice())
+        .map(|(a, b)| (a - b).abs())
+        .fold(0f32, f32::max);
+    assert!(d < 1e-5, "frames per batch 1 vs 32: {d}");
+    assert_eq!(many.as_slice(), again.as_slice(), "same seed, same samples");
+    assert_ne!(many.as_slice(), other.as_slice());
 }

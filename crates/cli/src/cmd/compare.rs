@@ -10,7 +10,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use demospeedup_core::stats::mcnemar_exact;
 use demospeedup_data::write_atomic;
-use demospeedup_policy::run::Which;
+use demospeedup_policy::run::{Family, Which};
 use demospeedup_sim::rollout::wilson_ci95;
 use demospeedup_sim::Task;
 use serde::{Deserialize, Serialize};
@@ -62,9 +62,6 @@ pub struct Args {
     /// Comma-separated training seeds (each records its own demonstrations).
     #[arg(long, value_delimiter = ',', default_value = "0")]
     pub seeds: Vec<u64>,
-    /// Policy family of the proxy and the fast policies (`act`; Diffusion Policy is not built).
-    #[arg(long, default_value = "act")]
-    pub policy: String,
     /// GIFs of the first rollouts of origin, constant-3x and demospeedup (first seed) for the
     /// report (0: none; needs EGL rendering).
     #[arg(long, default_value_t = 2)]
@@ -322,7 +319,7 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                 labels: labels.map(Path::to_path_buf),
                 r_low,
                 r_high,
-                proxy_chunk: st.chunk,
+                proxy_chunk: st.chunk(),
                 chunk,
                 assets: st.assets.clone(),
             };
@@ -356,7 +353,7 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                         st.r_low,
                         st.r_high,
                         false,
-                        Some(st.chunk),
+                        Some(st.chunk()),
                     );
                     Some(add_plan(&mut g, req, 5.0))
                 }
@@ -711,11 +708,8 @@ pub fn run(args: Args) -> Result<()> {
         return report(dir, args.update.as_deref());
     }
     args.stages.check()?;
-    if args.policy != "act" {
-        bail!(
-            "--policy: expected `act` (Diffusion Policy is not built yet), found `{}`",
-            args.policy
-        );
+    if args.stages.policy != Family::Act {
+        bail!("--policy diffusion: `compare` runs ACT arms only so far (its arms' fast horizons are not yet rounded to the U-Net's multiples of 8); `run --policy diffusion` runs the main experiment");
     }
     let arms: Vec<String> = if args.arms.is_empty() {
         ARMS.iter().map(|s| s.to_string()).collect()
@@ -785,7 +779,7 @@ pub fn run(args: Args) -> Result<()> {
             .transpose()?;
         rows.push(Row {
             task: args.task.name().into(),
-            policy: args.policy.clone(),
+            policy: super::kebab_name(args.stages.policy),
             benchmark: benchmark.clone(),
             arm: p.arm.clone(),
             seed: p.seed,

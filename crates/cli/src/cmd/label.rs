@@ -428,6 +428,9 @@ fn finish(args: &Args, setup: &Setup, h: f64, sampled: Sampled) -> Result<()> {
         serde_json::json!({
             "episodes": ds.episodes.len(), "frames": frames, "N": args.samples, "K": k,
             "precision": args.precision,
+            // The entropy's units: the proxy's normalised actions.
+            "proxy_policy": setup.proxy.file.family.name(),
+            "action_units": super::kebab_name(setup.proxy.norm.action_norm),
             "sampling_seconds": sample_s, "entropy_seconds": entropy_s,
             "frames_per_second": frames as f64 / (sample_s + entropy_s).max(1e-9),
             "sample_chunks_per_second": (frames * args.samples) as f64 / sample_s.max(1e-9),

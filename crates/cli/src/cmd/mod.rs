@@ -143,6 +143,10 @@ pub fn parse_bandwidth(s: &str) -> anyhow::Result<demospeedup_core::Bandwidth> {
     })
 }
 /// `--rule` values.
+/// `--action-norm` values.
+pub const ACTION_NORMS: [&str; 3] = ["std", "two-std", "min-max"];
+/// `--policy` values.
+pub const FAMILIES: [&str; 2] = ["act", "diffusion"];
 pub const RULES: [&str; 3] = ["paper", "official-aloha", "official-bigym"];
 /// `--task` values.
 pub const TASKS: [&str; 2] = ["transfer_cube", "insertion"];

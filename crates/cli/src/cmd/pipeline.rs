@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use demospeedup_core::{Bandwidth, Estimator, PrecisionRule};
 use demospeedup_policy::act::Preset;
 use demospeedup_policy::normalize::ActionNorm;
-use demospeedup_policy::run::Which;
+use demospeedup_policy::run::{Family, Which};
 use demospeedup_sim::{Style, Task};
 use serde::Serialize;
 use serde_json::Value;
@@ -44,6 +44,11 @@ pub struct Args {
 /// The stage settings `run` and `compare` share.
 #[derive(clap::Args, Clone)]
 pub struct Stages {
+    /// Policy family of the proxy and every fast policy: `act` or `diffusion` (Diffusion
+    /// Policy, state observations; its defaults: horizon 48 → fast 24, LeRobot's optimiser,
+    /// min–max scaling, EMA).
+    #[arg(long, default_value = "act", value_parser = |s: &str| super::parse_kebab::<Family>(s, &super::FAMILIES))]
+    pub policy: Family,
     /// Device: `auto` (CUDA when libtorch sees a GPU, else the CPU), `cpu`, `cuda` or `cuda:N`.
     #[arg(long, default_value = "auto", value_parser = |s: &str| demospeedup_policy::run::parse_device(s))]
     pub device: demospeedup_policy::Device,
@@ -56,9 +61,9 @@ pub struct Stages {
     /// ACT preset of every policy: `cpu` or `paper`.
     #[arg(long, default_value = "cpu", value_parser = |s: &str| super::parse_kebab::<Preset>(s, &["cpu", "paper"]))]
     pub preset: Preset,
-    /// Proxy chunk K (1–1000).
-    #[arg(long, default_value_t = 50, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
-    pub chunk: usize,
+    /// Proxy chunk K (1–1000; default: ACT 50, Diffusion Policy 48).
+    #[arg(long, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
+    pub chunk: Option<usize>,
     /// Training steps of the proxy (Origin).
     #[arg(long, default_value_t = 4000, value_parser = super::steps)]
     pub proxy_steps: usize,
@@ -68,12 +73,13 @@ pub struct Stages {
     /// Batch size of every training.
     #[arg(long, default_value_t = 32, value_parser = |s: &str| super::usize_in(s, 1, 65536))]
     pub batch_size: usize,
-    /// Learning rate of every training.
-    #[arg(long, default_value_t = 3e-4, allow_hyphen_values = true, value_parser = super::positive)]
-    pub lr: f64,
-    /// Action normalisation: `std` or `two-std` (official).
-    #[arg(long, default_value = "std", value_parser = |s: &str| super::parse_kebab::<ActionNorm>(s, &["std", "two-std"]))]
-    pub action_norm: ActionNorm,
+    /// Learning rate of every training (default: the family's, `train --lr`).
+    #[arg(long, allow_hyphen_values = true, value_parser = super::positive)]
+    pub lr: Option<f64>,
+    /// Action normalisation: `std`, `two-std` (official) or `min-max` (default: the family's,
+    /// `train --action-norm`).
+    #[arg(long, value_parser = |s: &str| super::parse_kebab::<ActionNorm>(s, &super::ACTION_NORMS))]
+    pub action_norm: Option<ActionNorm>,
     /// Proxy samples per frame N.
     #[arg(long, default_value_t = 10, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
     pub samples: usize,
@@ -135,10 +141,11 @@ impl Stages {
     /// The shared training settings of one seed.
     pub fn training(&self, seed: u64) -> Result<cells::Training> {
         Ok(cells::Training {
+            policy: self.policy,
             preset: self.preset,
             batch_size: self.batch_size,
-            lr: self.lr,
-            action_norm: self.action_norm,
+            lr: self.lr(),
+            action_norm: self.action_norm(),
             seed,
             camera: self.image_size()?.is_some(),
             cuda: self.cuda(),
@@ -150,7 +157,7 @@ impl Stages {
         Ok(cells::Train {
             dataset: demos.to_path_buf(),
             plan: None,
-            chunk: Some(self.chunk),
+            chunk: Some(self.chunk()),
             steps: self.proxy_steps,
             training: self.training(seed)?,
             no_rbd: false,
@@ -212,6 +219,32 @@ impl Stages {
         }
     }
 
+    /// The proxy's K.
+    pub fn chunk(&self) -> usize {
+        self.chunk.unwrap_or(self.policy.defaults().chunk)
+    }
+
+    /// Every training's learning rate.
+    pub fn lr(&self) -> f64 {
+        self.lr.unwrap_or(self.policy.defaults().lr)
+    }
+
+    /// Every training's action scaling.
+    pub fn action_norm(&self) -> ActionNorm {
+        self.action_norm
+            .unwrap_or(self.policy.defaults().action_norm)
+    }
+
+    /// The fast policy's K when `--fast-chunk` does not give one: ACT's from geometric
+    /// consistency (None); Diffusion Policy's half the proxy's, a multiple of 8 for the U-Net
+    /// (the paper: 48 → 24).
+    pub fn fast_chunk(&self, asked: Option<usize>) -> Option<usize> {
+        match self.policy {
+            Family::Act => asked,
+            Family::Diffusion => Some(asked.unwrap_or_else(|| (self.chunk() / 2 / 8 * 8).max(8))),
+        }
+    }
+
     /// `--device` as the cells record it: the GPU's index, None on the CPU.
     pub fn cuda(&self) -> Option<usize> {
         match self.device {
@@ -231,6 +264,19 @@ impl Stages {
     /// Refuses flags that cannot work before any stage starts.
     pub fn check(&self) -> Result<()> {
         self.image_size()?;
+        if self.policy == Family::Diffusion {
+            if self.image_size.is_some() {
+                anyhow::bail!("--image-size: Diffusion Policy takes state observations only so far (drop --image-size or use --policy act)");
+            }
+            for (flag, k) in [
+                ("--chunk", Some(self.chunk())),
+                ("--fast-chunk", self.fast_chunk(None)),
+            ] {
+                if let Some(k) = k.filter(|k| k % 8 != 0) {
+                    anyhow::bail!("{flag} {k}: Diffusion Policy's horizon must be a multiple of 8 (2^levels of its U-Net)");
+                }
+            }
+        }
         Ok(())
     }
 }
@@ -266,7 +312,7 @@ pub fn run(args: Args) -> Result<()> {
         &demos,
         cells::Labelling {
             auto_rates: args.auto_rates,
-            ..st.labelling(args.seed, args.fast_chunk)
+            ..st.labelling(args.seed, st.fast_chunk(args.fast_chunk))
         },
         &st.assets,
     )
@@ -340,12 +386,15 @@ pub fn table(
         )
     };
     let mut t = format!(
-        "{} · {} demonstrations ({}) · benchmark {} · ACT {}{} · {} rollouts each · seed {}\n",
+        "{} · {} demonstrations ({}) · benchmark {} · {}{} · {} rollouts each · seed {}\n",
         args.task.name(),
         args.stages.episodes,
         super::kebab_name(args.stages.style),
         super::kebab_name(args.stages.benchmark),
-        super::kebab_name(args.stages.preset),
+        match args.stages.policy {
+            Family::Act => format!("ACT {}", super::kebab_name(args.stages.preset)),
+            Family::Diffusion => "Diffusion Policy (U-Net 64/128/256, DDIM 10)".to_string(),
+        },
         args.stages
             .image_size
             .as_ref()
@@ -373,6 +422,8 @@ pub fn table(
 
 #[derive(Serialize)]
 struct RunToml {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    policy: Option<String>,
     task: String,
     style: String,
     episodes: usize,
@@ -404,16 +455,17 @@ impl From<&Args> for RunToml {
     fn from(args: &Args) -> Self {
         let a = &args.stages;
         Self {
+            policy: (a.policy != Family::Act).then(|| super::kebab_name(a.policy)),
             task: args.task.name().into(),
             style: super::kebab_name(a.style),
             episodes: a.episodes,
             preset: super::kebab_name(a.preset),
-            chunk: a.chunk,
+            chunk: a.chunk(),
             proxy_steps: a.proxy_steps,
             fast_steps: a.fast_steps,
             batch_size: a.batch_size,
-            lr: a.lr,
-            action_norm: super::kebab_name(a.action_norm),
+            lr: a.lr(),
+            action_norm: super::kebab_name(a.action_norm()),
             samples: a.samples,
             estimator: super::kebab_name(a.estimator),
             bandwidth: crate::cells::bandwidth_arg(a.bandwidth),

@@ -374,6 +374,9 @@ fn labels(args: LabelsArgs) -> Result<()> {
     }
     let st = &args.stages;
     st.check()?;
+    if st.policy != demospeedup_policy::run::Family::Act {
+        bail!("--policy diffusion: `study labels` trains ACT proxy variants (free bits, KL weights) only so far");
+    }
     if args.seeds.is_empty() {
         bail!("--seeds: expected at least one seed");
     }
@@ -401,7 +404,7 @@ fn labels(args: LabelsArgs) -> Result<()> {
     let plan = PlanConfig {
         r_low: st.r_low,
         r_high: st.r_high,
-        chunk: st.chunk,
+        chunk: st.chunk(),
         walk: Walk::Paper,
     };
     let total = args.seeds.len() * proxies.len() * checkpoints.len();

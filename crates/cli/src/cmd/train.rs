@@ -8,19 +8,18 @@ use demospeedup_policy::diffusion::DiffusionConfig;
 use demospeedup_policy::model::Model;
 use demospeedup_policy::normalize::{env_state_of, ActionNorm, Normalizer};
 use demospeedup_policy::run::{
-    checkpoints, normalization_json, policy_json, FamilyConfig, PolicyFile,
+    checkpoints, normalization_json, policy_json, Family, FamilyConfig, PolicyFile,
 };
-use demospeedup_policy::train::{train, TrainConfig, TrainingData};
+use demospeedup_policy::train::{train, LrSchedule, TrainConfig, TrainingData};
 use serde::Serialize;
 
 use crate::run::{read_json, require, write_json, PlanFile};
 
 #[derive(clap::Args, Clone)]
 pub struct Args {
-    /// Policy family: `act`, or `diffusion` (Diffusion Policy on state observations; it trains,
-    /// `label` and `eval` do not take it yet).
-    #[arg(long, default_value = "act", value_parser = ["act", "diffusion"])]
-    pub policy: String,
+    /// Policy family: `act`, or `diffusion` (Diffusion Policy on state observations).
+    #[arg(long, default_value = "act", value_parser = |s: &str| super::parse_kebab::<Family>(s, &super::FAMILIES))]
+    pub policy: Family,
     /// Demonstrations (ACT HDF5, LeRobot, robomimic).
     #[arg(long)]
     pub dataset: PathBuf,
@@ -30,10 +29,11 @@ pub struct Args {
     /// Run directory for the policy.
     #[arg(long)]
     pub out: PathBuf,
-    /// `cpu` (small, for this machine) or `paper` (hidden 512, 4/7 layers, FFN 3200).
+    /// `cpu` (small, for this machine) or `paper`: ACT hidden 512, 4/7 layers, FFN 3200;
+    /// Diffusion Policy U-Net 64/128/256 or 512/1024/2048.
     #[arg(long, default_value = "cpu", value_parser = |s: &str| super::parse_kebab::<Preset>(s, &["cpu", "paper"]))]
     pub preset: Preset,
-    /// Chunk K, 1–1000 (default 50, or the plan's K with --plan).
+    /// Chunk K, 1–1000 (default: ACT 50, Diffusion Policy 48; the plan's K with --plan).
     #[arg(long, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
     pub chunk: Option<usize>,
     /// KL weight of the loss.
@@ -51,13 +51,24 @@ pub struct Args {
     /// Frames per batch.
     #[arg(long, default_value_t = 32, value_parser = |s: &str| super::usize_in(s, 1, 65536))]
     pub batch_size: usize,
-    /// AdamW learning rate (constant; 3e-4 suits the `cpu` preset's short schedule, ACT's
-    /// paper setting is 1e-5 over ~100× more steps).
-    #[arg(long, default_value_t = 3e-4, allow_hyphen_values = true, value_parser = super::positive)]
-    pub lr: f64,
-    /// AdamW weight decay.
-    #[arg(long, default_value_t = 1e-4, allow_hyphen_values = true, value_parser = super::non_negative)]
-    pub weight_decay: f64,
+    /// AdamW learning rate (default: ACT 3e-4, which suits the `cpu` preset's short schedule —
+    /// ACT's paper setting is 1e-5 over ~100× more steps; Diffusion Policy 1e-4, LeRobot's).
+    #[arg(long, allow_hyphen_values = true, value_parser = super::positive)]
+    pub lr: Option<f64>,
+    /// AdamW weight decay (default: ACT 1e-4, Diffusion Policy 1e-6).
+    #[arg(long, allow_hyphen_values = true, value_parser = super::non_negative)]
+    pub weight_decay: Option<f64>,
+    /// Learning-rate schedule: `constant` (ACT's default) or `cosine` (linear warm-up, then half
+    /// a cosine to 0; Diffusion Policy's default, as LeRobot).
+    #[arg(long, value_parser = ["constant", "cosine"])]
+    pub lr_schedule: Option<String>,
+    /// Warm-up steps of the cosine schedule (default 500, LeRobot's; implies `cosine`).
+    #[arg(long)]
+    pub warmup_steps: Option<usize>,
+    /// Diffusion Policy: use the trained weights themselves for validation and inference instead
+    /// of their moving average (Chi et al.'s EMA, power 0.75, ceiling 0.9999).
+    #[arg(long)]
+    pub no_ema: bool,
     /// Share of episodes held out for validation, in [0, 1).
     #[arg(long, default_value_t = 0.2, value_parser = |s: &str| s.parse::<f64>().ok().filter(|v| (0.0..1.0).contains(v)).ok_or_else(|| format!("expected a share in [0, 1), found `{s}`")))]
     pub val_fraction: f64,
@@ -67,9 +78,11 @@ pub struct Args {
     /// Steps between resumable checkpoints.
     #[arg(long, default_value_t = 500, value_parser = super::steps)]
     pub checkpoint_every: usize,
-    /// `std` ((a − mean)/std, ACT) or `two-std` (the official DemoSpeedup code's 2·std).
-    #[arg(long, default_value = "std", value_parser = |s: &str| super::parse_kebab::<ActionNorm>(s, &["std", "two-std"]))]
-    pub action_norm: ActionNorm,
+    /// `std` ((a − mean)/std, ACT's default), `two-std` (the official DemoSpeedup code's 2·std)
+    /// or `min-max` (actions and state to [−1, 1] by their range; Diffusion Policy's default,
+    /// as LeRobot). The entropy is computed in these units.
+    #[arg(long, value_parser = |s: &str| super::parse_kebab::<ActionNorm>(s, &super::ACTION_NORMS))]
+    pub action_norm: Option<ActionNorm>,
     /// Do not feed the environment (object) state even if the dataset has one.
     #[arg(long)]
     pub no_env_state: bool,
@@ -103,7 +116,12 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let diffusion = args.policy == "diffusion";
+    let diffusion = args.policy == Family::Diffusion;
+    let defaults = args.policy.defaults();
+    let action_norm = args.action_norm.unwrap_or(defaults.action_norm);
+    if !diffusion && args.no_ema {
+        bail!("--no-ema: ACT trains without a moving average; it is a Diffusion Policy setting");
+    }
     if diffusion {
         if !args.cameras.is_empty() {
             bail!("--camera: Diffusion Policy takes state observations only so far");
@@ -132,7 +150,7 @@ pub fn run(args: Args) -> Result<()> {
         .chunk
         .or(plans.as_ref().map(|p| p.chunk))
         .unwrap_or(if diffusion {
-            DIFFUSION_HORIZON
+            defaults.chunk
         } else {
             ActConfig::preset(args.preset).chunk_size
         });
@@ -151,8 +169,8 @@ pub fn run(args: Args) -> Result<()> {
             .episodes
             .first()
             .is_some_and(|e| env_state_of(e).is_some());
-    let norm = Normalizer::from_dataset(&ds, use_env, args.action_norm)?
-        .with_cameras(&ds, &args.cameras)?;
+    let norm =
+        Normalizer::from_dataset(&ds, use_env, action_norm)?.with_cameras(&ds, &args.cameras)?;
     if args.backbone_weights.is_some() && args.cameras.is_empty() {
         bail!("--backbone-weights: the policy has no cameras (add --camera NAME)");
     }
@@ -186,25 +204,30 @@ pub fn run(args: Args) -> Result<()> {
     let train_cfg = TrainConfig {
         steps: args.steps,
         batch_size: args.batch_size,
-        lr: args.lr,
+        lr: args.lr.unwrap_or(defaults.lr),
         lr_backbone: args.lr_backbone,
-        weight_decay: args.weight_decay,
+        weight_decay: args.weight_decay.unwrap_or(defaults.weight_decay),
         val_fraction: args.val_fraction,
         val_every: args.val_every,
         checkpoint_every: args.checkpoint_every,
         seed: args.seed,
         kl_anneal_steps: args.kl_anneal_steps,
+        betas: defaults.betas,
+        lr_schedule: lr_schedule(&args, defaults.lr_schedule),
+        ema: defaults.ema.filter(|_| !args.no_ema),
         ..TrainConfig::default()
     };
     let (family, execution) = if diffusion {
         let dp = DiffusionConfig {
             horizon: chunk,
             // ±2σ either way: the official ALOHA code's (a − μ)/2σ actions are clipped at ±1.
-            clip_sample_range: Some(match args.action_norm {
-                ActionNorm::TwoStd => 1.0,
-                _ => 2.0,
+            // ±2σ under std scaling (the official code's (a − μ)/2σ clipped at ±1); min–max
+            // scaling clips at the demonstrations' range.
+            clip_sample_range: Some(match action_norm {
+                ActionNorm::Std => 2.0,
+                ActionNorm::TwoStd | ActionNorm::MinMax => 1.0,
             }),
-            ..DiffusionConfig::cpu()
+            ..DiffusionConfig::preset(args.preset)
         };
         dp.validate()?;
         // The official code executes the whole chunk open loop, then queries again.
@@ -304,7 +327,7 @@ pub fn run(args: Args) -> Result<()> {
             "{} ({}, K = {chunk}){}",
             if diffusion { "Diffusion Policy" } else { "ACT" },
             if diffusion {
-                "U-Net 64/128/256, DDIM 10".to_string()
+                format!("U-Net {}, DDIM 10", dims(&family))
             } else {
                 format!("{} preset", super::kebab_name(args.preset))
             },
@@ -365,6 +388,8 @@ pub fn run(args: Args) -> Result<()> {
 /// `config/train.toml`: the command's arguments.
 #[derive(Serialize)]
 struct TrainToml {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    policy: Option<String>,
     dataset: PathBuf,
     plan: Option<PathBuf>,
     preset: String,
@@ -378,6 +403,12 @@ struct TrainToml {
     batch_size: usize,
     lr: f64,
     weight_decay: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    lr_schedule: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    warmup_steps: Option<usize>,
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    no_ema: bool,
     val_fraction: f64,
     val_every: usize,
     checkpoint_every: usize,
@@ -393,6 +424,7 @@ struct TrainToml {
 impl From<&Args> for TrainToml {
     fn from(a: &Args) -> Self {
         Self {
+            policy: (a.policy != Family::Act).then(|| super::kebab_name(a.policy)),
             dataset: absolute(&a.dataset),
             plan: a.plan.as_deref().map(absolute),
             preset: super::kebab_name(a.preset),
@@ -402,12 +434,17 @@ impl From<&Args> for TrainToml {
             kl_anneal_steps: a.kl_anneal_steps,
             steps: a.steps,
             batch_size: a.batch_size,
-            lr: a.lr,
-            weight_decay: a.weight_decay,
+            lr: a.lr.unwrap_or(a.policy.defaults().lr),
+            weight_decay: a.weight_decay.unwrap_or(a.policy.defaults().weight_decay),
+            lr_schedule: a.lr_schedule.clone(),
+            warmup_steps: a.warmup_steps,
+            no_ema: a.no_ema,
             val_fraction: a.val_fraction,
             val_every: a.val_every,
             checkpoint_every: a.checkpoint_every,
-            action_norm: super::kebab_name(a.action_norm),
+            action_norm: super::kebab_name(
+                a.action_norm.unwrap_or(a.policy.defaults().action_norm),
+            ),
             no_env_state: a.no_env_state,
             cameras: a.cameras.clone(),
             backbone_weights: a.backbone_weights.clone(),
@@ -423,6 +460,34 @@ fn absolute(p: &Path) -> PathBuf {
     std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf())
 }
 
-/// Diffusion Policy's chunk when neither `--chunk` nor a plan gives one: the paper's proxy
-/// horizon (a multiple of 2³ for the three-level U-Net).
-const DIFFUSION_HORIZON: usize = 48;
+/// A U-Net's widths, `64/128/256`.
+fn dims(family: &FamilyConfig) -> String {
+    match family {
+        FamilyConfig::Diffusion(c) => c
+            .down_dims
+            .iter()
+            .map(|d| d.to_string())
+            .collect::<Vec<_>>()
+            .join("/"),
+        FamilyConfig::Act(_) => String::new(),
+    }
+}
+
+/// `--lr-schedule` / `--warmup-steps` over the family's default.
+fn lr_schedule(args: &Args, default: LrSchedule) -> LrSchedule {
+    let warmup = |d: usize| args.warmup_steps.unwrap_or(d);
+    match (args.lr_schedule.as_deref(), default) {
+        (Some("constant"), _) => LrSchedule::Constant,
+        (Some("cosine"), LrSchedule::Cosine { warmup_steps })
+        | (None, LrSchedule::Cosine { warmup_steps }) => LrSchedule::Cosine {
+            warmup_steps: warmup(warmup_steps),
+        },
+        (Some("cosine"), _) => LrSchedule::Cosine {
+            warmup_steps: warmup(500),
+        },
+        (None, _) if args.warmup_steps.is_some() => LrSchedule::Cosine {
+            warmup_steps: warmup(500),
+        },
+        _ => default,
+    }
+}

@@ -74,6 +74,24 @@ impl DiffusionConfig {
         }
     }
 
+    /// The paper's network (Chi et al.'s and LeRobot's widths 512/1024/2048, horizon 48, DDIM 10):
+    /// ~250 M parameters, a GPU's network.
+    pub fn paper() -> Self {
+        Self {
+            horizon: 48,
+            down_dims: vec![512, 1024, 2048],
+            ..Self::cpu()
+        }
+    }
+
+    /// A named preset.
+    pub fn preset(p: crate::act::Preset) -> Self {
+        match p {
+            crate::act::Preset::Cpu => Self::cpu(),
+            crate::act::Preset::Paper => Self::paper(),
+        }
+    }
+
     /// Refuses settings the network cannot run.
     pub fn validate(&self) -> Result<(), PolicyError> {
         let bad = |field: &str, value: String, expected: &str| PolicyError::Config {
