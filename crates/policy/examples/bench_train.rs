@@ -135,7 +135,9 @@ fn main() {
         weight_decay: defaults.weight_decay,
         betas: defaults.betas,
         lr_schedule: defaults.lr_schedule,
-        ema: defaults.ema,
+        ema: defaults
+            .ema
+            .filter(|_| !argv.iter().any(|a| a == "--no-ema")),
         ..TrainConfig::default()
     };
     let ck = |name: &str| CheckpointDir(dir.path().join(name));

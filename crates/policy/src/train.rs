@@ -625,9 +625,51 @@ struct AdamW {
     v: Vec<Tensor>,
     step: i64,
     betas: [f64; 2],
+    scratch: Option<Tensor>,
 }
 
 const EPS: f64 = 1e-8;
+
+/// The first `g.numel()` elements of `scratch`, shaped as `g`.
+fn shaped(scratch: &Tensor, g: &Tensor) -> Tensor {
+    scratch
+        .narrow(0, 0, g.numel() as i64)
+        .view(g.size().as_slice())
+}
+
+/// One AdamW update of `p` (PyTorch's formulas, bias-corrected), its intermediates written into
+/// `s` (shaped as `p`). The operations are those of
+/// `m ← β₁m + g(1−β₁); v ← β₂v + g·g(1−β₂); p ← p(1−lr·wd) − lr/bc₁ · m / (√v/√bc₂ + ε)` written
+/// out-of-place, so the result is the same to the bit (tested) without the temporaries.
+#[allow(clippy::too_many_arguments)]
+fn adamw_step(
+    p: &mut Tensor,
+    g: &Tensor,
+    m: &mut Tensor,
+    v: &mut Tensor,
+    s: &Tensor,
+    [beta1, beta2]: [f64; 2],
+    [bc1, bc2]: [f64; 2],
+    lr: f64,
+    wd: f64,
+) {
+    let mut s = s.shallow_clone();
+    let _ = p.g_mul_scalar_(1.0 - lr * wd);
+    let _ = m.g_mul_scalar_(beta1);
+    s.copy_(g);
+    let _ = s.g_mul_scalar_(1.0 - beta1);
+    let _ = m.g_add_(&s);
+    let _ = v.g_mul_scalar_(beta2);
+    let _ = g.mul_out(&s, g);
+    let _ = s.g_mul_scalar_(1.0 - beta2);
+    let _ = v.g_add_(&s);
+    let _ = v.sqrt_out(&s);
+    let _ = s.g_div_scalar_(bc2.sqrt());
+    let _ = s.g_add_scalar_(EPS);
+    let _ = m.div_out(&s, &s);
+    let _ = s.g_mul_scalar_(-lr / bc1);
+    let _ = p.g_add_(&s);
+}
 
 impl AdamW {
     fn new(vs: &VarStore, betas: [f64; 2]) -> Self {
@@ -643,6 +685,7 @@ impl AdamW {
             v,
             step: 0,
             betas,
+            scratch: None,
         }
     }
 
@@ -652,9 +695,33 @@ impl AdamW {
         }
     }
 
+    /// A buffer as large as the largest parameter, for the update's intermediates: without it
+    /// every step allocates (and page-faults in) ~7 temporaries per parameter — for the `paper`
+    /// U-Net, 84 MB apiece.
+    fn scratch(&mut self) -> Tensor {
+        let numel = self
+            .params
+            .iter()
+            .map(|(_, p)| p.numel())
+            .max()
+            .unwrap_or(0);
+        if self.scratch.as_ref().is_none_or(|t| t.numel() < numel) {
+            let p = &self.params[0].1;
+            self.scratch = Some(Tensor::empty([numel as i64], (p.kind(), p.device())));
+        }
+        self.scratch
+            .as_ref()
+            .map(Tensor::shallow_clone)
+            .unwrap_or_default()
+    }
+
     /// Clips the global gradient norm to `max` and returns the norm before clipping.
-    fn clip(&self, max: f64) -> f64 {
+    fn clip(&mut self, max: f64) -> f64 {
         let _g = tch::no_grad_guard();
+        if self.params.is_empty() {
+            return 0.0;
+        }
+        let scratch = self.scratch();
         let grads: Vec<Tensor> = self
             .params
             .iter()
@@ -666,7 +733,10 @@ impl AdamW {
         }
         let sq: Vec<Tensor> = grads
             .iter()
-            .map(|g| g.pow_tensor_scalar(2).sum(Kind::Float))
+            .map(|g| {
+                let s = shaped(&scratch, g);
+                g.pow_tensor_scalar_out(&s, 2).sum(Kind::Float)
+            })
             .collect();
         let norm = Tensor::stack(&sq, 0)
             .sum(Kind::Float)
@@ -686,6 +756,10 @@ impl AdamW {
     /// One step: `lr_backbone` for the image backbone's parameters, `lr` for the rest.
     fn update(&mut self, lr: f64, lr_backbone: f64, wd: f64) {
         let _g = tch::no_grad_guard();
+        if self.params.is_empty() {
+            return;
+        }
+        let scratch = self.scratch();
         self.step += 1;
         let [beta1, beta2] = self.betas;
         let bc1 = 1.0 - beta1.powi(self.step as i32);
@@ -704,13 +778,17 @@ impl AdamW {
             } else {
                 lr
             };
-            let _ = p.g_mul_scalar_(1.0 - lr * wd);
-            let _ = m.g_mul_scalar_(beta1);
-            let _ = m.g_add_(&(&g * (1.0 - beta1)));
-            let _ = v.g_mul_scalar_(beta2);
-            let _ = v.g_add_(&(&g * &g * (1.0 - beta2)));
-            let denom = v.sqrt() / bc2.sqrt() + EPS;
-            let _ = p.g_add_(&(&*m / denom * (-lr / bc1)));
+            adamw_step(
+                p,
+                &g,
+                m,
+                v,
+                &shaped(&scratch, &g),
+                [beta1, beta2],
+                [bc1, bc2],
+                lr,
+                wd,
+            );
         }
     }
 
@@ -774,8 +852,8 @@ impl Ema {
         let decay = self.config.decay(k);
         for (v, s) in self.vars.iter().zip(self.shadow.iter_mut()) {
             if v.requires_grad() {
-                let _ = s.g_mul_scalar_(decay);
-                let _ = s.g_add_(&(v * (1.0 - decay)));
+                // s + (1 − d)(v − s): one pass, no temporary.
+                let _ = s.lerp_(v, 1.0 - decay);
             } else {
                 s.copy_(v);
             }
@@ -1119,6 +1197,49 @@ mod tests {
             serde_json::json!({"kind": "cosine", "warmup_steps": 500})
         );
         assert_eq!(serde_json::from_value::<TrainConfig>(v).unwrap(), dp);
+    }
+
+    #[test]
+    fn adamw_without_temporaries_is_the_same_to_the_bit() {
+        // The update as it was written before the scratch buffer (out-of-place temporaries):
+        // ACT's weights must not move by a bit.
+        let reference = |p: &mut Tensor, g: &Tensor, m: &mut Tensor, v: &mut Tensor, step: i32| {
+            let (b1, b2, lr, wd) = (0.9f64, 0.999f64, 3e-4, 1e-4);
+            let (bc1, bc2) = (1.0 - b1.powi(step), 1.0 - b2.powi(step));
+            let _ = p.g_mul_scalar_(1.0 - lr * wd);
+            let _ = m.g_mul_scalar_(b1);
+            let _ = m.g_add_(&(g * (1.0 - b1)));
+            let _ = v.g_mul_scalar_(b2);
+            let _ = v.g_add_(&(g * g * (1.0 - b2)));
+            let denom = v.sqrt() / bc2.sqrt() + EPS;
+            let _ = p.g_add_(&(&*m / denom * (-lr / bc1)));
+        };
+        tch::manual_seed(11);
+        let opts = (Kind::Float, tch::Device::Cpu);
+        let mut p1 = Tensor::randn([37, 5], opts);
+        let (mut m1, mut v1) = (p1.zeros_like(), p1.zeros_like());
+        let (mut p2, mut m2, mut v2) = (p1.copy(), m1.copy(), v1.copy());
+        let scratch = Tensor::empty([400], opts);
+        for step in 1..=5 {
+            let g = Tensor::randn([37, 5], opts) * 10f64.powi(step - 3);
+            reference(&mut p1, &g, &mut m1, &mut v1, step);
+            let (b1, b2) = (0.9f64, 0.999f64);
+            adamw_step(
+                &mut p2,
+                &g,
+                &mut m2,
+                &mut v2,
+                &shaped(&scratch, &g),
+                [b1, b2],
+                [1.0 - b1.powi(step), 1.0 - b2.powi(step)],
+                3e-4,
+                1e-4,
+            );
+            assert!(
+                p1.equal(&p2) && m1.equal(&m2) && v1.equal(&v2),
+                "step {step}"
+            );
+        }
     }
 
     #[test]

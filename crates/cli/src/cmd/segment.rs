@@ -66,16 +66,9 @@ pub fn run(args: Args) -> Result<()> {
     let truth = match &args.truth {
         Some(p) => {
             let ds = read_any(p)?;
-            if ds.episodes.len() != entropy.episodes.len() {
-                bail!(
-                    "{}: {} episodes, but entropy.json has {}",
-                    p.display(),
-                    ds.episodes.len(),
-                    entropy.episodes.len()
-                );
-            }
-            // Matched by episode id, and every episode scored: a truth that does not cover the
-            // labelled frames is an error, not a missing score.
+            // Matched by episode id, and every labelled episode scored: a truth that does not
+            // cover the labelled frames is an error, not a missing score. A truth with more
+            // episodes (a shard or a subset scored against the whole dataset) is fine.
             let mut by_id: std::collections::HashMap<usize, _> =
                 ds.episodes.into_iter().map(|e| (e.index, e)).collect();
             let mut phases = Vec::with_capacity(entropy.episodes.len());
