@@ -215,10 +215,12 @@ fn settings_the_network_cannot_run_are_refused() {
     }
 }
 
-/// Trains the tiny network for `steps` with Diffusion Policy's optimiser (β 0.95, cosine with 4
-/// warm-up steps, EMA) into `dir`. The warm-up does not depend on the run's length, so a 4-step
-/// run is the first half of an 8-step one: a stand-in for a kill at step 4.
-fn tiny_dp_train(dir: &Path, steps: usize, resume: bool) -> demospeedup_policy::train::TrainState {
+/// Trains the tiny network on toy data with `cfg` into `dir`.
+fn tiny_dp_run(
+    dir: &Path,
+    cfg: &TrainConfig,
+    resume: bool,
+) -> demospeedup_policy::train::TrainState {
     tch::manual_seed(3);
     let ds = common::toy_dataset(4, 30);
     let norm = Normalizer::from_dataset(&ds, true, ActionNorm::MinMax).unwrap();
@@ -231,6 +233,14 @@ fn tiny_dp_train(dir: &Path, steps: usize, resume: bool) -> demospeedup_policy::
         2,
     )
     .unwrap();
+    let ck = CheckpointDir(dir.join("checkpoints"));
+    train(&dp, &mut vs, &data, cfg, &ck, resume, &mut |_| {}).unwrap()
+}
+
+/// `steps` with Diffusion Policy's optimiser (β 0.95, cosine with 4 warm-up steps, EMA). The
+/// warm-up does not depend on the run's length, so a 4-step run is the first half of an 8-step
+/// one: a stand-in for a kill at step 4.
+fn tiny_dp_train(dir: &Path, steps: usize, resume: bool) -> demospeedup_policy::train::TrainState {
     let cfg = TrainConfig {
         steps,
         batch_size: 8,
@@ -243,16 +253,7 @@ fn tiny_dp_train(dir: &Path, steps: usize, resume: bool) -> demospeedup_policy::
         checkpoint_every: 2,
         ..TrainConfig::default()
     };
-    train(
-        &dp,
-        &mut vs,
-        &data,
-        &cfg,
-        &CheckpointDir(dir.join("checkpoints")),
-        resume,
-        &mut |_| {},
-    )
-    .unwrap()
+    tiny_dp_run(dir, &cfg, resume)
 }
 
 fn weights(path: &Path) -> Vec<(String, Tensor)> {
@@ -269,18 +270,6 @@ fn the_moving_average_is_chis_and_resumes_exactly() {
     let two = tempfile::tempdir().unwrap();
     let three = tempfile::tempdir().unwrap();
     let run = |dir: &Path, steps: usize| {
-        tch::manual_seed(3);
-        let ds = common::toy_dataset(4, 30);
-        let norm = Normalizer::from_dataset(&ds, true, ActionNorm::MinMax).unwrap();
-        let data = TrainingData::new(&ds, &norm, 8, None).unwrap();
-        let mut vs = VarStore::new(Device::Cpu);
-        let dp = Diffusion::new(
-            vs.root() / "diffusion",
-            &tiny(Sampler::Ddim { steps: 4 }),
-            5,
-            2,
-        )
-        .unwrap();
         let cfg = TrainConfig {
             steps,
             batch_size: 8,
@@ -290,16 +279,7 @@ fn the_moving_average_is_chis_and_resumes_exactly() {
             checkpoint_every: 1,
             ..TrainConfig::default()
         };
-        train(
-            &dp,
-            &mut vs,
-            &data,
-            &cfg,
-            &CheckpointDir(dir.join("checkpoints")),
-            false,
-            &mut |_| {},
-        )
-        .unwrap();
+        tiny_dp_run(dir, &cfg, false);
     };
     run(two.path(), 2);
     run(three.path(), 3);
