@@ -625,7 +625,10 @@ struct AdamW {
     v: Vec<Tensor>,
     step: i64,
     betas: [f64; 2],
-    scratch: Option<Tensor>,
+    /// As large as the largest parameter, for the update's intermediates: without it every step
+    /// allocates (and page-faults in) ~7 temporaries per parameter — for the `paper` U-Net,
+    /// 84 MB apiece.
+    scratch: Tensor,
 }
 
 const EPS: f64 = 1e-8;
@@ -679,13 +682,19 @@ impl AdamW {
             .collect();
         let m = params.iter().map(|(_, p)| p.zeros_like()).collect();
         let v = params.iter().map(|(_, p)| p.zeros_like()).collect();
+        let numel = params.iter().map(|(_, p)| p.numel()).max().unwrap_or(0);
+        let (kind, device) = params
+            .first()
+            .map_or((Kind::Float, tch::Device::Cpu), |(_, p)| {
+                (p.kind(), p.device())
+            });
         Self {
             params,
             m,
             v,
             step: 0,
             betas,
-            scratch: None,
+            scratch: Tensor::empty([numel as i64], (kind, device)),
         }
     }
 
@@ -695,33 +704,9 @@ impl AdamW {
         }
     }
 
-    /// A buffer as large as the largest parameter, for the update's intermediates: without it
-    /// every step allocates (and page-faults in) ~7 temporaries per parameter — for the `paper`
-    /// U-Net, 84 MB apiece.
-    fn scratch(&mut self) -> Tensor {
-        let numel = self
-            .params
-            .iter()
-            .map(|(_, p)| p.numel())
-            .max()
-            .unwrap_or(0);
-        if self.scratch.as_ref().is_none_or(|t| t.numel() < numel) {
-            let p = &self.params[0].1;
-            self.scratch = Some(Tensor::empty([numel as i64], (p.kind(), p.device())));
-        }
-        self.scratch
-            .as_ref()
-            .map(Tensor::shallow_clone)
-            .unwrap_or_default()
-    }
-
     /// Clips the global gradient norm to `max` and returns the norm before clipping.
-    fn clip(&mut self, max: f64) -> f64 {
+    fn clip(&self, max: f64) -> f64 {
         let _g = tch::no_grad_guard();
-        if self.params.is_empty() {
-            return 0.0;
-        }
-        let scratch = self.scratch();
         let grads: Vec<Tensor> = self
             .params
             .iter()
@@ -734,7 +719,7 @@ impl AdamW {
         let sq: Vec<Tensor> = grads
             .iter()
             .map(|g| {
-                let s = shaped(&scratch, g);
+                let s = shaped(&self.scratch, g);
                 g.pow_tensor_scalar_out(&s, 2).sum(Kind::Float)
             })
             .collect();
@@ -756,10 +741,7 @@ impl AdamW {
     /// One step: `lr_backbone` for the image backbone's parameters, `lr` for the rest.
     fn update(&mut self, lr: f64, lr_backbone: f64, wd: f64) {
         let _g = tch::no_grad_guard();
-        if self.params.is_empty() {
-            return;
-        }
-        let scratch = self.scratch();
+        let scratch = &self.scratch;
         self.step += 1;
         let [beta1, beta2] = self.betas;
         let bc1 = 1.0 - beta1.powi(self.step as i32);
@@ -783,7 +765,7 @@ impl AdamW {
                 &g,
                 m,
                 v,
-                &shaped(&scratch, &g),
+                &shaped(scratch, &g),
                 [beta1, beta2],
                 [bc1, bc2],
                 lr,

@@ -2,7 +2,6 @@
 //! scripts/make_act_fixture.py with lerobot 0.4.4), and the training / checkpoint / sampling
 //! behaviour the pipeline relies on.
 
-use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 use demospeedup_policy::act::{Act, ActConfig, ActSpec, Activation, Preset};
@@ -45,16 +44,7 @@ fn parameter_names_and_shapes_are_lerobots() {
     let (c, s) = lerobot_config();
     let vs = VarStore::new(Device::Cpu);
     let _act = Act::new(vs.root() / "model", &c, s).unwrap();
-    let ours: BTreeSet<(String, Vec<i64>)> = named_variables(&vs)
-        .into_iter()
-        .map(|(n, t)| (n, t.size()))
-        .collect();
-    let theirs: BTreeSet<(String, Vec<i64>)> = read_tensors(&fixture("model.safetensors"))
-        .unwrap()
-        .into_iter()
-        .map(|(n, t)| (n, t.size()))
-        .collect();
-    assert_eq!(ours, theirs);
+    common::assert_names_and_shapes_match(&vs, &fixture("model.safetensors"));
 }
 
 #[test]

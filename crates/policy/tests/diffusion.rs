@@ -3,10 +3,9 @@
 //! shared loop (loss falls, the curve carries its `mse` part), its samples follow their seeds,
 //! and every sampler runs.
 
-use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
-use demospeedup_policy::checkpoint::{load_weights, named_variables, read_tensors};
+use demospeedup_policy::checkpoint::{load_weights, read_tensors};
 use demospeedup_policy::diffusion::{Diffusion, DiffusionConfig, Sampler};
 use demospeedup_policy::normalize::{ActionNorm, Normalizer};
 use demospeedup_policy::sample::sample_diffusion_episode;
@@ -48,16 +47,7 @@ fn lerobot_model(sampler: Sampler) -> (VarStore, Diffusion) {
 #[test]
 fn parameter_names_and_shapes_are_lerobots() {
     let (vs, _dp) = lerobot_model(Sampler::Ddim { steps: 10 });
-    let ours: BTreeSet<(String, Vec<i64>)> = named_variables(&vs)
-        .into_iter()
-        .map(|(n, t)| (n, t.size()))
-        .collect();
-    let theirs: BTreeSet<(String, Vec<i64>)> = read_tensors(&fixture("model.safetensors"))
-        .unwrap()
-        .into_iter()
-        .map(|(n, t)| (n, t.size()))
-        .collect();
-    assert_eq!(ours, theirs);
+    common::assert_names_and_shapes_match(&vs, &fixture("model.safetensors"));
 }
 
 #[test]

@@ -475,19 +475,16 @@ fn dims(family: &FamilyConfig) -> String {
 
 /// `--lr-schedule` / `--warmup-steps` over the family's default.
 fn lr_schedule(args: &Args, default: LrSchedule) -> LrSchedule {
-    let warmup = |d: usize| args.warmup_steps.unwrap_or(d);
-    match (args.lr_schedule.as_deref(), default) {
+    let default_warmup = match default {
+        LrSchedule::Cosine { warmup_steps } => warmup_steps,
+        LrSchedule::Constant => 500,
+    };
+    let cosine = LrSchedule::Cosine {
+        warmup_steps: args.warmup_steps.unwrap_or(default_warmup),
+    };
+    match (args.lr_schedule.as_deref(), args.warmup_steps) {
         (Some("constant"), _) => LrSchedule::Constant,
-        (Some("cosine"), LrSchedule::Cosine { warmup_steps })
-        | (None, LrSchedule::Cosine { warmup_steps }) => LrSchedule::Cosine {
-            warmup_steps: warmup(warmup_steps),
-        },
-        (Some("cosine"), _) => LrSchedule::Cosine {
-            warmup_steps: warmup(500),
-        },
-        (None, _) if args.warmup_steps.is_some() => LrSchedule::Cosine {
-            warmup_steps: warmup(500),
-        },
-        _ => default,
+        (Some(_), _) | (None, Some(_)) => cosine,
+        (None, None) => default,
     }
 }

@@ -16,6 +16,23 @@ pub fn torch_rng() -> std::sync::MutexGuard<'static, ()> {
     TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// The store's parameter names and shapes equal those of a checkpoint written by the
+/// reference implementation.
+pub fn assert_names_and_shapes_match(vs: &tch::nn::VarStore, checkpoint: &std::path::Path) {
+    use std::collections::BTreeSet;
+    let ours: BTreeSet<(String, Vec<i64>)> = demospeedup_policy::checkpoint::named_variables(vs)
+        .into_iter()
+        .map(|(n, t)| (n, t.size()))
+        .collect();
+    let theirs: BTreeSet<(String, Vec<i64>)> =
+        demospeedup_policy::checkpoint::read_tensors(checkpoint)
+            .unwrap()
+            .into_iter()
+            .map(|(n, t)| (n, t.size()))
+            .collect();
+    assert_eq!(ours, theirs);
+}
+
 /// Largest absolute elementwise difference.
 pub fn max_diff(a: &Tensor, b: &Tensor) -> f64 {
     (a - b).abs().max().double_value(&[])
