@@ -63,6 +63,11 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    // SVT-AV1 prints its configuration banner to stderr for every video it opens; keep it to
+    // errors unless the user asked for more (set before any thread starts).
+    if std::env::var_os("SVT_LOG").is_none() {
+        std::env::set_var("SVT_LOG", "1");
+    }
     demospeedup_policy::keep_freed_memory();
     demospeedup_data::quiet_contained_panics();
     let cli = Cli::parse();

@@ -1512,3 +1512,124 @@ fn diffusion_policy_trains_from_the_command_line() {
         );
     }
 }
+
+/// LeRobot camera datasets end to end at tiny size (64×48, H.264; AV1 needs 64×64 in Debian's
+/// SVT-AV1): `record --format lerobot --render` → `train --camera observation.images.top` →
+/// `label` → `export --format lerobot` with the camera re-encoded, whose every frame decodes.
+#[test]
+fn lerobot_video_record_train_label_export() {
+    let tmp = tempfile::tempdir().unwrap();
+    let assets = assets();
+    let data = tmp.path().join("lr");
+    let small = ["--width", "64", "--height", "48", "--quality", "fast"];
+    run_ok(
+        &[
+            &[
+                "record",
+                "--task",
+                "transfer_cube",
+                "--episodes",
+                "2",
+                "--style",
+                "scripted",
+            ][..],
+            &["--render", "--format", "lerobot", "--vcodec", "h264"],
+            &small,
+        ]
+        .concat(),
+        &[("--assets", &assets), ("--out", &data)],
+    );
+    let info = read_json(&data.join("meta/info.json"));
+    let cam = &info["features"]["observation.images.top"];
+    assert_eq!(cam["dtype"], "video");
+    assert_eq!(cam["info"]["video.codec"], "h264");
+    assert_eq!(cam["info"]["video.pix_fmt"], "yuv420p");
+    assert_eq!(info["features"]["phase"]["dtype"], "int64");
+    let report = inspect_json(&data);
+    assert_eq!(report["cameras"][0], "observation.images.top 64x48");
+    assert_eq!(report["phase_labels"], true);
+    assert!(!tmp.path().read_dir().unwrap().any(|e| e
+        .unwrap()
+        .file_name()
+        .to_string_lossy()
+        .contains("staging")));
+
+    let tiny = [
+        "--chunk",
+        "10",
+        "--steps",
+        "4",
+        "--batch-size",
+        "4",
+        "--val-every",
+        "2",
+    ];
+    let proxy = tmp.path().join("proxy");
+    run_ok(
+        &[&["train", "--camera", "observation.images.top"][..], &tiny].concat(),
+        &[("--dataset", &data), ("--out", &proxy)],
+    );
+    let label = tmp.path().join("label");
+    run_ok(
+        &["label", "--samples", "2"],
+        &[("--proxy", &proxy), ("--out", &label)],
+    );
+    // AV1 refuses frames under 64×64 with a pointer to H.264, and leaves nothing behind.
+    let refused = tmp.path().join("refused");
+    let o = bin()
+        .args(["export", "--format", "lerobot", "--run"])
+        .arg(&label)
+        .arg("--dataset")
+        .arg(&data)
+        .arg("--out")
+        .arg(&refused)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("at least 64×64") && err.contains("H.264"),
+        "{err}"
+    );
+    assert!(!refused.exists());
+
+    let fast = tmp.path().join("fast");
+    run_ok(
+        &["export", "--format", "lerobot", "--vcodec", "h264"],
+        &[("--run", &label), ("--dataset", &data), ("--out", &fast)],
+    );
+    let plan = read_json(&label.join("plan.json"));
+    let shown: usize = plan["episodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["indices"].as_array().unwrap().len())
+        .sum();
+    let report = inspect_json(&fast);
+    assert_eq!(report["cameras"][0], "observation.images.top 64x48");
+    assert!(report["total_frames"].as_u64().unwrap() as usize >= shown);
+    let eps = read_json(&fast.join("meta/info.json"))["total_episodes"]
+        .as_u64()
+        .unwrap();
+    assert!(eps >= 2);
+    // Every exported frame decodes: training on the export reads them all (short name this time).
+    run_ok(
+        &[
+            "train",
+            "--camera",
+            "top",
+            "--chunk",
+            "4",
+            "--steps",
+            "1",
+            "--batch-size",
+            "2",
+            "--val-every",
+            "1",
+        ],
+        &[
+            ("--dataset", &fast),
+            ("--out", &tmp.path().join("fast_policy")),
+        ],
+    );
+}

@@ -2,7 +2,24 @@
 
 use std::path::PathBuf;
 
+use demospeedup_video::{DecodeOptions, VideoError, VideoReader, TOLERANCE_S};
+
 use crate::error::DataError;
+
+/// LeRobot's prefix for camera features (`observation.images.top`).
+pub const LEROBOT_IMAGE_PREFIX: &str = "observation.images.";
+
+/// True when `want` names camera `have`: the same name, or one is LeRobot's key for the other's
+/// short name (`observation.images.top` and `top`), so one `--camera` works across formats and
+/// in the simulator.
+pub fn camera_matches(have: &str, want: &str) -> bool {
+    let short = |n: &str| {
+        n.strip_prefix(LEROBOT_IMAGE_PREFIX)
+            .unwrap_or(n)
+            .to_string()
+    };
+    have == want || short(have) == short(want)
+}
 
 /// An RGB image, row-major `height × width × 3`.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -39,12 +56,17 @@ pub enum CameraSource {
         /// The pixels.
         pixels: std::sync::Arc<Vec<u8>>,
     },
-    /// A LeRobot video file; frames sit at `from_timestamp + frame / fps`.
+    /// A LeRobot video file; frame k of the episode is the one shown at
+    /// `from_timestamp + k / fps` (within LeRobot's 1e-4 s).
     Video {
         /// The mp4 file.
         file: PathBuf,
         /// Start of this episode inside the file, seconds.
         from_timestamp: f64,
+        /// The dataset's frame rate.
+        fps: f64,
+        /// The episode's index, for error messages.
+        episode: usize,
     },
 }
 
@@ -98,42 +120,147 @@ impl CameraStream {
         }
         match &self.source {
             CameraSource::Hdf5Raw { file, dataset } => {
-                let f = hdf5::File::open(file).map_err(|e| DataError::corrupt(file, "HDF5 file", e))?;
-                let ds = f.dataset(dataset).map_err(|e| DataError::corrupt(file, dataset.clone(), e))?;
+                let f =
+                    hdf5::File::open(file).map_err(|e| DataError::corrupt(file, "HDF5 file", e))?;
+                let ds = f
+                    .dataset(dataset)
+                    .map_err(|e| DataError::corrupt(file, dataset.clone(), e))?;
                 let arr = ds
                     .read_slice::<u8, _, ndarray::Ix4>(ndarray::s![src..src + 1, .., .., ..])
                     .map_err(|e| DataError::corrupt(file, format!("{dataset}[{src}]"), e))?;
-                Ok(Image { height: self.height, width: self.width, data: arr.iter().copied().collect() })
+                Ok(Image {
+                    height: self.height,
+                    width: self.width,
+                    data: arr.iter().copied().collect(),
+                })
             }
-            CameraSource::Hdf5Jpeg { file, dataset, lengths } => {
-                let f = hdf5::File::open(file).map_err(|e| DataError::corrupt(file, "HDF5 file", e))?;
-                let ds = f.dataset(dataset).map_err(|e| DataError::corrupt(file, dataset.clone(), e))?;
+            CameraSource::Hdf5Jpeg {
+                file,
+                dataset,
+                lengths,
+            } => {
+                let f =
+                    hdf5::File::open(file).map_err(|e| DataError::corrupt(file, "HDF5 file", e))?;
+                let ds = f
+                    .dataset(dataset)
+                    .map_err(|e| DataError::corrupt(file, dataset.clone(), e))?;
                 let row = ds
                     .read_slice_2d::<u8, _>(ndarray::s![src..src + 1, ..])
                     .map_err(|e| DataError::corrupt(file, format!("{dataset}[{src}]"), e))?;
                 let bytes: Vec<u8> = row.iter().copied().take(lengths[src]).collect();
                 let mut dec = jpeg_decoder::Decoder::new(bytes.as_slice());
-                let pixels = dec.decode().map_err(|e| DataError::corrupt(file, format!("{dataset}[{src}] JPEG"), e))?;
-                let info = dec.info().ok_or_else(|| DataError::corrupt(file, format!("{dataset}[{src}] JPEG"), "no header"))?;
+                let pixels = dec
+                    .decode()
+                    .map_err(|e| DataError::corrupt(file, format!("{dataset}[{src}] JPEG"), e))?;
+                let info = dec.info().ok_or_else(|| {
+                    DataError::corrupt(file, format!("{dataset}[{src}] JPEG"), "no header")
+                })?;
                 let (h, w) = (info.height as usize, info.width as usize);
                 let data = match info.pixel_format {
                     jpeg_decoder::PixelFormat::RGB24 => pixels,
-                    jpeg_decoder::PixelFormat::L8 => pixels.iter().flat_map(|&v| [v, v, v]).collect(),
-                    other => return Err(DataError::invalid(file, format!("{dataset}[{src}]"), "an RGB or grey JPEG", format!("{other:?}"))),
+                    jpeg_decoder::PixelFormat::L8 => {
+                        pixels.iter().flat_map(|&v| [v, v, v]).collect()
+                    }
+                    other => {
+                        return Err(DataError::invalid(
+                            file,
+                            format!("{dataset}[{src}]"),
+                            "an RGB or grey JPEG",
+                            format!("{other:?}"),
+                        ))
+                    }
                 };
-                Ok(Image { height: h, width: w, data })
+                Ok(Image {
+                    height: h,
+                    width: w,
+                    data,
+                })
             }
             CameraSource::Memory { pixels } => {
                 let n = self.height * self.width * 3;
-                let data = pixels.get(src * n..(src + 1) * n).ok_or_else(|| self.out_of_range(t))?.to_vec();
-                Ok(Image { height: self.height, width: self.width, data })
+                let data = pixels
+                    .get(src * n..(src + 1) * n)
+                    .ok_or_else(|| self.out_of_range(t))?
+                    .to_vec();
+                Ok(Image {
+                    height: self.height,
+                    width: self.width,
+                    data,
+                })
             }
-            CameraSource::Video { file, .. } => Err(DataError::unsupported(
-                file,
-                format!("decoding video frames of `{}`", self.name),
-                "this version reads LeRobot video features as paths and timestamps only (no AV1/h264 decoder is built in); train on state observations, or convert the dataset to ACT/ALOHA HDF5 images",
-            )),
+            CameraSource::Video { .. } => Ok(self.decode_video(&[src])?.remove(0)),
         }
+    }
+
+    /// Source frames `src` of a video camera, in one seek and one forward pass, each checked
+    /// against the stream's size.
+    fn decode_video(&self, src: &[usize]) -> Result<Vec<Image>, DataError> {
+        let CameraSource::Video {
+            file,
+            from_timestamp,
+            fps,
+            episode,
+        } = &self.source
+        else {
+            unreachable!("called for video cameras only")
+        };
+        let at = |k: usize| from_timestamp + k as f64 / fps;
+        let times: Vec<f64> = src.iter().map(|&k| at(k)).collect();
+        let map_err = |e: VideoError| match e {
+            VideoError::NoFrame {
+                timestamp,
+                tolerance_s,
+                ..
+            } => {
+                let k = src[times.iter().position(|&t| t == timestamp).unwrap_or(0)];
+                DataError::invalid(
+                    file,
+                    format!("{} frame {k} of episode {episode}", self.name),
+                    format!("a video frame at {timestamp:.6} s (±{tolerance_s} s)"),
+                    e.found_instead().unwrap_or_default(),
+                )
+            }
+            VideoError::Open { reason, .. } => DataError::corrupt(
+                file,
+                format!("camera `{}` video of episode {episode}", self.name),
+                format!("cannot open it: {reason}"),
+            ),
+            VideoError::Decode { what, reason, .. } => DataError::corrupt(
+                file,
+                format!("camera `{}` video of episode {episode}, {what}", self.name),
+                reason,
+            ),
+            VideoError::Encode { reason, .. } => DataError::corrupt(file, "video", reason),
+        };
+        if !file.is_file() {
+            return Err(DataError::invalid(
+                file,
+                format!("camera `{}` of episode {episode}", self.name),
+                "its video file (meta/info.json `video_path`)",
+                "no such file",
+            ));
+        }
+        let mut reader = VideoReader::open(file, DecodeOptions::default()).map_err(map_err)?;
+        let frames = reader.frames_at(&times, TOLERANCE_S).map_err(map_err)?;
+        frames
+            .into_iter()
+            .zip(src)
+            .map(|(f, &k)| {
+                if (f.height, f.width) != (self.height, self.width) {
+                    return Err(DataError::invalid(
+                        file,
+                        format!("{} frame {k} of episode {episode}", self.name),
+                        format!("a {}×{} image (meta/info.json)", self.height, self.width),
+                        format!("{}×{}", f.height, f.width),
+                    ));
+                }
+                Ok(Image {
+                    height: f.height,
+                    width: f.width,
+                    data: f.data,
+                })
+            })
+            .collect()
     }
 
     /// Every frame this stream shows, `len × height × width × 3` bytes (a raw HDF5 camera is
@@ -172,6 +299,20 @@ impl CameraStream {
                 Ok(map(&arr))
             }
             CameraSource::Memory { pixels } if pixels.len() >= self.frames * n => Ok(map(pixels)),
+            CameraSource::Video { .. } => {
+                let src: Vec<usize> = match &self.frame_map {
+                    Some(m) => m.clone(),
+                    None => (0..self.frames).collect(),
+                };
+                if let Some(&bad) = src.iter().find(|&&r| r >= self.frames) {
+                    return Err(self.out_of_range(bad));
+                }
+                let mut out = Vec::with_capacity(src.len() * n);
+                for img in self.decode_video(&src)? {
+                    out.extend(img.data);
+                }
+                Ok(out)
+            }
             _ => {
                 let mut out = Vec::with_capacity(self.len() * n);
                 for t in 0..self.len() {

@@ -16,14 +16,18 @@ use std::sync::Arc;
 use arrow_array::builder::{FixedSizeListBuilder, Float32Builder, ListBuilder, StringBuilder};
 use arrow_array::cast::AsArray;
 use arrow_array::types::{Float32Type, Float64Type, Int64Type};
-use arrow_array::{Array, ArrayRef, Float32Array, Int64Array, RecordBatch, StringArray};
+use arrow_array::{
+    Array, ArrayRef, Float32Array, Float64Array, Int64Array, RecordBatch, StringArray,
+};
 use arrow_schema::{DataType, Field, Schema};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::arrow::ArrowWriter;
 use serde_json::{json, Value};
 
 use crate::atomic::{write_atomic, AtomicDir};
-use crate::camera::{CameraSource, CameraStream};
+use demospeedup_video::{EncodeOptions, VideoWriter};
+
+use crate::camera::{CameraSource, CameraStream, LEROBOT_IMAGE_PREFIX};
 use crate::error::DataError;
 use crate::{Dataset, Episode, Feature, FeatureStats, Format, Matrix, Phase};
 
@@ -432,6 +436,8 @@ pub fn read(root: &Path) -> Result<Dataset, DataError> {
                         source: CameraSource::Video {
                             file,
                             from_timestamp: from,
+                            fps,
+                            episode: meta.index,
                         },
                         frame_map: None,
                     }
@@ -741,21 +747,126 @@ fn feature_json(dim: usize, dtype: &str, names: Option<Vec<String>>) -> Value {
     json!({"dtype": dtype, "shape": [dim], "names": names})
 }
 
-/// Writes a LeRobot v3.0 dataset at `out` (which must not exist), atomically: one data file, one
-/// episodes file, tasks, stats and info. Camera streams need video encoding, which this version
-/// does not do: a dataset with cameras is refused unless `drop_cameras` (state-only output).
-pub fn write_v30(ds: &Dataset, out: &Path, drop_cameras: bool) -> Result<PathBuf, DataError> {
-    if !drop_cameras {
-        if let Some(ep) = ds.episodes.iter().find(|e| !e.cameras.is_empty()) {
-            return Err(DataError::unsupported(
-                &ep.source,
-                format!("writing camera `{}` to LeRobot", ep.cameras[0].name),
-                "LeRobot stores cameras as encoded video, which this version does not write; export state-only (drop the cameras) or use the act-hdf5 format",
+/// What the LeRobot writer does with camera streams.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Cameras {
+    /// Leave them out (a state-only dataset).
+    Drop,
+    /// Encode each camera as one mp4 holding every episode, as LeRobot v3.0 stores them.
+    Encode(EncodeOptions),
+}
+
+/// LeRobot's feature key for a camera: `top` becomes `observation.images.top`.
+pub fn camera_key(name: &str) -> String {
+    if name.starts_with(LEROBOT_IMAGE_PREFIX) {
+        name.to_string()
+    } else {
+        format!("{LEROBOT_IMAGE_PREFIX}{name}")
+    }
+}
+
+/// One camera's video written: its key, size and per-episode time span.
+struct WrittenVideo {
+    key: String,
+    height: usize,
+    width: usize,
+    /// `(from_timestamp, to_timestamp)` of each episode inside the file.
+    spans: Vec<(f64, f64)>,
+    /// Per-channel stats over every frame, pixels scaled to [0, 1] (LeRobot's image stats).
+    stats: Value,
+}
+
+/// Encodes camera `c` of every episode into one mp4 (episodes back to back, frame j of the file
+/// at j / fps), decoding one episode at a time.
+fn write_camera_video(
+    ds: &Dataset,
+    c: usize,
+    root: &Path,
+    opts: EncodeOptions,
+) -> Result<WrittenVideo, DataError> {
+    let first = &ds.episodes[0].cameras[c];
+    let key = camera_key(&first.name);
+    let (h, w) = (first.height, first.width);
+    let rel = format!("videos/{key}/chunk-000/file-000.mp4");
+    let file = root.join(&rel);
+    std::fs::create_dir_all(file.parent().expect("has a parent"))
+        .map_err(|e| DataError::io(&file, e))?;
+    let venc = |e: demospeedup_video::VideoError| {
+        DataError::corrupt(&file, format!("encoding camera `{key}`"), e)
+    };
+    let mut writer = VideoWriter::create(&file, w, h, ds.fps.round() as u32, opts).map_err(venc)?;
+    let (mut sum, mut sq, mut lo, mut hi) = ([0f64; 3], [0f64; 3], [255u8; 3], [0u8; 3]);
+    let mut spans = Vec::with_capacity(ds.episodes.len());
+    let mut at = 0usize;
+    for e in &ds.episodes {
+        let cam = e
+            .cameras
+            .get(c)
+            .filter(|s| s.name == first.name)
+            .ok_or_else(|| {
+                DataError::invalid(
+                    &e.source,
+                    "cameras",
+                    format!("camera `{}` like the first episode", first.name),
+                    "none",
+                )
+            })?;
+        if (cam.height, cam.width) != (h, w) {
+            return Err(DataError::invalid(
+                &e.source,
+                format!("camera `{}`", cam.name),
+                format!("{h}×{w} images like the first episode's"),
+                format!("{}×{}", cam.height, cam.width),
             ));
         }
+        let pixels = cam.read_all()?;
+        for frame in pixels.chunks_exact(h * w * 3) {
+            for px in frame.chunks_exact(3) {
+                for ch in 0..3 {
+                    let v = px[ch];
+                    sum[ch] += v as f64;
+                    sq[ch] += (v as f64) * (v as f64);
+                    lo[ch] = lo[ch].min(v);
+                    hi[ch] = hi[ch].max(v);
+                }
+            }
+            writer.push(frame).map_err(venc)?;
+        }
+        spans.push((at as f64 / ds.fps, (at + e.len()) as f64 / ds.fps));
+        at += e.len();
     }
+    writer.finish().map_err(venc)?;
+    let n = (at * h * w) as f64;
+    let chan = |f: &dyn Fn(usize) -> f64| json!((0..3).map(|ch| [[f(ch)]]).collect::<Vec<_>>());
+    let stats = json!({
+        "mean": chan(&|ch| sum[ch] / n / 255.0),
+        "std": chan(&|ch| ((sq[ch] / n - (sum[ch] / n).powi(2)).max(0.0)).sqrt() / 255.0),
+        "min": chan(&|ch| lo[ch] as f64 / 255.0),
+        "max": chan(&|ch| hi[ch] as f64 / 255.0),
+        "count": [at],
+    });
+    Ok(WrittenVideo {
+        key,
+        height: h,
+        width: w,
+        spans,
+        stats,
+    })
+}
+
+/// Writes a LeRobot v3.0 dataset at `out` (which must not exist), atomically: one data file, one
+/// episodes file, tasks, stats, info, and with [`Cameras::Encode`] one mp4 per camera (the
+/// frames each position shows, re-encoded; `meta/info.json` video features as LeRobot writes
+/// them).
+pub fn write_v30(ds: &Dataset, out: &Path, cameras: Cameras) -> Result<PathBuf, DataError> {
     let dir = AtomicDir::new(out)?;
     let root = dir.path();
+    let videos: Vec<WrittenVideo> = match (cameras, ds.episodes.first()) {
+        (Cameras::Encode(opts), Some(e)) => (0..e.cameras.len())
+            .map(|c| write_camera_video(ds, c, root, opts))
+            .collect::<Result<_, _>>()?,
+        _ => Vec::new(),
+    };
     let data_rel = "data/chunk-000/file-000.parquet";
     let data_path = root.join(data_rel);
     let total: usize = ds.total_frames();
@@ -889,6 +1000,22 @@ pub fn write_v30(ds: &Dataset, out: &Path, drop_cameras: bool) -> Result<PathBuf
         ("meta/episodes/chunk_index".into(), zeros()),
         ("meta/episodes/file_index".into(), zeros()),
     ];
+    for v in &videos {
+        let k = &v.key;
+        ep_cols.push((format!("videos/{k}/chunk_index"), zeros()));
+        ep_cols.push((format!("videos/{k}/file_index"), zeros()));
+        for (end, pick) in [("from", 0usize), ("to", 1)] {
+            let t: Vec<f64> = v
+                .spans
+                .iter()
+                .map(|s| if pick == 0 { s.0 } else { s.1 })
+                .collect();
+            ep_cols.push((
+                format!("videos/{k}/{end}_timestamp"),
+                Arc::new(Float64Array::from(t)),
+            ));
+        }
+    }
     for (name, get) in [
         (
             "observation.state",
@@ -942,8 +1069,11 @@ pub fn write_v30(ds: &Dataset, out: &Path, drop_cameras: bool) -> Result<PathBuf
     write_parquet(&tasks_path, &tb, Some("task"))?;
 
     let stats = ds.stats();
-    let stats_v =
+    let mut stats_v =
         json!({"observation.state": stats_json(&stats.state), "action": stats_json(&stats.action)});
+    for v in &videos {
+        stats_v[&v.key] = v.stats.clone();
+    }
     let stats_path = root.join("meta/stats.json");
     write_atomic(
         &stats_path,
@@ -976,6 +1106,30 @@ pub fn write_v30(ds: &Dataset, out: &Path, drop_cameras: bool) -> Result<PathBuf
             feats.insert(k.into(), feature_json(1, "int64", None));
         }
     }
+    let codec = match cameras {
+        Cameras::Encode(o) => o.codec.name(),
+        Cameras::Drop => "",
+    };
+    for v in &videos {
+        feats.insert(
+            v.key.clone(),
+            json!({
+                "dtype": "video",
+                "shape": [v.height, v.width, 3],
+                "names": ["height", "width", "channels"],
+                "info": {
+                    "video.height": v.height,
+                    "video.width": v.width,
+                    "video.codec": codec,
+                    "video.pix_fmt": "yuv420p",
+                    "video.is_depth_map": false,
+                    "video.fps": ds.fps.round() as i64,
+                    "video.channels": 3,
+                    "has_audio": false,
+                },
+            }),
+        );
+    }
     feats.insert("timestamp".into(), feature_json(1, "float32", None));
     for k in ["frame_index", "episode_index", "index", "task_index"] {
         feats.insert(k.into(), feature_json(1, "int64", None));
@@ -992,7 +1146,7 @@ pub fn write_v30(ds: &Dataset, out: &Path, drop_cameras: bool) -> Result<PathBuf
         "fps": ds.fps.round() as i64,
         "splits": {"train": format!("0:{n}")},
         "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
-        "video_path": null,
+        "video_path": if videos.is_empty() { Value::Null } else { json!("videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4") },
         "features": feats,
     });
     write_atomic(

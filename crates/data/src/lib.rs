@@ -30,8 +30,9 @@ mod stats;
 use std::path::{Path, PathBuf};
 
 pub use atomic::{write_atomic, AtomicDir};
-pub use camera::{CameraSource, CameraStream, Image};
+pub use camera::{camera_matches, CameraSource, CameraStream, Image, LEROBOT_IMAGE_PREFIX};
 pub use demospeedup_core::Phase;
+pub use demospeedup_video::{EncodeOptions, VideoCodec};
 pub use error::DataError;
 pub use stats::{FeatureStats, NormStats};
 

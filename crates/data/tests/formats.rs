@@ -149,9 +149,12 @@ fn reads_lerobot_v30_and_v21() {
         (cam.name.as_str(), cam.height, cam.width),
         ("observation.images.top", 480, 640)
     );
+    // The fixture's metadata names an mp4 it does not ship: asking for a frame says so.
     let err = cam.frame(0).unwrap_err().to_string();
     assert!(
-        err.contains("file-000.mp4") && err.contains("not supported yet"),
+        err.contains("file-000.mp4")
+            && err.contains("observation.images.top")
+            && err.contains("no such file"),
         "{err}"
     );
 
@@ -217,12 +220,13 @@ fn lerobot_v30_round_trip() {
     let src = with_phases(lerobot::read(&fixtures().join("lerobot_v30")).unwrap());
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("lr");
-    let err = lerobot::write_v30(&src, &out, false)
+    // The fixture lists a camera whose mp4 is not there: encoding it fails, and leaves nothing.
+    let err = lerobot::write_v30(&src, &out, lerobot::Cameras::Encode(Default::default()))
         .unwrap_err()
         .to_string();
-    assert!(err.contains("encoded video"), "{err}");
+    assert!(err.contains("no such file"), "{err}");
     assert!(!out.exists(), "a refused write left output behind");
-    lerobot::write_v30(&src, &out, true).unwrap();
+    lerobot::write_v30(&src, &out, lerobot::Cameras::Drop).unwrap();
     let back = lerobot::read(&out).unwrap();
     assert_eq!(back.fps, src.fps);
     assert_eq!(back.tasks, src.tasks);
@@ -337,7 +341,7 @@ fn lerobot_timestamps_off_the_grid_are_refused() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("lr");
     let src = lerobot::read(&fixtures().join("lerobot_v30")).unwrap();
-    lerobot::write_v30(&src, &out, true).unwrap();
+    lerobot::write_v30(&src, &out, lerobot::Cameras::Drop).unwrap();
     let data = out.join("data/chunk-000/file-000.parquet");
     let file = std::fs::File::open(&data).unwrap();
     let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)

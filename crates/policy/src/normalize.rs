@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use demospeedup_data::FeatureStats;
-use demospeedup_data::{Dataset, Episode, Matrix};
+use demospeedup_data::{camera_matches, Dataset, Episode, Matrix};
 use serde::{Deserialize, Serialize};
 
 use crate::error::PolicyError;
@@ -230,7 +230,7 @@ impl Normalizer {
             Some(img) => {
                 let mut px = Vec::with_capacity(img.frame_bytes());
                 for name in &img.cameras {
-                    let cam = obs.images.iter().find(|c| &c.name == name).ok_or_else(|| {
+                    let cam = obs.images.iter().find(|c| camera_matches(&c.name, name)).ok_or_else(|| {
                         format!("observation: expected an image of camera `{name}` (the policy sees it), found none — the runner must render it")
                     })?;
                     if (cam.height, cam.width) != (img.height, img.width)
@@ -259,7 +259,7 @@ impl Normalizer {
         let mut size = None;
         for e in &ds.episodes {
             for name in cameras {
-                let cam = e.cameras.iter().find(|c| &c.name == name).ok_or_else(|| {
+                let cam = e.cameras.iter().find(|c| camera_matches(&c.name, name)).ok_or_else(|| {
                     let have: Vec<&str> = e.cameras.iter().map(|c| c.name.as_str()).collect();
                     PolicyError::file(
                         &e.source,

@@ -9,7 +9,7 @@
 use std::path::{Path, PathBuf};
 
 use demospeedup_core::EpisodePlan;
-use demospeedup_data::Dataset;
+use demospeedup_data::{camera_matches, Dataset};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -427,12 +427,16 @@ fn episode_images(
     let per = img.height * img.width * 3;
     let mut streams = Vec::with_capacity(img.cameras.len());
     for name in &img.cameras {
-        let cam = e.cameras.iter().find(|c| &c.name == name).ok_or_else(|| {
-            PolicyError::file(
-                &e.source,
-                format!("camera `{name}`: expected (the policy sees it), not found"),
-            )
-        })?;
+        let cam = e
+            .cameras
+            .iter()
+            .find(|c| camera_matches(&c.name, name))
+            .ok_or_else(|| {
+                PolicyError::file(
+                    &e.source,
+                    format!("camera `{name}`: expected (the policy sees it), not found"),
+                )
+            })?;
         if (cam.height, cam.width, cam.len()) != (img.height, img.width, e.len()) {
             return Err(PolicyError::file(
                 &e.source,

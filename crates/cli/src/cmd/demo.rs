@@ -100,6 +100,7 @@ pub fn run(args: Args) -> Result<()> {
         format: "act-hdf5".into(),
         out: fast,
         drop_cameras: false,
+        vcodec: demospeedup_data::VideoCodec::Av1,
     })?;
     println!(
         "demo: done — plots in {}, metrics in {}",

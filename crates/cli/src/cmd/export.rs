@@ -2,7 +2,9 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Result};
 use demospeedup_core::{PlanConfig, Walk};
-use demospeedup_data::{act_hdf5, export::accelerate, lerobot, read_any};
+use demospeedup_data::{
+    act_hdf5, export::accelerate, lerobot, read_any, EncodeOptions, VideoCodec,
+};
 
 use crate::run::{read_json, require, LabelsFile, PlanFile};
 
@@ -20,9 +22,13 @@ pub struct Args {
     /// Output folder (must not exist).
     #[arg(long)]
     pub out: PathBuf,
-    /// LeRobot output: leave camera streams out (video encoding is not available yet).
+    /// LeRobot output: leave camera streams out (a state-only dataset).
     #[arg(long)]
     pub drop_cameras: bool,
+    /// LeRobot output: the cameras' codec, `av1` (libsvtav1, LeRobot's default; frames of at
+    /// least 64×64) or `h264` (libx264). Either way yuv420p, GOP 2, CRF 30, as LeRobot encodes.
+    #[arg(long, default_value = "av1", value_parser = super::parse_vcodec)]
+    pub vcodec: VideoCodec,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -54,7 +60,11 @@ pub fn run(args: Args) -> Result<()> {
     let (fast, summary) = accelerate(&ds, &phases, &config)?;
     match args.format.as_str() {
         "act-hdf5" => act_hdf5::write(&fast, &args.out)?,
-        _ => lerobot::write_v30(&fast, &args.out, args.drop_cameras)?,
+        _ => lerobot::write_v30(
+            &fast,
+            &args.out,
+            lerobot_cameras(args.drop_cameras, args.vcodec),
+        )?,
     };
     super::record_metrics(&args.run, "export", serde_json::to_value(summary)?)?;
     println!(
@@ -66,4 +76,16 @@ pub fn run(args: Args) -> Result<()> {
         args.out.display()
     );
     Ok(())
+}
+
+/// The LeRobot writer's camera handling from `--drop-cameras` / `--vcodec`.
+pub fn lerobot_cameras(drop: bool, codec: VideoCodec) -> lerobot::Cameras {
+    if drop {
+        lerobot::Cameras::Drop
+    } else {
+        lerobot::Cameras::Encode(EncodeOptions {
+            codec,
+            ..EncodeOptions::default()
+        })
+    }
 }

@@ -56,6 +56,12 @@ pub fn replace_between(file: &Path, begin: &str, end: &str, text: &str) -> Resul
     Ok(())
 }
 
+/// `--vcodec`: `av1` or `h264` (FFmpeg's encoder names `libsvtav1` / `libx264` too).
+pub fn parse_vcodec(s: &str) -> Result<demospeedup_data::VideoCodec, String> {
+    demospeedup_data::VideoCodec::parse(s)
+        .ok_or_else(|| format!("expected av1 or h264, found `{s}`"))
+}
+
 /// An integer flag in `lo..=hi` (clap names the flag in its message).
 pub fn usize_in(text: &str, lo: usize, hi: usize) -> Result<usize, String> {
     text.parse::<usize>()

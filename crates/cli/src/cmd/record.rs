@@ -21,9 +21,16 @@ pub struct Args {
     /// Seed: episode i draws from seed + i, so results do not depend on the thread count.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Output ACT/ALOHA HDF5 folder (must not exist).
+    /// Output folder (must not exist).
     #[arg(long)]
     pub out: PathBuf,
+    /// `act-hdf5` (ACT/ALOHA episodes) or `lerobot` (a LeRobot v3.0 dataset: the camera as
+    /// `observation.images.top` video, the phases as the `phase` feature).
+    #[arg(long, default_value = "act-hdf5", value_parser = ["act-hdf5", "lerobot"])]
+    pub format: String,
+    /// LeRobot output: the camera's codec, `av1` (frames of at least 64×64) or `h264`.
+    #[arg(long, default_value = "av1", value_parser = super::parse_vcodec)]
+    pub vcodec: demospeedup_data::VideoCodec,
     /// Also record the `top` camera (EGL offscreen; `scripts/setup.sh --render` installs it).
     #[arg(long)]
     pub render: bool,
@@ -70,6 +77,13 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    if args.out.exists() {
+        // Before recording, not after: never overwrite, and never waste the work.
+        anyhow::bail!(
+            "{}: field `output`: expected a path that does not exist yet, found an existing file or folder",
+            args.out.display()
+        );
+    }
     let casual_slowdown = parse_range("--casual-slowdown", &args.casual_slowdown, 1.0)?;
     let pause = parse_range("--pause-steps", &args.pause_steps, 0.0)?;
     let detour_m = parse_range("--detour-m", &args.detour_m, 0.0)?;
@@ -122,7 +136,18 @@ pub fn run(args: Args) -> Result<()> {
         tasks: vec![args.task.name().to_string()],
         episodes: Vec::new(),
     };
-    let mut writer = act_hdf5::Writer::new(&args.out)?;
+    // LeRobot output streams through ACT/ALOHA HDF5 in a staging folder beside the output (the
+    // rendered frames never all sit in memory), then re-encodes the camera as one video.
+    let lerobot = args.format == "lerobot";
+    let staging = args.out.with_file_name(format!(
+        ".{}.hdf5-staging-{}",
+        args.out
+            .file_name()
+            .map_or("out".into(), |n| n.to_string_lossy()),
+        std::process::id()
+    ));
+    let _cleanup = lerobot.then(|| RemoveOnDrop(staging.clone()));
+    let mut writer = act_hdf5::Writer::new(if lerobot { &staging } else { &args.out })?;
     let threads = rayon::current_num_threads().max(1);
     let pb = crate::progress::bar(
         demos.len() as u64,
@@ -145,6 +170,11 @@ pub fn run(args: Args) -> Result<()> {
     }
     pb.finish_and_clear();
     let summary_path = writer.path().join("summary.json");
+    let summary_path = if lerobot {
+        args.out.join("summary.json")
+    } else {
+        summary_path
+    };
     let lengths: Vec<usize> = demos.iter().map(|d| d.actions.len()).collect();
     let shares: Vec<f64> = demos
         .iter()
@@ -164,11 +194,27 @@ pub fn run(args: Args) -> Result<()> {
         "benchmark": args.benchmark, "dynamics": args.benchmark.dynamics(),
         "render": args.render.then(|| serde_json::json!({"camera": "top", "width": args.width, "height": args.height, "quality": args.quality})),
     });
-    write_atomic(
-        &summary_path,
-        serde_json::to_string_pretty(&summary)?.as_bytes(),
-    )?;
-    writer.commit()?;
+    if lerobot {
+        let staged = writer.commit()?;
+        let ds = demospeedup_data::read_any(&staged)?;
+        demospeedup_data::lerobot::write_v30(
+            &ds,
+            &args.out,
+            super::export::lerobot_cameras(false, args.vcodec),
+        )?;
+    } else {
+        write_atomic(
+            &summary_path,
+            serde_json::to_string_pretty(&summary)?.as_bytes(),
+        )?;
+        writer.commit()?;
+    }
+    if lerobot {
+        write_atomic(
+            &summary_path,
+            serde_json::to_string_pretty(&summary)?.as_bytes(),
+        )?;
+    }
     println!(
         "record: {} {:?} {} demonstrations, length {:.0} (min {} max {}), precision {:.0} %, {} attempts → {}",
         demos.len(),
@@ -192,4 +238,13 @@ fn parse_range(flag: &str, text: &str, min: f64) -> Result<(f64, f64)> {
         .ok_or_else(|| {
             anyhow::anyhow!("{flag}: expected \"lo,hi\" with {min} ≤ lo ≤ hi, found `{text}`")
         })
+}
+
+/// Removes a staging folder however the command ends.
+struct RemoveOnDrop(PathBuf);
+
+impl Drop for RemoveOnDrop {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
 }

@@ -1,0 +1,129 @@
+//! LeRobot camera videos through the dataset reader: a v3.0 dataset recorded by LeRobot 0.4.4
+//! itself (two episodes in one AV1 mp4; scripts/make_video_fixture.py) yields the frames
+//! `LeRobotDataset` serves, and every broken video is one clear error.
+
+use std::path::{Path, PathBuf};
+
+use demospeedup_data::{read_any, DataError};
+
+fn fixture() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/lerobot_video")
+}
+
+const MP4: &str = "videos/observation.images.top/chunk-000/file-000.mp4";
+
+/// LeRobotDataset's frames, (24, 48, 64, 3) uint8, from the fixture's `.npy`.
+fn lerobot_frames() -> Vec<u8> {
+    let bytes = std::fs::read(fixture().join("dataset_frames.npy")).unwrap();
+    let hlen = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+    assert!(std::str::from_utf8(&bytes[10..10 + hlen])
+        .unwrap()
+        .contains("(24, 48, 64, 3)"));
+    bytes[10 + hlen..].to_vec()
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let dst = to.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &dst);
+        } else {
+            std::fs::copy(e.path(), dst).unwrap();
+        }
+    }
+}
+
+#[test]
+fn a_lerobot_recording_decodes_to_the_frames_lerobotdataset_serves() {
+    let ds = read_any(&fixture().join("dataset")).unwrap();
+    assert_eq!(
+        ds.episodes.iter().map(|e| e.len()).collect::<Vec<_>>(),
+        vec![10, 14]
+    );
+    let want = lerobot_frames();
+    let n = 48 * 64 * 3;
+    let mut k = 0;
+    for ep in &ds.episodes {
+        let cam = &ep.cameras[0];
+        assert_eq!(
+            (cam.name.as_str(), cam.height, cam.width),
+            ("observation.images.top", 48, 64)
+        );
+        let all = cam.read_all().unwrap();
+        assert_eq!(all.len(), ep.len() * n);
+        assert!(
+            all == want[k * n..(k + ep.len()) * n],
+            "episode {} differs",
+            ep.index
+        );
+        // One frame alone, found by seeking, is the same frame.
+        let t = ep.len() - 3;
+        assert!(cam.frame(t).unwrap().data == want[(k + t) * n..(k + t + 1) * n]);
+        // A remapped stream (an accelerated export) shows the source frames it names.
+        let remapped = cam.remap(&[4, 4, 0, 9]).read_all().unwrap();
+        for (pos, src) in [4usize, 4, 0, 9].into_iter().enumerate() {
+            assert!(remapped[pos * n..(pos + 1) * n] == want[(k + src) * n..(k + src + 1) * n]);
+        }
+        k += ep.len();
+    }
+}
+
+fn broken_copy(edit: impl FnOnce(&Path)) -> (tempfile::TempDir, DataError) {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("ds");
+    copy_dir(&fixture().join("dataset"), &root);
+    edit(&root.join(MP4));
+    let ds = read_any(&root).unwrap();
+    let err = ds.episodes[1].cameras[0].read_all().unwrap_err();
+    (dir, err)
+}
+
+#[test]
+fn a_missing_video_names_the_file_and_the_camera() {
+    let (_d, e) = broken_copy(|mp4| std::fs::remove_file(mp4).unwrap());
+    let e = e.to_string();
+    assert!(
+        e.contains("file-000.mp4")
+            && e.contains("observation.images.top")
+            && e.contains("no such file"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_video_shorter_than_the_episode_names_the_frame_episode_and_timestamp() {
+    // A 20-frame video where the dataset's 24 frames should be: episode 1 runs off its end.
+    let short = fixture().join("h264_bframes.mp4");
+    let (_d, e) = broken_copy(|mp4| {
+        std::fs::copy(&short, mp4).unwrap();
+    });
+    let e = e.to_string();
+    assert!(
+        e.contains("file-000.mp4")
+            && e.contains("observation.images.top frame 10 of episode 1")
+            && e.contains("0.666667 s")
+            && e.contains("ends with a frame at 0.633333 s"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_truncated_or_undecodable_video_is_one_error() {
+    let (_d, e) = broken_copy(|mp4| {
+        let b = std::fs::read(mp4).unwrap();
+        std::fs::write(mp4, &b[..b.len() / 3]).unwrap();
+    });
+    let text = e.to_string();
+    assert!(
+        text.contains("file-000.mp4") && text.contains("observation.images.top"),
+        "{text}"
+    );
+    let (_d, e) = broken_copy(|mp4| std::fs::write(mp4, b"not a video at all").unwrap());
+    let text = e.to_string();
+    assert!(
+        text.contains("file-000.mp4") && text.contains("cannot open"),
+        "{text}"
+    );
+}
