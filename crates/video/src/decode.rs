@@ -56,7 +56,8 @@ pub struct VideoReader {
     time_base: f64,
     start_s: f64,
     decoder: decoder::Video,
-    scaler: Option<(Pixel, u32, u32, scaling::Context)>,
+    /// The RGB conversion for the current input geometry, and its reused output picture.
+    scaler: Option<(Pixel, u32, u32, scaling::Context, frame::Video)>,
     opts: DecodeOptions,
     info: VideoInfo,
 }
@@ -345,13 +346,13 @@ impl VideoReader {
             let ctx =
                 scaling::Context::get(key.0, w, h, Pixel::RGB24, ow, oh, scaling::Flags::BILINEAR)
                     .map_err(|e| self.decode_err("setting up the RGB conversion", e.to_string()))?;
-            self.scaler = Some((key.0, w, h, ctx));
+            self.scaler = Some((key.0, w, h, ctx, frame::Video::empty()));
         }
-        let mut rgb = frame::Video::empty();
-        let scaler = &mut self.scaler.as_mut().expect("set above").3;
-        if let Err(e) = scaler.run(decoded, &mut rgb) {
+        let (_, _, _, scaler, rgb) = self.scaler.as_mut().expect("set above");
+        if let Err(e) = scaler.run(decoded, rgb) {
             return Err(self.decode_err("converting to RGB", e.to_string()));
         }
+        let rgb = &self.scaler.as_ref().expect("set above").4;
         let (stride, row) = (rgb.stride(0), ow as usize * 3);
         let plane = rgb.data(0);
         let mut data = Vec::with_capacity(row * oh as usize);
