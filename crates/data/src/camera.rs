@@ -13,12 +13,10 @@ pub const LEROBOT_IMAGE_PREFIX: &str = "observation.images.";
 /// short name (`observation.images.top` and `top`), so one `--camera` works across formats and
 /// in the simulator.
 pub fn camera_matches(have: &str, want: &str) -> bool {
-    let short = |n: &str| {
-        n.strip_prefix(LEROBOT_IMAGE_PREFIX)
-            .unwrap_or(n)
-            .to_string()
-    };
-    have == want || short(have) == short(want)
+    fn short(n: &str) -> &str {
+        n.strip_prefix(LEROBOT_IMAGE_PREFIX).unwrap_or(n)
+    }
+    short(have) == short(want)
 }
 
 /// An RGB image, row-major `height × width × 3`.

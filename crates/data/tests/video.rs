@@ -127,3 +127,17 @@ fn a_truncated_or_undecodable_video_is_one_error() {
         "{text}"
     );
 }
+
+#[test]
+fn a_camera_is_named_by_its_lerobot_key_or_its_short_name() {
+    use demospeedup_data::camera_matches;
+    assert!(camera_matches("observation.images.top", "top"));
+    assert!(camera_matches("top", "observation.images.top"));
+    assert!(camera_matches("top", "top"));
+    assert!(!camera_matches("observation.images.top", "wrist"));
+    assert!(!camera_matches(
+        "observation.images.top",
+        "observation.images.wrist"
+    ));
+    assert!(!camera_matches("observation.images.top", "images.top"));
+}

@@ -309,27 +309,15 @@ fn our_encoder_writes_what_our_decoder_reads_back() {
             assert!(p > 30.0, "{codec:?} frame {k}: PSNR {p:.1} dB");
         }
     }
-    let e = VideoWriter::create(
-        &dir.path().join("odd.mp4"),
-        63,
-        48,
-        30,
-        EncodeOptions::default(),
-    )
-    .err()
-    .unwrap()
-    .to_string();
+    let refused = |name: &str, w: usize, h: usize| {
+        VideoWriter::create(&dir.path().join(name), w, h, 30, EncodeOptions::default())
+            .err()
+            .unwrap()
+            .to_string()
+    };
+    let e = refused("odd.mp4", 63, 48);
     assert!(e.contains("odd.mp4") && e.contains("even"), "{e}");
-    let e = VideoWriter::create(
-        &dir.path().join("small.mp4"),
-        64,
-        48,
-        30,
-        EncodeOptions::default(),
-    )
-    .err()
-    .unwrap()
-    .to_string();
+    let e = refused("small.mp4", 64, 48);
     assert!(e.contains("at least 64×64") && e.contains("H.264"), "{e}");
     let mut w = VideoWriter::create(
         &dir.path().join("short.mp4"),
