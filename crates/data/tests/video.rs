@@ -141,3 +141,38 @@ fn a_camera_is_named_by_its_lerobot_key_or_its_short_name() {
     ));
     assert!(!camera_matches("observation.images.top", "images.top"));
 }
+
+/// LeRobot v2.1 keeps one mp4 per episode and camera (`video_path` with `episode_index`), each
+/// starting at 0 s: a v2.1 dataset given the fixture's H.264 file as both episodes' camera reads
+/// each episode's frames from the start of its own file.
+#[test]
+fn v21_reads_one_video_per_episode() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("v21");
+    let fixtures = fixture().join("..");
+    copy_dir(&fixtures.join("lerobot_v21"), &root);
+    let info_path = root.join("meta/info.json");
+    let mut info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&info_path).unwrap()).unwrap();
+    info["features"]["observation.images.top"] = serde_json::json!({
+        "dtype": "video", "shape": [48, 64, 3], "names": ["height", "width", "channels"]
+    });
+    std::fs::write(&info_path, info.to_string()).unwrap();
+    for ep in 0..2 {
+        let mp4 = root.join(format!(
+            "videos/chunk-000/observation.images.top/episode_{ep:06}.mp4"
+        ));
+        std::fs::create_dir_all(mp4.parent().unwrap()).unwrap();
+        std::fs::copy(fixture().join("h264_bframes.mp4"), &mp4).unwrap();
+    }
+    let bytes = std::fs::read(fixture().join("h264_bframes_frames.npy")).unwrap();
+    let hlen = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+    let pyav = &bytes[10 + hlen..];
+    let n = 48 * 64 * 3;
+    let ds = read_any(&root).unwrap();
+    for ep in &ds.episodes {
+        let all = ep.cameras[0].read_all().unwrap();
+        assert_eq!(all.len(), ep.len() * n);
+        assert!(all == pyav[..ep.len() * n], "episode {}", ep.index);
+    }
+}
