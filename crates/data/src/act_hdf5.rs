@@ -455,21 +455,28 @@ fn write_episode(ds: &Dataset, ep: &Episode, path: &Path) -> Result<(), DataErro
                 .chunk((1, cam.height.max(1), cam.width.max(1), 3))
                 .create(cam.name.as_str())
                 .map_err(h5err(path, &name))?;
-            for k in 0..t {
-                let img = cam.frame(k)?;
-                let arr = ndarray::Array4::from_shape_vec((1, img.height, img.width, 3), img.data)
-                    .map_err(|e| {
-                        DataError::invalid(
-                            path,
-                            name.clone(),
-                            format!("{}×{} images", cam.height, cam.width),
-                            e,
-                        )
-                    })?;
-                ds.write_slice(&arr, ndarray::s![k..k + 1, .., .., ..])
+            // Blocks of frames: a video camera decodes each block in one pass.
+            for k in (0..t).step_by(WRITE_BLOCK) {
+                let end = (k + WRITE_BLOCK).min(t);
+                let pixels = cam.read_range(k..end)?;
+                let arr =
+                    ndarray::Array4::from_shape_vec((end - k, cam.height, cam.width, 3), pixels)
+                        .map_err(|e| {
+                            DataError::invalid(
+                                path,
+                                name.clone(),
+                                format!("{}×{} images", cam.height, cam.width),
+                                e,
+                            )
+                        })?;
+                ds.write_slice(&arr, ndarray::s![k..end, .., .., ..])
                     .map_err(h5err(path, &name))?;
             }
         }
     }
     Ok(())
 }
+
+/// Camera frames written per HDF5 slice: few enough to bound memory (64 frames of 640×480 are
+/// 59 MB), many enough that a video camera is not reopened and re-sought for every frame.
+const WRITE_BLOCK: usize = 64;

@@ -297,37 +297,46 @@ impl CameraStream {
                 Ok(map(&arr))
             }
             CameraSource::Memory { pixels } if pixels.len() >= self.frames * n => Ok(map(pixels)),
-            CameraSource::Video { .. } => {
-                let src: Vec<usize> = match &self.frame_map {
-                    Some(m) => m.clone(),
-                    None => (0..self.frames).collect(),
-                };
-                if let Some(&bad) = src.iter().find(|&&r| r >= self.frames) {
-                    return Err(self.out_of_range(bad));
-                }
-                let mut out = Vec::with_capacity(src.len() * n);
-                for img in self.decode_video(&src)? {
-                    out.extend(img.data);
-                }
-                Ok(out)
-            }
-            _ => {
-                let mut out = Vec::with_capacity(self.len() * n);
-                for t in 0..self.len() {
-                    let img = self.frame(t)?;
-                    if (img.height, img.width) != (self.height, self.width) {
-                        return Err(DataError::invalid(
-                            &self.file(),
-                            format!("{}[{t}]", self.name),
-                            format!("a {}×{} image", self.height, self.width),
-                            format!("{}×{}", img.height, img.width),
-                        ));
-                    }
-                    out.extend(img.data);
-                }
-                Ok(out)
-            }
+            _ => self.read_range(0..self.len()),
         }
+    }
+
+    /// Frames `rows` of this stream, `rows.len() × height × width × 3` bytes: a video decodes
+    /// them in one seek and pass (not one open and seek per frame), the other sources frame by
+    /// frame. Frames of another size than the stream's are an error.
+    pub fn read_range(&self, rows: std::ops::Range<usize>) -> Result<Vec<u8>, DataError> {
+        let n = self.height * self.width * 3;
+        let mut out = Vec::with_capacity(rows.len() * n);
+        if let CameraSource::Video { .. } = self.source {
+            let mut src = Vec::with_capacity(rows.len());
+            for t in rows {
+                let r = self
+                    .frame_map
+                    .as_ref()
+                    .map_or(Some(t), |m| m.get(t).copied());
+                src.push(
+                    r.filter(|&r| r < self.frames)
+                        .ok_or_else(|| self.out_of_range(t))?,
+                );
+            }
+            for img in self.decode_video(&src)? {
+                out.extend(img.data);
+            }
+            return Ok(out);
+        }
+        for t in rows {
+            let img = self.frame(t)?;
+            if (img.height, img.width) != (self.height, self.width) {
+                return Err(DataError::invalid(
+                    &self.file(),
+                    format!("{}[{t}]", self.name),
+                    format!("a {}×{} image", self.height, self.width),
+                    format!("{}×{}", img.height, img.width),
+                ));
+            }
+            out.extend(img.data);
+        }
+        Ok(out)
     }
 
     /// The file the frames come from (`<memory>` for rendered ones), for error messages.

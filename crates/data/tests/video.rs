@@ -12,14 +12,21 @@ fn fixture() -> PathBuf {
 
 const MP4: &str = "videos/observation.images.top/chunk-000/file-000.mp4";
 
-/// LeRobotDataset's frames, (24, 48, 64, 3) uint8, from the fixture's `.npy`.
-fn lerobot_frames() -> Vec<u8> {
-    let bytes = std::fs::read(fixture().join("dataset_frames.npy")).unwrap();
+/// A fixture `.npy` of uint8 frames with the given shape, its raw bytes.
+fn npy_frames(name: &str, shape: &str) -> Vec<u8> {
+    let bytes = std::fs::read(fixture().join(name)).unwrap();
     let hlen = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
-    assert!(std::str::from_utf8(&bytes[10..10 + hlen])
-        .unwrap()
-        .contains("(24, 48, 64, 3)"));
+    let header = std::str::from_utf8(&bytes[10..10 + hlen]).unwrap();
+    assert!(
+        header.contains("'|u1'") && header.contains(shape),
+        "{name}: {header}"
+    );
     bytes[10 + hlen..].to_vec()
+}
+
+/// LeRobotDataset's frames, (24, 48, 64, 3) uint8.
+fn lerobot_frames() -> Vec<u8> {
+    npy_frames("dataset_frames.npy", "(24, 48, 64, 3)")
 }
 
 fn copy_dir(from: &Path, to: &Path) {
@@ -165,9 +172,7 @@ fn v21_reads_one_video_per_episode() {
         std::fs::create_dir_all(mp4.parent().unwrap()).unwrap();
         std::fs::copy(fixture().join("h264_bframes.mp4"), &mp4).unwrap();
     }
-    let bytes = std::fs::read(fixture().join("h264_bframes_frames.npy")).unwrap();
-    let hlen = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
-    let pyav = &bytes[10 + hlen..];
+    let pyav = npy_frames("h264_bframes_frames.npy", "(20, 48, 64, 3)");
     let n = 48 * 64 * 3;
     let ds = read_any(&root).unwrap();
     for ep in &ds.episodes {
@@ -175,4 +180,28 @@ fn v21_reads_one_video_per_episode() {
         assert_eq!(all.len(), ep.len() * n);
         assert!(all == pyav[..ep.len() * n], "episode {}", ep.index);
     }
+}
+
+/// A LeRobot video dataset written as ACT/ALOHA HDF5 keeps every decoded frame (the writer
+/// decodes the video in blocks, not one seek per frame).
+#[test]
+fn a_video_dataset_written_as_act_hdf5_keeps_its_frames() {
+    let ds = read_any(&fixture().join("dataset")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("act");
+    demospeedup_data::act_hdf5::write(&ds, &out).unwrap();
+    let back = read_any(&out).unwrap();
+    let want = lerobot_frames();
+    let n = 48 * 64 * 3;
+    let mut k = 0;
+    for ep in &back.episodes {
+        let all = ep.cameras[0].read_all().unwrap();
+        assert!(
+            all == want[k * n..(k + ep.len()) * n],
+            "episode {}",
+            ep.index
+        );
+        k += ep.len();
+    }
+    assert_eq!(k, 24);
 }

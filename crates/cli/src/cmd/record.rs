@@ -136,18 +136,16 @@ pub fn run(args: Args) -> Result<()> {
         tasks: vec![args.task.name().to_string()],
         episodes: Vec::new(),
     };
-    // LeRobot output streams through ACT/ALOHA HDF5 in a staging folder beside the output (the
-    // rendered frames never all sit in memory), then re-encodes the camera as one video.
+    // LeRobot output streams through ACT/ALOHA HDF5 (the rendered frames never all sit in
+    // memory) into the writer's own temporary folder beside a staging name; that folder is
+    // re-encoded as a LeRobot dataset and never committed, so it goes however the command ends.
     let lerobot = args.format == "lerobot";
-    let staging = args.out.with_file_name(format!(
-        ".{}.hdf5-staging-{}",
-        args.out
-            .file_name()
-            .map_or("out".into(), |n| n.to_string_lossy()),
-        std::process::id()
-    ));
-    let _cleanup = lerobot.then(|| RemoveOnDrop(staging.clone()));
-    let mut writer = act_hdf5::Writer::new(if lerobot { &staging } else { &args.out })?;
+    let mut writer = act_hdf5::Writer::new(&if lerobot {
+        let name = args.out.file_name().unwrap_or_default().to_string_lossy();
+        args.out.with_file_name(format!("{name}.hdf5-staging"))
+    } else {
+        args.out.clone()
+    })?;
     let threads = rayon::current_num_threads().max(1);
     let pb = crate::progress::bar(
         demos.len() as u64,
@@ -169,12 +167,6 @@ pub fn run(args: Args) -> Result<()> {
         }
     }
     pb.finish_and_clear();
-    let summary_path = writer.path().join("summary.json");
-    let summary_path = if lerobot {
-        args.out.join("summary.json")
-    } else {
-        summary_path
-    };
     let lengths: Vec<usize> = demos.iter().map(|d| d.actions.len()).collect();
     let shares: Vec<f64> = demos
         .iter()
@@ -194,26 +186,18 @@ pub fn run(args: Args) -> Result<()> {
         "benchmark": args.benchmark, "dynamics": args.benchmark.dynamics(),
         "render": args.render.then(|| serde_json::json!({"camera": "top", "width": args.width, "height": args.height, "quality": args.quality})),
     });
+    let summary_text = serde_json::to_string_pretty(&summary)?;
     if lerobot {
-        let staged = writer.commit()?;
-        let ds = demospeedup_data::read_any(&staged)?;
+        let ds = demospeedup_data::read_any(writer.path())?;
         demospeedup_data::lerobot::write_v30(
             &ds,
             &args.out,
             super::export::lerobot_cameras(false, args.vcodec),
         )?;
+        write_atomic(&args.out.join("summary.json"), summary_text.as_bytes())?;
     } else {
-        write_atomic(
-            &summary_path,
-            serde_json::to_string_pretty(&summary)?.as_bytes(),
-        )?;
+        write_atomic(&writer.path().join("summary.json"), summary_text.as_bytes())?;
         writer.commit()?;
-    }
-    if lerobot {
-        write_atomic(
-            &summary_path,
-            serde_json::to_string_pretty(&summary)?.as_bytes(),
-        )?;
     }
     println!(
         "record: {} {:?} {} demonstrations, length {:.0} (min {} max {}), precision {:.0} %, {} attempts → {}",
@@ -238,13 +222,4 @@ fn parse_range(flag: &str, text: &str, min: f64) -> Result<(f64, f64)> {
         .ok_or_else(|| {
             anyhow::anyhow!("{flag}: expected \"lo,hi\" with {min} ≤ lo ≤ hi, found `{text}`")
         })
-}
-
-/// Removes a staging folder however the command ends.
-struct RemoveOnDrop(PathBuf);
-
-impl Drop for RemoveOnDrop {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
 }
