@@ -10,6 +10,8 @@ What it writes (all tiny, 64x48):
   `save_episode` (libsvtav1, yuv420p, GOP 2, CRF 30: LeRobot's defaults), two episodes (10 and 14
   frames) in one mp4, camera `observation.images.top`; plus dataset_frames.npy, the uint8
   (24, 48, 64, 3) frames `LeRobotDataset(..., video_backend="pyav")[i]` serves.
+- dataset_frames_32x24.npy: PyAV's `to_ndarray(width=32, height=24, format="rgb24")` frames of
+  the dataset's mp4 (a resize while converting, as `train --image-size 32x24` decodes).
 - h264_bframes.mp4 / hevc_bframes.mp4: 20 frames through PyAV with B-frames and a GOP of 12
   (so the mp4 has negative DTS and an edit list); *_frames.npy are PyAV's `to_ndarray("rgb24")`
   frames for them and *_times.npy their presentation times.
@@ -99,9 +101,19 @@ def dataset():
     print(f"dataset: {len(loaded)} frames in {loaded.num_episodes} episodes")
 
 
+def resized():
+    path = os.path.join(OUT, "dataset", "videos", "observation.images.top", "chunk-000", "file-000.mp4")
+    with av.open(path) as c:
+        frames = [f.to_ndarray(width=W // 2, height=H // 2, format="rgb24") for f in c.decode(c.streams.video[0])]
+    np.save(os.path.join(OUT, f"dataset_frames_{W // 2}x{H // 2}.npy"), np.stack(frames))
+
+
 def main():
     os.makedirs(OUT, exist_ok=True)
+    if sys.argv[1:] == ["--resized"]:  # only the resized reference, from the committed dataset
+        return resized()
     dataset()
+    resized()
     bframes("libx264", "h264_bframes.mp4")
     bframes("libx265", "hevc_bframes.mp4")
     json.dump(

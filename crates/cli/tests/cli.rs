@@ -1612,12 +1612,18 @@ fn lerobot_video_record_train_label_export() {
         .as_u64()
         .unwrap();
     assert!(eps >= 2);
-    // Every exported frame decodes: training on the export reads them all (short name this time).
+    // Every exported frame decodes: training on the export reads them all (short name this
+    // time), resized to 32×24 while decoding, on two decoders.
+    let fast_policy = tmp.path().join("fast_policy");
     run_ok(
         &[
             "train",
             "--camera",
             "top",
+            "--image-size",
+            "32x24",
+            "--decode-threads",
+            "2",
             "--chunk",
             "4",
             "--steps",
@@ -1627,9 +1633,56 @@ fn lerobot_video_record_train_label_export() {
             "--val-every",
             "1",
         ],
+        &[("--dataset", &fast), ("--out", &fast_policy)],
+    );
+    let pf = read_json(&fast_policy.join("policy.json"));
+    assert_eq!(
+        (&pf["spec"]["image_height"], &pf["spec"]["image_width"]),
+        (&serde_json::json!(24), &serde_json::json!(32))
+    );
+    let images = &read_json(&fast_policy.join("normalization.json"))["images"];
+    assert_eq!(images["stored"], serde_json::json!([48, 64]));
+    // Evaluation renders at the dataset's 64×48 and resizes as training did.
+    let ev = tmp.path().join("fast_eval");
+    run_ok(
         &[
-            ("--dataset", &fast),
-            ("--out", &tmp.path().join("fast_policy")),
+            "eval",
+            "--task",
+            "transfer_cube",
+            "--episodes",
+            "1",
+            "--max-steps",
+            "5",
+            "--quality",
+            "fast",
+        ],
+        &[
+            ("--policy", &fast_policy),
+            ("--assets", &assets),
+            ("--out", &ev),
         ],
     );
+    assert_eq!(
+        read_json(&ev.join("metrics.json"))["per_episode"]
+            .as_array()
+            .unwrap()
+            .len(),
+        1
+    );
+    // A cap below what the frames take is one error naming the size and the way out.
+    let o = bin()
+        .args(["train", "--camera", "top", "--max-image-gib", "0.0001"])
+        .arg("--dataset")
+        .arg(&fast)
+        .arg("--out")
+        .arg(tmp.path().join("capped"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("more than the cap of") && err.contains("--image-size"),
+        "{err}"
+    );
+    assert!(!tmp.path().join("capped").exists());
 }

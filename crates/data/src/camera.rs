@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use demospeedup_video::{DecodeOptions, VideoError, VideoReader, TOLERANCE_S};
+use demospeedup_video::{decode_rgb, DecodeOptions, Resizer, VideoError, TOLERANCE_S};
 
 use crate::error::DataError;
 
@@ -186,13 +186,18 @@ impl CameraStream {
                     data,
                 })
             }
-            CameraSource::Video { .. } => Ok(self.decode_video(&[src])?.remove(0)),
+            CameraSource::Video { .. } => Ok(Image {
+                height: self.height,
+                width: self.width,
+                data: self.decode_video(&[src], DecodeOptions::default())?,
+            }),
         }
     }
 
-    /// Source frames `src` of a video camera, in one seek and one forward pass, each checked
-    /// against the stream's size.
-    fn decode_video(&self, src: &[usize]) -> Result<Vec<Image>, DataError> {
+    /// Source frames `src` of a video camera, packed, in one seek and forward pass per decoder
+    /// (`opts.threads` of them side by side), at `opts.size` if given; the stored size is checked
+    /// against the stream's.
+    fn decode_video(&self, src: &[usize], opts: DecodeOptions) -> Result<Vec<u8>, DataError> {
         let CameraSource::Video {
             file,
             from_timestamp,
@@ -228,7 +233,9 @@ impl CameraStream {
                 format!("camera `{}` video of episode {episode}, {what}", self.name),
                 reason,
             ),
-            VideoError::Encode { reason, .. } => DataError::corrupt(file, "video", reason),
+            e @ (VideoError::Encode { .. } | VideoError::Resize { .. }) => {
+                DataError::corrupt(file, "video", e)
+            }
         };
         if !file.is_file() {
             return Err(DataError::invalid(
@@ -238,32 +245,57 @@ impl CameraStream {
                 "no such file",
             ));
         }
-        let mut reader = VideoReader::open(file, DecodeOptions::default()).map_err(map_err)?;
-        let frames = reader.frames_at(&times, TOLERANCE_S).map_err(map_err)?;
-        frames
-            .into_iter()
-            .zip(src)
-            .map(|(f, &k)| {
-                if (f.height, f.width) != (self.height, self.width) {
-                    return Err(DataError::invalid(
-                        file,
-                        format!("{} frame {k} of episode {episode}", self.name),
-                        format!("a {}×{} image (meta/info.json)", self.height, self.width),
-                        format!("{}×{}", f.height, f.width),
-                    ));
-                }
-                Ok(Image {
-                    height: f.height,
-                    width: f.width,
-                    data: f.data,
-                })
-            })
-            .collect()
+        let frames = decode_rgb(file, &times, TOLERANCE_S, opts).map_err(map_err)?;
+        if frames.stored != (self.height, self.width) {
+            return Err(DataError::invalid(
+                file,
+                format!("camera `{}` video of episode {episode}", self.name),
+                format!("{}×{} frames (meta/info.json)", self.height, self.width),
+                format!("{}×{}", frames.stored.0, frames.stored.1),
+            ));
+        }
+        Ok(frames.data)
     }
 
     /// Every frame this stream shows, `len × height × width × 3` bytes (a raw HDF5 camera is
     /// read in one go). Frames of another size than the stream's are an error.
     pub fn read_all(&self) -> Result<Vec<u8>, DataError> {
+        self.read_all_with(DecodeOptions::default())
+    }
+
+    /// Every frame this stream shows at `opts.size` (`len × h × w × 3` bytes; the stream's size
+    /// if none): a video is resized while it decodes, on `opts.threads` decoders, the other
+    /// sources read and then resized with the same bilinear filter.
+    pub fn read_all_with(&self, opts: DecodeOptions) -> Result<Vec<u8>, DataError> {
+        match &self.source {
+            CameraSource::Video { .. } => self.read_range_with(0..self.len(), opts),
+            _ => self.resized(self.read_stored()?, opts),
+        }
+    }
+
+    /// Packed frames at the stored size resized to `opts.size`, frame by frame.
+    fn resized(&self, frames: Vec<u8>, opts: DecodeOptions) -> Result<Vec<u8>, DataError> {
+        let from = (self.height, self.width);
+        let Some(to) = opts.size.filter(|&to| to != from) else {
+            return Ok(frames);
+        };
+        let err = |e: VideoError| {
+            DataError::invalid(&self.file(), self.name.clone(), "frames to resize", e)
+        };
+        let mut r = Resizer::new(from, to).map_err(err)?;
+        let n = to.0 * to.1 * 3;
+        let mut out = vec![0u8; frames.len() / (from.0 * from.1 * 3) * n];
+        for (src, dst) in frames
+            .chunks_exact(from.0 * from.1 * 3)
+            .zip(out.chunks_exact_mut(n))
+        {
+            r.resize_into(src, dst).map_err(err)?;
+        }
+        Ok(out)
+    }
+
+    /// Every frame at the stored size.
+    fn read_stored(&self) -> Result<Vec<u8>, DataError> {
         let n = self.height * self.width * 3;
         let map = |src: &[u8]| -> Vec<u8> {
             match &self.frame_map {
@@ -305,8 +337,16 @@ impl CameraStream {
     /// them in one seek and pass (not one open and seek per frame), the other sources frame by
     /// frame. Frames of another size than the stream's are an error.
     pub fn read_range(&self, rows: std::ops::Range<usize>) -> Result<Vec<u8>, DataError> {
+        self.read_range_with(rows, DecodeOptions::default())
+    }
+
+    /// Frames `rows` at `opts.size`, as [`Self::read_all_with`] reads them.
+    pub fn read_range_with(
+        &self,
+        rows: std::ops::Range<usize>,
+        opts: DecodeOptions,
+    ) -> Result<Vec<u8>, DataError> {
         let n = self.height * self.width * 3;
-        let mut out = Vec::with_capacity(rows.len() * n);
         if let CameraSource::Video { .. } = self.source {
             let mut src = Vec::with_capacity(rows.len());
             for t in rows {
@@ -319,11 +359,9 @@ impl CameraStream {
                         .ok_or_else(|| self.out_of_range(t))?,
                 );
             }
-            for img in self.decode_video(&src)? {
-                out.extend(img.data);
-            }
-            return Ok(out);
+            return self.decode_video(&src, opts);
         }
+        let mut out = Vec::with_capacity(rows.len() * n);
         for t in rows {
             let img = self.frame(t)?;
             if (img.height, img.width) != (self.height, self.width) {
@@ -336,7 +374,7 @@ impl CameraStream {
             }
             out.extend(img.data);
         }
-        Ok(out)
+        self.resized(out, opts)
     }
 
     /// The file the frames come from (`<memory>` for rendered ones), for error messages.

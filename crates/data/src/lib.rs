@@ -32,7 +32,7 @@ use std::path::{Path, PathBuf};
 pub use atomic::{write_atomic, AtomicDir};
 pub use camera::{camera_matches, CameraSource, CameraStream, Image, LEROBOT_IMAGE_PREFIX};
 pub use demospeedup_core::Phase;
-pub use demospeedup_video::{EncodeOptions, VideoCodec};
+pub use demospeedup_video::{DecodeOptions, EncodeOptions, Resizer, VideoCodec};
 pub use error::DataError;
 pub use stats::{FeatureStats, NormStats};
 

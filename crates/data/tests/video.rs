@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use demospeedup_data::{read_any, DataError};
+use demospeedup_data::{read_any, DataError, DecodeOptions, Resizer};
 
 fn fixture() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/lerobot_video")
@@ -204,4 +204,45 @@ fn a_video_dataset_written_as_act_hdf5_keeps_its_frames() {
         k += ep.len();
     }
     assert_eq!(k, 24);
+}
+
+#[test]
+fn frames_resize_for_training_while_a_video_decodes_and_after_an_hdf5_read() {
+    let ds = read_any(&fixture().join("dataset")).unwrap();
+    let want = npy_frames("dataset_frames_32x24.npy", "(24, 24, 32, 3)");
+    let small = DecodeOptions {
+        size: Some((24, 32)),
+        threads: 2,
+    };
+    let n = 24 * 32 * 3;
+    let mut k = 0;
+    for ep in &ds.episodes {
+        // The video resized while it decodes: PyAV's `to_ndarray(width=32, height=24)` frames.
+        let cam = &ep.cameras[0];
+        assert!(cam.read_all_with(small).unwrap() == want[k * n..(k + ep.len()) * n]);
+        let remapped = cam.remap(&[3, 1, 1]).read_all_with(small).unwrap();
+        for (pos, src) in [3usize, 1, 1].into_iter().enumerate() {
+            assert!(remapped[pos * n..(pos + 1) * n] == want[(k + src) * n..(k + src + 1) * n]);
+        }
+        k += ep.len();
+    }
+    // An HDF5 camera is read, then resized frame by frame with the same filter on RGB.
+    let dir = tempfile::tempdir().unwrap();
+    demospeedup_data::act_hdf5::write(&ds, &dir.path().join("act")).unwrap();
+    let back = read_any(&dir.path().join("act")).unwrap();
+    let cam = &back.episodes[1].cameras[0];
+    let full = cam.read_all().unwrap();
+    let mut r = Resizer::new((48, 64), (24, 32)).unwrap();
+    let by_hand: Vec<u8> = full
+        .chunks_exact(48 * 64 * 3)
+        .flat_map(|f| r.resize(f).unwrap())
+        .collect();
+    assert!(cam.read_all_with(small).unwrap() == by_hand);
+    assert!(cam.read_range_with(2..5, small).unwrap() == by_hand[2 * n..5 * n]);
+    // Asking for the stored size is no resize at all.
+    let same = DecodeOptions {
+        size: Some((48, 64)),
+        threads: 1,
+    };
+    assert!(cam.read_all_with(same).unwrap() == full);
 }

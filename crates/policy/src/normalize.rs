@@ -134,9 +134,27 @@ pub struct ImageNorm {
     pub mean: [f32; 3],
     /// Per-channel std of x/255 (ImageNet's).
     pub std: [f32; 3],
+    /// The dataset's `(height, width)` when the policy sees its frames resized to `height ×
+    /// width` (`train --image-size`): videos are resized while they decode, other frames and
+    /// rendered observations of this size with the same bilinear filter. None: not resized.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stored: Option<(usize, usize)>,
 }
 
 impl ImageNorm {
+    /// The size of the frames in the dataset (and of the observations to render).
+    pub fn stored_size(&self) -> (usize, usize) {
+        self.stored.unwrap_or((self.height, self.width))
+    }
+
+    /// How to read the dataset's frames for this policy: at its size, on `threads` decoders.
+    pub fn decode_options(&self, threads: usize) -> demospeedup_data::DecodeOptions {
+        demospeedup_data::DecodeOptions {
+            size: Some((self.height, self.width)),
+            threads,
+        }
+    }
+
     /// Bytes of one frame of every camera (`n · H · W · 3`).
     pub fn frame_bytes(&self) -> usize {
         self.cameras.len() * self.height * self.width * 3
@@ -233,15 +251,25 @@ impl Normalizer {
                     let cam = obs.images.iter().find(|c| camera_matches(&c.name, name)).ok_or_else(|| {
                         format!("observation: expected an image of camera `{name}` (the policy sees it), found none — the runner must render it")
                     })?;
-                    if (cam.height, cam.width) != (img.height, img.width)
-                        || cam.rgb.len() != img.height * img.width * 3
+                    let size = (cam.height, cam.width);
+                    if cam.rgb.len() != size.0 * size.1 * 3
+                        || (size != (img.height, img.width) && size != img.stored_size())
                     {
                         return Err(format!(
-                            "observation camera `{name}`: expected a {}×{} RGB image (the training size), found {}×{}",
-                            img.height, img.width, cam.height, cam.width
+                            "observation camera `{name}`: expected a {}×{} RGB image (the dataset's size), found {}×{} ({} bytes)",
+                            img.stored_size().0, img.stored_size().1, cam.height, cam.width, cam.rgb.len()
                         ));
                     }
-                    px.extend_from_slice(&cam.rgb);
+                    if size == (img.height, img.width) {
+                        px.extend_from_slice(&cam.rgb);
+                    } else {
+                        let mut r = demospeedup_data::Resizer::new(size, (img.height, img.width))
+                            .map_err(|e| format!("observation camera `{name}`: {e}"))?;
+                        px.extend(
+                            r.resize(&cam.rgb)
+                                .map_err(|e| format!("observation camera `{name}`: {e}"))?,
+                        );
+                    }
                 }
                 Some(img.tensor(&px, 1))
             }
@@ -292,7 +320,28 @@ impl Normalizer {
             width,
             mean: IMAGENET_MEAN,
             std: IMAGENET_STD,
+            stored: None,
         });
+        Ok(self)
+    }
+
+    /// The policy sees its cameras resized to `(height, width)` (from the dataset's size, kept
+    /// in [`ImageNorm::stored`]); the dataset's own size undoes a resize.
+    pub fn with_image_size(mut self, size: (usize, usize)) -> Result<Self, PolicyError> {
+        let Some(img) = self.images.as_mut() else {
+            return Err(PolicyError::Input(
+                "an image size without cameras: the policy sees none".into(),
+            ));
+        };
+        if size.0 == 0 || size.1 == 0 {
+            return Err(PolicyError::Input(format!(
+                "image size: expected a height and width ≥ 1, found {}×{}",
+                size.1, size.0
+            )));
+        }
+        let stored = img.stored_size();
+        img.stored = (size != stored).then_some(stored);
+        (img.height, img.width) = size;
         Ok(self)
     }
 

@@ -195,6 +195,25 @@ pub struct Obs {
 /// camera; 50 episodes of 400 frames at 480×640 are 18 GB).
 pub const MAX_IMAGE_BYTES: usize = 12 << 30;
 
+/// How the dataset's camera frames are brought into memory.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LoadOptions {
+    /// Video decoders side by side per camera ([`demospeedup_data::DecodeOptions::threads`]; 0:
+    /// one per core).
+    pub decode_threads: usize,
+    /// The most bytes the frames, at the policy's image size, may take.
+    pub max_image_bytes: usize,
+}
+
+impl Default for LoadOptions {
+    fn default() -> Self {
+        LoadOptions {
+            decode_threads: 0,
+            max_image_bytes: MAX_IMAGE_BYTES,
+        }
+    }
+}
+
 /// A batch of training pairs.
 #[derive(Debug)]
 pub struct Batch {
@@ -226,6 +245,17 @@ impl TrainingData {
         chunk: usize,
         plans: Option<Vec<EpisodePlan>>,
     ) -> Result<Self, PolicyError> {
+        Self::load(ds, norm, chunk, plans, LoadOptions::default())
+    }
+
+    /// [`Self::new`], reading camera frames as `load` says (decoders, memory cap).
+    pub fn load(
+        ds: &Dataset,
+        norm: &Normalizer,
+        chunk: usize,
+        plans: Option<Vec<EpisodePlan>>,
+        load: LoadOptions,
+    ) -> Result<Self, PolicyError> {
         if ds.episodes.is_empty() {
             return Err(PolicyError::file(&ds.root, "no episodes to train on"));
         }
@@ -245,14 +275,16 @@ impl TrainingData {
                 .iter()
                 .map(|e| e.len() * img.frame_bytes())
                 .sum();
-            if bytes > MAX_IMAGE_BYTES {
+            if bytes > load.max_image_bytes {
                 return Err(PolicyError::file(
                     &ds.root,
                     format!(
-                        "cameras [{}]: the images take {:.1} GiB in memory, more than {} GiB; record smaller images (record --width/--height) or fewer episodes",
+                        "cameras [{}]: the images take {} in memory at {}×{}, more than the cap of {}; train at a smaller size (--image-size), on fewer episodes, or raise the cap (--max-image-gib)",
                         img.cameras.join(", "),
-                        bytes as f64 / (1u64 << 30) as f64,
-                        MAX_IMAGE_BYTES >> 30
+                        size_text(bytes),
+                        img.width,
+                        img.height,
+                        size_text(load.max_image_bytes)
                     ),
                 ));
             }
@@ -276,7 +308,7 @@ impl TrainingData {
                 None => None,
             };
             let images = match &norm.images {
-                Some(img) => Some(episode_images(e, img)?),
+                Some(img) => Some(episode_images(e, img, load.decode_threads)?),
                 None => None,
             };
             episodes.push(Prepared {
@@ -419,10 +451,22 @@ impl TrainingData {
     }
 }
 
-/// `[T, n, H, W, 3]` bytes of the normaliser's cameras for one episode.
+/// Bytes as GiB, or MiB under one GiB.
+fn size_text(bytes: usize) -> String {
+    let gib = bytes as f64 / (1u64 << 30) as f64;
+    if gib >= 1.0 {
+        format!("{gib:.1} GiB")
+    } else {
+        format!("{:.2} MiB", bytes as f64 / (1u64 << 20) as f64)
+    }
+}
+
+/// `[T, n, H, W, 3]` bytes of the normaliser's cameras for one episode, at the policy's size
+/// (resized while decoding when the dataset's differs).
 fn episode_images(
     e: &demospeedup_data::Episode,
     img: &crate::normalize::ImageNorm,
+    decode_threads: usize,
 ) -> Result<Vec<u8>, PolicyError> {
     let per = img.height * img.width * 3;
     let mut streams = Vec::with_capacity(img.cameras.len());
@@ -437,21 +481,25 @@ fn episode_images(
                     format!("camera `{name}`: expected (the policy sees it), not found"),
                 )
             })?;
-        if (cam.height, cam.width, cam.len()) != (img.height, img.width, e.len()) {
+        let (h, w) = img.stored_size();
+        if (cam.height, cam.width, cam.len()) != (h, w, e.len()) {
             return Err(PolicyError::file(
                 &e.source,
                 format!(
                     "camera `{name}`: expected {} frames of {}×{}, found {} of {}×{}",
                     e.len(),
-                    img.height,
-                    img.width,
+                    h,
+                    w,
                     cam.len(),
                     cam.height,
                     cam.width
                 ),
             ));
         }
-        streams.push(cam.read_all()?);
+        streams.push(cam.read_all_with(img.decode_options(decode_threads))?);
+    }
+    if streams.len() == 1 {
+        return Ok(streams.pop().expect("one stream"));
     }
     let mut out = Vec::with_capacity(e.len() * per * streams.len());
     for t in 0..e.len() {

@@ -1,11 +1,13 @@
 //! Decode throughput: every frame of one video, by presentation time, to packed RGB24; then
 //! encode throughput: those frames re-encoded with LeRobot's settings (what `export` does).
-//! `cargo run --release -p demospeedup-video --example bench_decode -- FILE [REPEATS]`
-//! (scripts/bench_video.py writes FILE with LeRobot's encoder and times PyAV / torchcodec).
+//! `cargo run --release -p demospeedup-video --example bench_decode -- FILE [REPEATS] [THREADS]`
+//! (scripts/bench_video.py writes FILE with LeRobot's encoder and times PyAV / torchcodec);
+//! THREADS is `DecodeOptions::threads` (0, the default: one decoder per core). With
+//! `BENCH_DECODE_ONLY` set, the encode step is skipped.
 
 use std::time::Instant;
 
-use demospeedup_video::{DecodeOptions, VideoReader, TOLERANCE_S};
+use demospeedup_video::{decode_rgb, DecodeOptions, TOLERANCE_S};
 
 fn main() {
     let mut args = std::env::args().skip(1);
@@ -13,26 +15,36 @@ fn main() {
     let repeats: usize = args
         .next()
         .map_or(5, |r| r.parse().expect("REPEATS: an integer"));
+    let threads: usize = args
+        .next()
+        .map_or(0, |r| r.parse().expect("THREADS: an integer"));
     let path = std::path::Path::new(&file);
     let info = demospeedup_video::probe(path).expect("a video");
     let n = info.frames.expect("a frame count");
     let ts: Vec<f64> = (0..n).map(|k| k as f64 / info.fps).collect();
     let mut rates = Vec::new();
-    let mut last = Vec::new();
+    let mut last = None;
     for _ in 0..repeats {
         let t0 = Instant::now();
-        let mut r = VideoReader::open(path, DecodeOptions::default()).expect("opens");
-        let frames = r.frames_at(&ts, TOLERANCE_S).expect("decodes");
-        assert_eq!(frames.len(), n);
+        let opts = DecodeOptions {
+            size: None,
+            threads,
+        };
+        let frames = decode_rgb(path, &ts, TOLERANCE_S, opts).expect("decodes");
+        assert_eq!(frames.times.len(), n);
         rates.push(n as f64 / t0.elapsed().as_secs_f64());
-        last = frames;
+        last = Some(frames);
     }
     rates.sort_by(f64::total_cmp);
     println!(
-        "{{\"decoder\": \"demospeedup ({})\", \"file\": \"{file}\", \"frames\": {n}, \"size\": \"{}x{}\", \"fps_median\": {:.1}, \"fps_all\": {:?}}}",
+        "{{\"decoder\": \"demospeedup ({}, {threads} threads)\", \"file\": \"{file}\", \"frames\": {n}, \"size\": \"{}x{}\", \"fps_median\": {:.1}, \"fps_all\": {:?}}}",
         info.decoder, info.width, info.height, rates[rates.len() / 2], rates
     );
 
+    if std::env::var_os("BENCH_DECODE_ONLY").is_some() {
+        return;
+    }
+    let last = last.expect("one repeat at least");
     let out = std::env::temp_dir().join(format!("bench_encode_{}.mp4", std::process::id()));
     let t0 = Instant::now();
     let mut w = demospeedup_video::VideoWriter::create(
@@ -43,8 +55,8 @@ fn main() {
         demospeedup_video::EncodeOptions::default(),
     )
     .expect("an encoder");
-    for f in &last {
-        w.push(&f.data).expect("encodes");
+    for f in last.data.chunks_exact(last.height * last.width * 3) {
+        w.push(f).expect("encodes");
     }
     w.finish().expect("finishes");
     let secs = t0.elapsed().as_secs_f64();

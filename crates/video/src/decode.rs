@@ -18,7 +18,8 @@ pub struct DecodeOptions {
     /// Resize to `(height, width)` while converting to RGB (swscale bilinear, as PyAV's
     /// `reformat(width, height)`); `None` keeps the stored size.
     pub size: Option<(usize, usize)>,
-    /// Decoder threads; 0 lets FFmpeg choose (one per core). The pixels do not depend on it.
+    /// Decoders run side by side by [`decode_rgb`], each on its own consecutive part of the
+    /// queried frames and on one thread; 0: one per core. The pixels do not depend on it.
     pub threads: usize,
 }
 
@@ -95,9 +96,12 @@ impl VideoReader {
         };
         let mut ctx = codec::context::Context::from_parameters(st.parameters())
             .map_err(|e| open_err(e.to_string()))?;
+        // One thread per decoder: Debian 12's libdav1d 1.0.0 deadlocked inside `dav1d_send_data`
+        // with its own worker threads (about one run in twenty of the decode benchmark). Cores
+        // are used by decoding parts of an episode side by side instead (`decode_rgb`).
         ctx.set_threading(threading::Config {
             kind: threading::Type::Frame,
-            count: opts.threads,
+            count: 1,
             ..Default::default()
         });
         let id = ctx.id();
@@ -156,43 +160,81 @@ impl VideoReader {
         &self.info
     }
 
+    /// The size frames come out at: the requested one, else the stream's.
+    pub fn out_size(&self) -> (usize, usize) {
+        self.opts
+            .size
+            .unwrap_or((self.info.height, self.info.width))
+    }
+
     /// The frames shown at `timestamps` (seconds, any order, repeats allowed): for each, the
     /// frame whose presentation time lies within `tolerance_s` of it (the nearest if several).
-    /// One seek and one forward pass for the whole set, so ask for an episode's frames at once.
+    /// One seek and one forward pass for the whole set, so ask for an episode's frames at once
+    /// ([`decode_rgb`] does the same on several cores, into one buffer).
     pub fn frames_at(
         &mut self,
         timestamps: &[f64],
         tolerance_s: f64,
     ) -> Result<Vec<Frame>, VideoError> {
+        let targets = self.targets(timestamps)?;
+        let (h, w) = self.out_size();
+        let n = h * w * 3;
+        let mut data = vec![0u8; targets.len() * n];
+        let mut times = vec![0.0; targets.len()];
+        self.read_sorted(&targets, tolerance_s, &mut data, &mut times)?;
+        Ok(timestamps
+            .iter()
+            .map(|t| {
+                let k = targets.partition_point(|x| x < t);
+                Frame {
+                    height: h,
+                    width: w,
+                    data: data[k * n..(k + 1) * n].to_vec(),
+                    time_s: times[k],
+                }
+            })
+            .collect())
+    }
+
+    /// The queries sorted and without repeats (the order a forward pass meets them).
+    fn targets(&self, timestamps: &[f64]) -> Result<Vec<f64>, VideoError> {
         if let Some(bad) = timestamps.iter().find(|t| !t.is_finite()) {
             return Err(self.decode_err("reading frames", format!("a timestamp of {bad}")));
         }
         let mut targets = timestamps.to_vec();
         targets.sort_by(f64::total_cmp);
         targets.dedup();
+        Ok(targets)
+    }
+
+    /// Frame k of sorted, distinct `targets` into `out[k·n..(k+1)·n]` (n bytes a frame at
+    /// [`Self::out_size`]) and its presentation time into `times[k]`: one seek before the first,
+    /// one forward pass (further back if the seek landed past it).
+    fn read_sorted(
+        &mut self,
+        targets: &[f64],
+        tolerance_s: f64,
+        out: &mut [u8],
+        times: &mut [f64],
+    ) -> Result<(), VideoError> {
         if targets.is_empty() {
-            return Ok(Vec::new());
+            return Ok(());
         }
-        let mut found: Vec<Option<Frame>> = vec![None; targets.len()];
+        let mut found: Vec<Option<f64>> = vec![None; targets.len()];
         let mut margin = 0.0;
         loop {
             let from = targets[0] - tolerance_s - margin;
             let at_start = from <= self.start_s;
             self.seek(from)?;
-            match self.scan(&targets, tolerance_s, at_start, &mut found)? {
+            match self.scan(targets, tolerance_s, at_start, &mut found, out)? {
                 Scan::Done => break,
                 Scan::Overshot => margin = if margin == 0.0 { 1.0 } else { margin * 2.0 },
             }
         }
-        Ok(timestamps
-            .iter()
-            .map(|t| {
-                let k = targets.partition_point(|x| x < t);
-                found[k]
-                    .clone()
-                    .expect("every target found or an error returned")
-            })
-            .collect())
+        for (t, f) in times.iter_mut().zip(found) {
+            *t = f.expect("every target found or an error returned");
+        }
+        Ok(())
     }
 
     /// Every frame of the stream in presentation order (for tests and checks; training asks
@@ -200,8 +242,16 @@ impl VideoReader {
     pub fn all_frames(&mut self) -> Result<Vec<Frame>, VideoError> {
         self.seek(self.start_s - 1.0)?;
         let mut out = Vec::new();
+        let (height, width) = self.out_size();
         self.decode_forward(|this, decoded, t| {
-            out.push(this.convert(decoded, t)?);
+            let mut data = vec![0u8; height * width * 3];
+            this.convert_into(decoded, t, &mut data)?;
+            out.push(Frame {
+                height,
+                width,
+                data,
+                time_s: t,
+            });
             Ok(true)
         })?;
         Ok(out)
@@ -277,8 +327,10 @@ impl VideoReader {
         targets: &[f64],
         tol: f64,
         at_start: bool,
-        found: &mut [Option<Frame>],
+        found: &mut [Option<f64>],
+        out: &mut [u8],
     ) -> Result<Scan, VideoError> {
+        let n = out.len() / targets.len();
         let mut next = found
             .iter()
             .position(Option::is_none)
@@ -308,11 +360,10 @@ impl VideoReader {
             }
             let want = targets[next];
             if (t - want).abs() <= tol
-                && found[next]
-                    .as_ref()
-                    .is_none_or(|f| (t - want).abs() < (f.time_s - want).abs())
+                && found[next].is_none_or(|f| (t - want).abs() < (f - want).abs())
             {
-                found[next] = Some(this.convert(decoded, t)?);
+                this.convert_into(decoded, t, &mut out[next * n..(next + 1) * n])?;
+                found[next] = Some(t);
                 if t >= want {
                     next += 1;
                 }
@@ -333,38 +384,48 @@ impl VideoReader {
         Ok(Scan::Done)
     }
 
-    /// The decoded picture as packed RGB24 (PyAV's `to_ndarray(format="rgb24")`: swscale,
-    /// bilinear, no colour-space override).
-    fn convert(&mut self, decoded: &frame::Video, t: f64) -> Result<Frame, VideoError> {
+    /// The decoded picture as packed RGB24 into `dst` (PyAV's `to_ndarray(format="rgb24")`:
+    /// swscale, bilinear, no colour-space override), at [`Self::out_size`].
+    fn convert_into(
+        &mut self,
+        decoded: &frame::Video,
+        t: f64,
+        dst: &mut [u8],
+    ) -> Result<(), VideoError> {
         let (w, h) = (decoded.width(), decoded.height());
-        let (oh, ow) = self
-            .opts
-            .size
-            .map_or((h, w), |(oh, ow)| (oh as u32, ow as u32));
+        let (oh, ow) = self.out_size();
+        if self.opts.size.is_none() && (h as usize, w as usize) != (oh, ow) {
+            return Err(self.decode_err(
+                &format!("the frame at {t:.6} s"),
+                format!("it is {w}×{h}, the stream's header says {ow}×{oh}"),
+            ));
+        }
         let key = (decoded.format(), w, h);
         if self.scaler.as_ref().is_none_or(|s| (s.0, s.1, s.2) != key) {
-            let ctx =
-                scaling::Context::get(key.0, w, h, Pixel::RGB24, ow, oh, scaling::Flags::BILINEAR)
-                    .map_err(|e| self.decode_err("setting up the RGB conversion", e.to_string()))?;
+            let ctx = scaling::Context::get(
+                key.0,
+                w,
+                h,
+                Pixel::RGB24,
+                ow as u32,
+                oh as u32,
+                scaling::Flags::BILINEAR,
+            )
+            .map_err(|e| self.decode_err("setting up the RGB conversion", e.to_string()))?;
             self.scaler = Some((key.0, w, h, ctx, frame::Video::empty()));
         }
         let (_, _, _, scaler, rgb) = self.scaler.as_mut().expect("set above");
         if let Err(e) = scaler.run(decoded, rgb) {
             return Err(self.decode_err("converting to RGB", e.to_string()));
         }
+        // Rows one by one: swscale's picture has padded rows (stride ≥ width · 3).
         let rgb = &self.scaler.as_ref().expect("set above").4;
-        let (stride, row) = (rgb.stride(0), ow as usize * 3);
+        let (stride, row) = (rgb.stride(0), ow * 3);
         let plane = rgb.data(0);
-        let mut data = Vec::with_capacity(row * oh as usize);
-        for r in 0..oh as usize {
-            data.extend_from_slice(&plane[r * stride..r * stride + row]);
+        for (r, out) in dst.chunks_exact_mut(row).take(oh).enumerate() {
+            out.copy_from_slice(&plane[r * stride..r * stride + row]);
         }
-        Ok(Frame {
-            height: oh as usize,
-            width: ow as usize,
-            data,
-            time_s: t,
-        })
+        Ok(())
     }
 
     fn decode_err(&self, what: &str, reason: String) -> VideoError {
@@ -382,6 +443,118 @@ impl VideoReader {
             tolerance_s: tol,
             nearest,
             last,
+        }
+    }
+}
+
+/// Frames packed one after another (`len × height × width × 3` bytes), as training holds them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RgbFrames {
+    /// Rows of every frame.
+    pub height: usize,
+    /// Columns of every frame.
+    pub width: usize,
+    /// The pixels, frame after frame.
+    pub data: Vec<u8>,
+    /// Each frame's presentation time, seconds.
+    pub times: Vec<f64>,
+    /// The stream's stored `(height, width)` (before any resize).
+    pub stored: (usize, usize),
+}
+
+/// Fewest queried frames a decoder working beside others gets: each part pays a seek and the
+/// frames from its keyframe on.
+const MIN_PART: usize = 8;
+
+/// The frames of `file` shown at `timestamps`, as [`VideoReader::frames_at`] finds them, packed in
+/// query order. The sorted queries are cut into up to `opts.threads` consecutive parts, each
+/// decoded by its own reader (its own seek and pass) on its own core straight into its part of
+/// the output; the pixels are the same however many parts.
+pub fn decode_rgb(
+    file: &Path,
+    timestamps: &[f64],
+    tolerance_s: f64,
+    opts: DecodeOptions,
+) -> Result<RgbFrames, VideoError> {
+    let mut first = VideoReader::open(file, opts)?;
+    let targets = first.targets(timestamps)?;
+    let (height, width) = first.out_size();
+    let stored = (first.info.height, first.info.width);
+    let n = height * width * 3;
+    let mut data = vec![0u8; targets.len() * n];
+    advise_huge_pages(&mut data);
+    let mut times = vec![0.0; targets.len()];
+    let cores = match opts.threads {
+        0 => std::thread::available_parallelism().map_or(1, |c| c.get()),
+        t => t,
+    };
+    let parts = cores.min(targets.len() / MIN_PART).max(1);
+    if parts == 1 {
+        first.read_sorted(&targets, tolerance_s, &mut data, &mut times)?;
+    } else {
+        drop(first);
+        let per = targets.len().div_ceil(parts);
+        let results: Vec<Result<(), VideoError>> = std::thread::scope(|scope| {
+            let handles: Vec<_> = targets
+                .chunks(per)
+                .zip(data.chunks_mut(per * n))
+                .zip(times.chunks_mut(per))
+                .map(|((part, out), at)| {
+                    scope.spawn(move || {
+                        VideoReader::open(file, opts)?.read_sorted(part, tolerance_s, out, at)
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("a decoder thread panicked"))
+                .collect()
+        });
+        // The earliest part's error is the one a single pass would have met first.
+        results.into_iter().collect::<Result<Vec<()>, _>>()?;
+    }
+    if targets.len() == timestamps.len() && targets.iter().zip(timestamps).all(|(a, b)| a == b) {
+        return Ok(RgbFrames {
+            height,
+            width,
+            data,
+            times,
+            stored,
+        });
+    }
+    let mut ordered = Vec::with_capacity(timestamps.len() * n);
+    let mut at = Vec::with_capacity(timestamps.len());
+    for t in timestamps {
+        let k = targets.partition_point(|x| x < t);
+        ordered.extend_from_slice(&data[k * n..(k + 1) * n]);
+        at.push(times[k]);
+    }
+    Ok(RgbFrames {
+        height,
+        width,
+        data: ordered,
+        times: at,
+        stored,
+    })
+}
+
+/// Asks the kernel to back a large fresh buffer with huge pages where it allows them
+/// (`transparent_hugepage=madvise`): an episode at 640×480 is hundreds of MB, and faulting it in
+/// 4 KiB at a time costs a fifth of the decode. A hint only: the pixels do not depend on it.
+fn advise_huge_pages(buf: &mut [u8]) {
+    const HUGE: usize = 2 << 20;
+    let start = buf.as_mut_ptr() as usize;
+    let aligned = start.next_multiple_of(HUGE);
+    let end = (start + buf.len()) / HUGE * HUGE;
+    if end > aligned {
+        // SAFETY: the range lies inside `buf`, which this call borrows mutably; madvise with
+        // MADV_HUGEPAGE changes no contents and its failure is harmless.
+        unsafe {
+            libc::madvise(
+                aligned as *mut libc::c_void,
+                end - aligned,
+                libc::MADV_HUGEPAGE,
+            );
         }
     }
 }

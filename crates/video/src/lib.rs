@@ -8,12 +8,14 @@
 
 mod decode;
 mod encode;
+mod resize;
 
 use std::path::PathBuf;
 use std::sync::Once;
 
-pub use decode::{probe, DecodeOptions, VideoInfo, VideoReader};
+pub use decode::{decode_rgb, probe, DecodeOptions, RgbFrames, VideoInfo, VideoReader};
 pub use encode::{EncodeOptions, VideoCodec, VideoWriter};
+pub use resize::Resizer;
 
 /// LeRobot's tolerance between a queried timestamp and the frame's presentation time, seconds.
 pub const TOLERANCE_S: f64 = 1e-4;
@@ -65,6 +67,16 @@ pub enum VideoError {
         nearest: Option<f64>,
         /// The last frame's time when the query lies past the end of the stream.
         last: Option<f64>,
+    },
+    /// Frames could not be resized.
+    #[error("cannot resize {}×{} frames to {}×{}: {reason}", from.1, from.0, to.1, to.0)]
+    Resize {
+        /// `(height, width)` in.
+        from: (usize, usize),
+        /// `(height, width)` out.
+        to: (usize, usize),
+        /// FFmpeg's words, or ours.
+        reason: String,
     },
     /// The encoder refused the settings or a frame.
     #[error("{}: cannot encode: {reason}", file.display())]

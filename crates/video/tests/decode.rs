@@ -5,8 +5,8 @@
 use std::path::{Path, PathBuf};
 
 use demospeedup_video::{
-    probe, DecodeOptions, EncodeOptions, Frame, VideoCodec, VideoError, VideoReader, VideoWriter,
-    TOLERANCE_S,
+    decode_rgb, probe, DecodeOptions, EncodeOptions, Frame, Resizer, VideoCodec, VideoError,
+    VideoReader, VideoWriter, TOLERANCE_S,
 };
 
 fn fixture(name: &str) -> PathBuf {
@@ -127,62 +127,128 @@ fn lerobot_av1_recording_decodes_to_the_frames_lerobot_serves() {
     }
 }
 
+/// Every frame of `file` as PyAV decodes it (`stem_frames.npy`), its times, and its frame size.
+fn pyav_reference(file: &str) -> (Vec<f64>, Vec<u8>, usize) {
+    if file == DATASET_MP4 {
+        let (shape, frames) = npy("dataset_frames.npy");
+        let times = (0..shape[0]).map(|k| k as f64 / 30.0).collect();
+        return (times, frames, shape[1] * shape[2] * 3);
+    }
+    let stem = file.trim_end_matches(".mp4");
+    let (shape, frames) = npy(&format!("{stem}_frames.npy"));
+    (
+        npy_f64(&format!("{stem}_times.npy")),
+        frames,
+        shape[1] * shape[2] * 3,
+    )
+}
+
 #[test]
-fn decoding_is_the_same_on_one_thread_and_many_and_resizes_on_request() {
-    let one = VideoReader::open(
-        &fixture(DATASET_MP4),
-        DecodeOptions {
-            size: None,
-            threads: 1,
-        },
-    )
-    .unwrap()
-    .all_frames()
-    .unwrap();
-    let many = VideoReader::open(
-        &fixture(DATASET_MP4),
-        DecodeOptions {
-            size: None,
-            threads: 4,
-        },
-    )
-    .unwrap()
-    .all_frames()
-    .unwrap();
-    assert_eq!(one, many);
-    let small = VideoReader::open(
-        &fixture(DATASET_MP4),
-        DecodeOptions {
-            size: Some((24, 32)),
-            threads: 0,
-        },
-    )
-    .unwrap()
-    .frames_at(&[5.0 / 30.0], TOLERANCE_S)
-    .unwrap();
-    assert_eq!(
-        (small[0].height, small[0].width, small[0].data.len()),
-        (24, 32, 24 * 32 * 3)
-    );
-    // A 2×2 average of the full frame is close to the bilinear half-size one.
-    let full = &one[5];
-    let mut avg = Vec::new();
-    for r in 0..24 {
-        for c in 0..32 {
-            for ch in 0..3 {
-                let at = |rr: usize, cc: usize| full.data[(rr * 64 + cc) * 3 + ch] as f64;
-                avg.push(
-                    ((at(2 * r, 2 * c)
-                        + at(2 * r + 1, 2 * c)
-                        + at(2 * r, 2 * c + 1)
-                        + at(2 * r + 1, 2 * c + 1))
-                        / 4.0)
-                        .round() as u8,
+fn decoders_side_by_side_give_pyavs_frames_whatever_their_number() {
+    for file in [DATASET_MP4, "h264_bframes.mp4", "hevc_bframes.mp4"] {
+        let (times, want, n) = pyav_reference(file);
+        // 1, 2 and 3 parts (each of ≥ 8 frames), each with its own seek into the B-frames.
+        for threads in [1, 2, 3] {
+            let opts = DecodeOptions {
+                size: None,
+                threads,
+            };
+            let got = decode_rgb(&fixture(file), &times, TOLERANCE_S, opts).unwrap();
+            assert_eq!((got.height * got.width * 3, got.stored), (n, (48, 64)));
+            assert!(
+                got.data == want,
+                "{file}, {threads} decoders: not PyAV's frames"
+            );
+            for (g, t) in got.times.iter().zip(&times) {
+                assert!((g - t).abs() < TOLERANCE_S, "{file}: {g} vs {t}");
+            }
+            // A query past the end is the same error from the last part as from one pass.
+            let mut past = times.clone();
+            past.push(5.0);
+            match decode_rgb(&fixture(file), &past, TOLERANCE_S, opts) {
+                Err(VideoError::NoFrame {
+                    timestamp, last, ..
+                }) => assert_eq!((timestamp, last.is_some()), (5.0, true), "{file}"),
+                other => panic!("{file}: expected NoFrame past the end, got {other:?}"),
+            }
+            // Out of order, with repeats: each query its frame.
+            let order = [13usize, 2, 13, 19, 0, 7];
+            let ask: Vec<f64> = order.iter().map(|&k| times[k]).collect();
+            let got = decode_rgb(&fixture(file), &ask, TOLERANCE_S, opts).unwrap();
+            for (i, &k) in order.iter().enumerate() {
+                assert!(
+                    got.data[i * n..(i + 1) * n] == want[k * n..(k + 1) * n],
+                    "{file}, {threads} decoders: query {i} is not frame {k}"
                 );
             }
         }
     }
-    assert!(psnr(&avg, &small[0].data) > 25.0);
+}
+
+/// Each 2×2 block of packed RGB frames `h × w` averaged (rounded).
+fn box_half(frames: &[u8], h: usize, w: usize) -> Vec<u8> {
+    let mut out = Vec::new();
+    for f in frames.chunks_exact(h * w * 3) {
+        for r in 0..h / 2 {
+            for c in 0..w / 2 {
+                for ch in 0..3 {
+                    let at = |rr: usize, cc: usize| f[(rr * w + cc) * 3 + ch] as u32;
+                    let sum = at(2 * r, 2 * c)
+                        + at(2 * r + 1, 2 * c)
+                        + at(2 * r, 2 * c + 1)
+                        + at(2 * r + 1, 2 * c + 1);
+                    out.push(((sum + 2) / 4) as u8);
+                }
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn resizing_while_decoding_gives_pyavs_resized_frames() {
+    let (times, _, _) = pyav_reference(DATASET_MP4);
+    let (shape, want) = npy("dataset_frames_32x24.npy");
+    assert_eq!(&shape[1..], &[24, 32, 3]);
+    for threads in [1, 2] {
+        let opts = DecodeOptions {
+            size: Some((24, 32)),
+            threads,
+        };
+        let got = decode_rgb(&fixture(DATASET_MP4), &times, TOLERANCE_S, opts).unwrap();
+        assert_eq!((got.height, got.width, got.stored), (24, 32, (48, 64)));
+        // PyAV's `to_ndarray(width=32, height=24)`: swscale's bilinear filter while converting.
+        // Identical to PyAV's `to_ndarray(width=32, height=24)`: the same swscale bilinear
+        // filter while converting from YUV.
+        assert!(
+            got.data == want,
+            "{threads} decoders: not PyAV's resized frames"
+        );
+    }
+    // The same filter on RGB frames (HDF5 cameras, renders): close to a 2×2 average (35 dB
+    // here); the YUV path differs more on these sharp synthetic edges (its chroma is scaled
+    // from the subsampled planes): 26 dB between the two.
+    let full = decode_rgb(
+        &fixture(DATASET_MP4),
+        &times,
+        TOLERANCE_S,
+        DecodeOptions::default(),
+    )
+    .unwrap();
+    let mut r = Resizer::new((48, 64), (24, 32)).unwrap();
+    let small: Vec<u8> = full
+        .data
+        .chunks_exact(48 * 64 * 3)
+        .flat_map(|f| r.resize(f).unwrap())
+        .collect();
+    let box_avg = box_half(&full.data, 48, 64);
+    assert!(psnr(&small, &box_avg) > 33.0);
+    assert!(psnr(&small, &want) > 24.0);
+    assert!(matches!(
+        r.resize(&[0u8; 10]),
+        Err(VideoError::Resize { .. })
+    ));
+    assert!(Resizer::new((48, 64), (0, 32)).is_err());
 }
 
 #[test]

@@ -186,7 +186,11 @@ pub fn run(args: Args) -> Result<()> {
                 Some(o) => bail!("--execution: expected `ensemble` or `chunk`, found `{o}`"),
             };
             // Load once up front so a broken checkpoint is one error, not one per rollout.
-            load_model(Path::new(dir), args.checkpoint, args.device)?;
+            let loaded = load_model(Path::new(dir), args.checkpoint, args.device)?;
+            // A policy trained on resized frames sees renders at the dataset's size, resized
+            // the same way (`Normalizer::observation`).
+            let render_size = loaded.norm.images.as_ref().map(|i| i.stored_size());
+            drop(loaded);
             let poses = object_poses(args.task, args.episodes, args.seed);
             let stride = args.test_time_stride as usize;
             let family = file.family.name();
@@ -215,9 +219,10 @@ pub fn run(args: Args) -> Result<()> {
                 })
             };
             let spec = file.spec;
+            let (height, width) = render_size.unwrap_or((spec.image_height, spec.image_width));
             let camera = (spec.n_cameras > 0).then_some(CameraSpec {
-                width: spec.image_width,
-                height: spec.image_height,
+                width,
+                height,
                 quality: args.quality,
             });
             write_videos(&args, &model, &make, &poses, max_steps, camera)?;

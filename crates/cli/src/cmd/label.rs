@@ -79,6 +79,8 @@ pub struct Args {
     /// Threads for libtorch (default: all cores).
     #[arg(long, value_parser = super::threads)]
     pub threads: Option<i32>,
+    #[command(flatten)]
+    pub image_load: super::ImageLoad,
     /// Label one shard of whole episodes, balanced by frames: `I/N` (0 ≤ I < N), or `auto/N`
     /// with I from `SLURM_ARRAY_TASK_ID` or `JOB_COMPLETION_INDEX`. Writes
     /// `OUT/shards/I-of-N/`; `--merge` with the same flags then writes the labelling.
@@ -276,7 +278,13 @@ pub fn run(args: Args) -> Result<()> {
         Some(a) => a.path().join("samples"),
         None => args.out.join("samples"),
     };
-    let data = TrainingData::new(&setup.ds, &setup.proxy.norm, setup.k, None)?;
+    let data = TrainingData::load(
+        &setup.ds,
+        &setup.proxy.norm,
+        setup.k,
+        None,
+        args.image_load.options(),
+    )?;
     let frames: usize = positions.iter().map(|&p| lengths[p]).sum();
     let pb = crate::progress::bar(frames as u64, "label");
     let mut sampled = Sampled::default();

@@ -115,6 +115,28 @@ pub fn threads(text: &str) -> Result<i32, String> {
     usize_in(text, 1, 1024).map(|v| v as i32)
 }
 
+/// How `train` and `label` bring camera frames into memory (they hold every frame).
+#[derive(clap::Args, Debug, Clone)]
+pub struct ImageLoad {
+    /// Video decoders run side by side per camera, each on its own part of an episode (0: one
+    /// per core). The frames do not depend on it.
+    #[arg(long, default_value_t = 0, value_parser = |s: &str| usize_in(s, 0, 1024))]
+    pub decode_threads: usize,
+    /// The most memory, GiB, the camera frames may take at the policy's image size.
+    #[arg(long, default_value_t = 12.0, value_parser = positive)]
+    pub max_image_gib: f64,
+}
+
+impl ImageLoad {
+    /// The policy crate's options.
+    pub fn options(&self) -> demospeedup_policy::train::LoadOptions {
+        demospeedup_policy::train::LoadOptions {
+            decode_threads: self.decode_threads,
+            max_image_bytes: (self.max_image_gib * (1u64 << 30) as f64) as usize,
+        }
+    }
+}
+
 /// An image size flag, "WxH" (each 1–4096), as (width, height).
 pub fn parse_size(flag: &str, text: &str) -> anyhow::Result<(usize, usize)> {
     text.split_once('x')

@@ -90,6 +90,12 @@ pub struct Args {
     /// from `record --render`). Default: state observations only.
     #[arg(long = "camera")]
     pub cameras: Vec<String>,
+    /// Resize the cameras to "WxH" for the policy (a video while it decodes; evaluation renders
+    /// at the dataset's size and resizes the same way). Default: the dataset's size.
+    #[arg(long, requires = "cameras")]
+    pub image_size: Option<String>,
+    #[command(flatten)]
+    pub image_load: super::ImageLoad,
     /// Start the backbone from these torchvision `resnet18` weights (safetensors of its state
     /// dict); default: from scratch.
     #[arg(long)]
@@ -169,8 +175,12 @@ pub fn run(args: Args) -> Result<()> {
             .episodes
             .first()
             .is_some_and(|e| env_state_of(e).is_some());
-    let norm =
+    let mut norm =
         Normalizer::from_dataset(&ds, use_env, action_norm)?.with_cameras(&ds, &args.cameras)?;
+    if let Some(text) = &args.image_size {
+        let (w, h) = super::parse_size("--image-size", text)?;
+        norm = norm.with_image_size((h, w))?;
+    }
     if args.backbone_weights.is_some() && args.cameras.is_empty() {
         bail!("--backbone-weights: the policy has no cameras (add --camera NAME)");
     }
@@ -197,7 +207,7 @@ pub fn run(args: Args) -> Result<()> {
         (Some(p), true) => Some(p.iter().map(|e| e.walk_observations()).collect()),
         _ => None,
     };
-    let mut data = TrainingData::new(&ds, &norm, chunk, plan_vec)?;
+    let mut data = TrainingData::load(&ds, &norm, chunk, plan_vec, args.image_load.options())?;
     if let Some(f) = walk_frames {
         data = data.with_frames(f)?;
     }
@@ -369,10 +379,12 @@ pub fn run(args: Args) -> Result<()> {
         },
         if use_env { ", env state" } else { "" },
         norm.images.as_ref().map_or(String::new(), |i| format!(
-            ", cameras [{}] {}×{}",
+            ", cameras [{}] {}×{}{}",
             i.cameras.join(", "),
             i.height,
-            i.width
+            i.width,
+            i.stored
+                .map_or(String::new(), |(h, w)| format!(" (resized from {h}×{w})"))
         )),
         steps_run,
         steps_run as f64 / secs.max(1e-9),
@@ -415,6 +427,8 @@ struct TrainToml {
     action_norm: String,
     no_env_state: bool,
     cameras: Vec<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    image_size: Option<String>,
     backbone_weights: Option<PathBuf>,
     lr_backbone: Option<f64>,
     no_rbd: bool,
@@ -447,6 +461,7 @@ impl From<&Args> for TrainToml {
             ),
             no_env_state: a.no_env_state,
             cameras: a.cameras.clone(),
+            image_size: a.image_size.clone(),
             backbone_weights: a.backbone_weights.clone(),
             lr_backbone: a.lr_backbone,
             no_rbd: a.no_rbd,
