@@ -41,12 +41,16 @@ def main():
             t0 = time.perf_counter()
             encode_video_frames(d, path, fps=30)
             print(json.dumps({"encoder": "LeRobot encode_video_frames (PyAV libsvtav1)", "frames": n, "fps": n / (time.perf_counter() - t0)}))
-    for keep in (False, True):  # each frame dropped after conversion, or the episode kept in memory
+    # Each frame dropped after conversion, or the episode kept in memory; then one thread (the
+    # per-core speed of the bundled libdav1d, to compare with ours on one decoder).
+    for keep, one_thread in ((False, False), (True, False), (False, True)):
         results = []
         for _ in range(5):
             t0 = time.perf_counter()
             with av.open(path) as c:
                 s = c.streams.video[0]
+                if one_thread:
+                    s.thread_type, s.thread_count = "NONE", 1
                 kept = []
                 for f in c.decode(s):
                     a = f.to_ndarray(format="rgb24")
@@ -55,7 +59,7 @@ def main():
                 k = len(kept) if keep else s.frames
             results.append(k / (time.perf_counter() - t0))
             del kept
-        print(json.dumps({"decoder": f"PyAV {av.__version__} ({s.codec_context.name})", "episode_in_memory": keep, "frames": k, "fps_median": float(np.median(results)), "fps_all": results}))
+        print(json.dumps({"decoder": f"PyAV {av.__version__} ({s.codec_context.name})", "episode_in_memory": keep, "one_thread": one_thread, "frames": k, "fps_median": float(np.median(results)), "fps_all": results}))
     try:
         from torchcodec.decoders import VideoDecoder
 

@@ -1566,7 +1566,17 @@ fn lerobot_video_record_train_label_export() {
     ];
     let proxy = tmp.path().join("proxy");
     run_ok(
-        &[&["train", "--camera", "observation.images.top"][..], &tiny].concat(),
+        &[
+            &[
+                "train",
+                "--camera",
+                "observation.images.top",
+                "--image-size",
+                "32x24",
+            ][..],
+            &tiny,
+        ]
+        .concat(),
         &[("--dataset", &data), ("--out", &proxy)],
     );
     let label = tmp.path().join("label");
@@ -1684,5 +1694,11 @@ fn lerobot_video_record_train_label_export() {
         err.contains("more than the cap of") && err.contains("--image-size"),
         "{err}"
     );
-    assert!(!tmp.path().join("capped").exists());
+    // Nothing but the folder's marker was written.
+    assert!(!tmp.path().join("capped").join("policy.json").exists());
+    assert!(!tmp
+        .path()
+        .join("capped")
+        .join("normalization.json")
+        .exists());
 }
