@@ -5,6 +5,9 @@ LeRobot's pyav backend does: seek, decode forward, `to_ndarray("rgb24")`) and to
 
     .venv-lerobot/bin/python scripts/bench_video.py OUT_DIR [FRAMES]
     cargo run --release -p demospeedup-video --example bench_decode -- OUT_DIR/episode.mp4
+
+torchcodec loads the system FFmpeg: on Debian 12 its FFmpeg-5 core also needs
+`apt-get install libavdevice59` (scripts/setup.sh does not install it; only this benchmark uses it).
 """
 
 import json
