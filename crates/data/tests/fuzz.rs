@@ -226,6 +226,10 @@ fn mutated_fixtures_never_panic_hang_or_over_allocate() {
     let started = Instant::now();
     let mut failures = Vec::new();
     let (mut total, mut read_ok) = (0, 0);
+    // In a child (below): only the source it was given.
+    let child: Option<usize> = std::env::var("DEMOSPEEDUP_FUZZ_CHILD")
+        .ok()
+        .and_then(|v| v.parse().ok());
     // `DEMOSPEEDUP_FUZZ_ONLY=lerobot,samples`: only the fixtures whose name contains one of these.
     let only: Option<Vec<String>> = std::env::var("DEMOSPEEDUP_FUZZ_ONLY")
         .ok()
@@ -236,6 +240,16 @@ fn mutated_fixtures_never_panic_hang_or_over_allocate() {
             .as_ref()
             .is_some_and(|o| !o.iter().any(|w| name.contains(w.as_str())))
         {
+            continue;
+        }
+        if child.is_some_and(|c| c != si) {
+            continue;
+        }
+        if child.is_none() && is_hdf5(src) {
+            match in_child(si, cases) {
+                Ok((n, ok)) => (total, read_ok) = (total + n, read_ok + ok),
+                Err(e) => failures.push(e),
+            }
             continue;
         }
         let n_files = files(src).len();
@@ -280,6 +294,86 @@ fn mutated_fixtures_never_panic_hang_or_over_allocate() {
         LARGEST.load(Ordering::Relaxed) >> 20
     );
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// True for the HDF5 fixtures (a folder of `.hdf5` episodes, or one `.hdf5` file).
+fn is_hdf5(src: &Path) -> bool {
+    src.extension().is_some_and(|e| e == "hdf5") || src.to_string_lossy().contains("act_hdf5")
+}
+
+/// Runs source `si`'s cases in a child process of this test binary. Debian 12's libhdf5 1.10.8
+/// reads past its buffers on some corrupt object headers (BENCHMARKS.md, "Reader fuzzing"); that
+/// segfaults only when the read crosses into an unmapped page, which depends on the heap's
+/// layout, so one run of the same cases may crash where the next does not (seen once in CI, not
+/// in 31 runs since). A child killed by a signal is run once more: a second crash, a failed case
+/// or a hang fails the test, naming the case; a crash that does not repeat is reported and passes.
+fn in_child(si: usize, cases: usize) -> Result<(usize, usize), String> {
+    let run = || {
+        std::process::Command::new(std::env::current_exe().unwrap())
+            .args([
+                "mutated_fixtures_never_panic_hang_or_over_allocate",
+                "--exact",
+                "--nocapture",
+                "--test-threads=1",
+            ])
+            .env("DEMOSPEEDUP_FUZZ_CHILD", si.to_string())
+            .env("DEMOSPEEDUP_FUZZ_CASES", cases.to_string())
+            .env("DEMOSPEEDUP_FUZZ_VERBOSE", "1")
+            .output()
+            .expect("the test binary runs again")
+    };
+    let last_case = |o: &std::process::Output| {
+        String::from_utf8_lossy(&o.stderr)
+            .lines()
+            .rev()
+            .find(|l| l.starts_with("case "))
+            .unwrap_or("before any case")
+            .to_string()
+    };
+    // The child's summary line: "fuzz: N cases in … (M answered as expected) …".
+    let counts = |o: &std::process::Output| {
+        let text = String::from_utf8_lossy(&o.stderr);
+        let line = text.lines().find(|l| l.starts_with("fuzz: "))?;
+        let n = line
+            .strip_prefix("fuzz: ")?
+            .split(' ')
+            .next()?
+            .parse()
+            .ok()?;
+        let ok = line.split('(').nth(1)?.split(' ').next()?.parse().ok()?;
+        let mib: usize = line.rsplit(' ').nth(1)?.parse().ok()?;
+        LARGEST.fetch_max(mib << 20, Ordering::Relaxed);
+        Some((n, ok))
+    };
+    let first = run();
+    if first.status.success() {
+        return counts(&first).ok_or_else(|| format!("source {si} (child): no summary line"));
+    }
+    let stderr = |o: &std::process::Output| {
+        let text = String::from_utf8_lossy(&o.stderr);
+        let lines: Vec<&str> = text.lines().filter(|l| !l.starts_with("case ")).collect();
+        lines[lines.len().saturating_sub(20)..].join("\n")
+    };
+    if first.status.code().is_some() {
+        return Err(format!("source {si} (child): {}", stderr(&first)));
+    }
+    let second = run();
+    if second.status.success() {
+        eprintln!(
+            "fuzz: source {si}: the child crashed ({}) on {} and passed when run again: libhdf5's layout-dependent fault",
+            first.status,
+            last_case(&first)
+        );
+        return counts(&second).ok_or_else(|| format!("source {si} (child): no summary line"));
+    }
+    Err(format!(
+        "source {si} (child): {} on {}, then {} on {}: {}",
+        first.status,
+        last_case(&first),
+        second.status,
+        last_case(&second),
+        stderr(&second)
+    ))
 }
 
 /// An in-place edit of one episode file.
