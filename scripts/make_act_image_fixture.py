@@ -5,14 +5,13 @@ parity test of crates/policy).
 
 A tiny ACT with one 64×96 camera (ResNet18 backbone from scratch, FrozenBatchNorm2d) and a robot
 state. ResNet18 alone is 45 MB, too much to commit, so its 100 tensors are overwritten with values
-from an integer hash that the Rust test recomputes exactly (`backbone_value`); every other tensor
+from an integer hash that the Rust test recomputes exactly (`fixture_hash.py`); every other tensor
 is saved in `rest.safetensors`, the full state-dict names and shapes in `names.json`, and inputs
 with LeRobot's outputs in `io.safetensors` (eval chunk with latent 0; in training mode with dropout
 0, the CVAE posterior, the chunk and the loss terms from a given latent noise).
 """
 
 import json
-import math
 import os
 
 import torch
@@ -22,33 +21,11 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.policies.act.configuration_act import ACTConfig
 from lerobot.policies.act.modeling_act import ACTPolicy
 
+from fixture_hash import hash_backbone
+
 OUT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "fixtures", "act_lerobot_image")
 os.makedirs(OUT, exist_ok=True)
 H, W, K, LATENT = 64, 96, 5, 8
-
-
-def unit(k: int, i: int) -> float:
-    """A uniform value in [0, 1) from tensor number k and element i (a 32-bit integer hash)."""
-    h = ((i + 1) * 2654435761 + (k + 1) * 40503) % 2**32
-    h ^= h >> 16
-    h = (h * 2246822519) % 2**32
-    h ^= h >> 13
-    return h / 2**32
-
-
-def backbone_value(name: str, shape, k: int):
-    n = math.prod(shape)
-    u = torch.tensor([unit(k, i) for i in range(n)], dtype=torch.float64)
-    if name.endswith("running_var"):
-        v = 1.0 + 0.5 * u
-    elif name.endswith("running_mean") or name.endswith("bias"):
-        v = 0.1 * (2 * u - 1)
-    elif len(shape) == 1:  # batch-norm weight
-        v = 1.0 + 0.2 * (2 * u - 1)
-    else:  # convolution: uniform with kaiming's variance, 2 / fan_in
-        fan_in = math.prod(shape[1:])
-        v = math.sqrt(6.0 / fan_in) * (2 * u - 1)
-    return v.to(torch.float32).reshape(shape)
 
 
 torch.manual_seed(0)
@@ -63,10 +40,7 @@ cfg = ACTConfig(
     pretrained_backbone_weights=None,
 )
 policy = ACTPolicy(cfg)
-backbone = policy.model.backbone.state_dict()
-with torch.no_grad():
-    for k, name in enumerate(sorted(backbone)):
-        backbone[name].copy_(backbone_value(name, tuple(backbone[name].shape), k))
+hash_backbone(policy.model.backbone)
 
 sd = policy.state_dict()
 with open(os.path.join(OUT, "names.json"), "w") as f:

@@ -52,20 +52,11 @@ impl Model {
     pub fn build(vs: &VarStore, family: &FamilyConfig, spec: ActSpec) -> Result<Self, PolicyError> {
         match family {
             FamilyConfig::Act(c) => Ok(Model::Act(Act::new(vs.root() / "model", c, spec)?)),
-            FamilyConfig::Diffusion(c) => {
-                if spec.n_cameras > 0 {
-                    return Err(PolicyError::Input(
-                        "diffusion: camera observations are not built yet (state and env_state only)"
-                            .into(),
-                    ));
-                }
-                Ok(Model::Diffusion(Diffusion::new(
-                    vs.root() / "diffusion",
-                    c,
-                    spec.state_dim + spec.env_state_dim,
-                    spec.action_dim,
-                )?))
-            }
+            FamilyConfig::Diffusion(c) => Ok(Model::Diffusion(Diffusion::new(
+                vs.root() / "diffusion",
+                c,
+                spec,
+            )?)),
         }
     }
 }

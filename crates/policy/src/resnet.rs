@@ -1,9 +1,14 @@
-//! ResNet18 as ACT's image backbone: torchvision's `resnet18(norm_layer=FrozenBatchNorm2d)` up
-//! to `layer4`, as LeRobot wraps it (`IntermediateLayerGetter(..., {"layer4": "feature_map"})`),
-//! so the parameter names under `model.backbone.` and the initialisation are torchvision's.
-//!
-//! Batch norms are frozen (weight, bias, running mean and variance are buffers, never trained),
-//! as in ACT and LeRobot: from scratch they are the identity up to 1/√(1 + ε).
+//! ResNet18 up to `layer4`, the image backbone of both families, with torchvision's
+//! initialisation, in one of two [`Variant`]s:
+//! - ACT's: torchvision's `resnet18(norm_layer=FrozenBatchNorm2d)` as LeRobot wraps it
+//!   (`IntermediateLayerGetter(..., {"layer4": "feature_map"})`), torchvision's names under
+//!   `model.backbone.`. Batch norms are frozen (weight, bias, running mean and variance are
+//!   buffers, never trained), as in ACT and LeRobot: from scratch they are the identity up to
+//!   1/√(1 + ε).
+//! - Diffusion Policy's (LeRobot's `DiffusionRgbEncoder.backbone`): `nn.Sequential` of
+//!   torchvision's children without pool and head, so the stem is `0` (conv1) / `1` (bn1) and the
+//!   stages `4`–`7`; every batch norm replaced by a trained `GroupNorm(C/16, C)`, as Chi et al.
+//!   train from scratch.
 
 use std::collections::HashMap;
 use std::path::Path as FsPath;
@@ -54,36 +59,114 @@ impl Conv {
     }
 }
 
-/// torchvision's `FrozenBatchNorm2d` (ε = 1e-5): four buffers, no trainable parameters.
-#[derive(Debug)]
-struct FrozenBatchNorm {
-    weight: Tensor,
-    bias: Tensor,
-    running_mean: Tensor,
-    running_var: Tensor,
+/// Which backbone: its normalisation layers and its parameter names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Variant {
+    /// ACT's: frozen batch norms, torchvision's names (`conv1`, `bn1`, `layer1`…).
+    FrozenBatchNorm,
+    /// Diffusion Policy's: trained `GroupNorm(C/16, C)`, `nn.Sequential` names (`0`, `1`, `4`…).
+    GroupNorm,
 }
 
-impl FrozenBatchNorm {
-    fn new(p: Path, c: i64) -> Self {
-        let buffer = |name: &str, v: f64| {
-            p.add(
-                name,
-                Tensor::full([c], v, (tch::Kind::Float, p.device())),
-                false,
-            )
-        };
-        Self {
-            weight: buffer("weight", 1.0),
-            bias: buffer("bias", 0.0),
-            running_mean: buffer("running_mean", 0.0),
-            running_var: buffer("running_var", 1.0),
+impl Variant {
+    /// The names of the stem's convolution and norm.
+    fn stem(self) -> (&'static str, &'static str) {
+        match self {
+            Variant::FrozenBatchNorm => ("conv1", "bn1"),
+            Variant::GroupNorm => ("0", "1"),
+        }
+    }
+
+    /// The name of stage `i` (0-based).
+    fn stage(self, i: usize) -> String {
+        match self {
+            Variant::FrozenBatchNorm => format!("layer{}", i + 1),
+            // conv1, bn1, relu, maxpool, then layer1…layer4.
+            Variant::GroupNorm => (i + 4).to_string(),
+        }
+    }
+}
+
+/// A normalisation layer (ε = 1e-5).
+#[derive(Debug)]
+enum Norm {
+    /// torchvision's `FrozenBatchNorm2d`: four buffers, no trainable parameters.
+    Frozen {
+        weight: Tensor,
+        bias: Tensor,
+        running_mean: Tensor,
+        running_var: Tensor,
+    },
+    /// `nn.GroupNorm(C/16, C)`: trained weight (1) and bias (0).
+    Group {
+        weight: Tensor,
+        bias: Tensor,
+        groups: i64,
+    },
+}
+
+impl Norm {
+    fn new(p: Path, c: i64, variant: Variant) -> Self {
+        match variant {
+            Variant::FrozenBatchNorm => {
+                let buffer = |name: &str, v: f64| {
+                    p.add(
+                        name,
+                        Tensor::full([c], v, (tch::Kind::Float, p.device())),
+                        false,
+                    )
+                };
+                Norm::Frozen {
+                    weight: buffer("weight", 1.0),
+                    bias: buffer("bias", 0.0),
+                    running_mean: buffer("running_mean", 0.0),
+                    running_var: buffer("running_var", 1.0),
+                }
+            }
+            Variant::GroupNorm => Norm::Group {
+                weight: p.var("weight", &[c], Init::Const(1.0)),
+                bias: p.var("bias", &[c], Init::Const(0.0)),
+                groups: c / 16,
+            },
         }
     }
 
     fn forward(&self, x: &Tensor) -> Tensor {
-        let scale = &self.weight * (&self.running_var + 1e-5).rsqrt();
-        let shift = &self.bias - &self.running_mean * &scale;
-        x * scale.view([1, -1, 1, 1]) + shift.view([1, -1, 1, 1])
+        match self {
+            Norm::Frozen {
+                weight,
+                bias,
+                running_mean,
+                running_var,
+            } => {
+                let scale = weight * (running_var + 1e-5).rsqrt();
+                let shift = bias - running_mean * &scale;
+                x * scale.view([1, -1, 1, 1]) + shift.view([1, -1, 1, 1])
+            }
+            Norm::Group {
+                weight,
+                bias,
+                groups,
+            } => x.group_norm(*groups, Some(weight), Some(bias), 1e-5, false),
+        }
+    }
+
+    /// Its tensors under their state-dict suffixes.
+    fn tensors(&self) -> Vec<(&'static str, &Tensor)> {
+        match self {
+            Norm::Frozen {
+                weight,
+                bias,
+                running_mean,
+                running_var,
+            } => vec![
+                ("weight", weight),
+                ("bias", bias),
+                ("running_mean", running_mean),
+                ("running_var", running_var),
+            ],
+            Norm::Group { weight, bias, .. } => vec![("weight", weight), ("bias", bias)],
+        }
     }
 }
 
@@ -92,25 +175,25 @@ impl FrozenBatchNorm {
 #[derive(Debug)]
 struct BasicBlock {
     conv1: Conv,
-    bn1: FrozenBatchNorm,
+    bn1: Norm,
     conv2: Conv,
-    bn2: FrozenBatchNorm,
-    downsample: Option<(Conv, FrozenBatchNorm)>,
+    bn2: Norm,
+    downsample: Option<(Conv, Norm)>,
 }
 
 impl BasicBlock {
-    fn new(p: Path, cin: i64, cout: i64, stride: i64) -> Self {
+    fn new(p: Path, cin: i64, cout: i64, stride: i64, v: Variant) -> Self {
         let downsample = (stride != 1 || cin != cout).then(|| {
             (
                 Conv::new(&p / "downsample" / 0, cin, cout, 1, stride, 0),
-                FrozenBatchNorm::new(&p / "downsample" / 1, cout),
+                Norm::new(&p / "downsample" / 1, cout, v),
             )
         });
         Self {
             conv1: Conv::new(&p / "conv1", cin, cout, 3, stride, 1),
-            bn1: FrozenBatchNorm::new(&p / "bn1", cout),
+            bn1: Norm::new(&p / "bn1", cout, v),
             conv2: Conv::new(&p / "conv2", cout, cout, 3, 1, 1),
-            bn2: FrozenBatchNorm::new(&p / "bn2", cout),
+            bn2: Norm::new(&p / "bn2", cout, v),
             downsample,
         }
     }
@@ -130,15 +213,21 @@ impl BasicBlock {
 #[derive(Debug)]
 pub struct ResNet18 {
     conv1: Conv,
-    bn1: FrozenBatchNorm,
+    bn1: Norm,
     layers: Vec<Vec<BasicBlock>>,
-    /// torchvision name → tensor, for loading pretrained weights.
+    variant: Variant,
+    /// State-dict name → tensor, for loading pretrained weights.
     named: Vec<(String, Tensor)>,
 }
 
 impl ResNet18 {
-    /// Builds it under `p` (LeRobot: `model.backbone`).
+    /// ACT's backbone under `p` (LeRobot: `model.backbone`).
     pub fn new(p: Path) -> Self {
+        Self::with_variant(p, Variant::FrozenBatchNorm)
+    }
+
+    /// The given variant under `p` (Diffusion Policy: `diffusion.rgb_encoder.backbone`).
+    pub fn with_variant(p: Path, variant: Variant) -> Self {
         let widths = [64, 128, 256, 512];
         let mut cin = 64;
         let layers = widths
@@ -146,19 +235,21 @@ impl ResNet18 {
             .enumerate()
             .map(|(i, &w)| {
                 let stride = if i == 0 { 1 } else { 2 };
-                let lp = &p / format!("layer{}", i + 1);
+                let lp = &p / variant.stage(i);
                 let blocks = vec![
-                    BasicBlock::new(&lp / 0, cin, w, stride),
-                    BasicBlock::new(&lp / 1, w, w, 1),
+                    BasicBlock::new(&lp / 0, cin, w, stride, variant),
+                    BasicBlock::new(&lp / 1, w, w, 1, variant),
                 ];
                 cin = w;
                 blocks
             })
             .collect();
+        let (conv, norm) = variant.stem();
         let mut net = Self {
-            conv1: Conv::new(&p / "conv1", 3, 64, 7, 2, 3),
-            bn1: FrozenBatchNorm::new(&p / "bn1", 64),
+            conv1: Conv::new(&p / conv, 3, 64, 7, 2, 3),
+            bn1: Norm::new(&p / norm, 64, variant),
             layers,
+            variant,
             named: Vec::new(),
         };
         net.named = net.tensors();
@@ -167,24 +258,17 @@ impl ResNet18 {
 
     fn tensors(&self) -> Vec<(String, Tensor)> {
         let mut out = Vec::new();
-        let mut bn = |prefix: &str, b: &FrozenBatchNorm| {
-            for (n, t) in [
-                ("weight", &b.weight),
-                ("bias", &b.bias),
-                ("running_mean", &b.running_mean),
-                ("running_var", &b.running_var),
-            ] {
+        let mut bn = |prefix: &str, b: &Norm| {
+            for (n, t) in b.tensors() {
                 out.push((format!("{prefix}.{n}"), t.shallow_clone()));
             }
         };
-        let mut convs = vec![(
-            "conv1.weight".to_string(),
-            self.conv1.weight.shallow_clone(),
-        )];
-        bn("bn1", &self.bn1);
+        let (conv, norm) = self.variant.stem();
+        let mut convs = vec![(format!("{conv}.weight"), self.conv1.weight.shallow_clone())];
+        bn(norm, &self.bn1);
         for (i, layer) in self.layers.iter().enumerate() {
             for (j, block) in layer.iter().enumerate() {
-                let pre = format!("layer{}.{j}", i + 1);
+                let pre = format!("{}.{j}", self.variant.stage(i));
                 convs.push((
                     format!("{pre}.conv1.weight"),
                     block.conv1.weight.shallow_clone(),
@@ -225,7 +309,8 @@ impl ResNet18 {
         x
     }
 
-    /// The tensors under their torchvision names (`conv1.weight`, `layer1.0.bn1.running_mean`, …).
+    /// The tensors under their state-dict names (ACT's: torchvision's, `conv1.weight`,
+    /// `layer1.0.bn1.running_mean`, …).
     pub fn named_tensors(&self) -> &[(String, Tensor)] {
         &self.named
     }

@@ -8,6 +8,7 @@ use rand_chacha::ChaCha8Rng;
 use tch::Tensor;
 
 use crate::act::Act;
+use crate::diffusion::vision::Crop;
 use crate::diffusion::Diffusion;
 use crate::error::PolicyError;
 use crate::model::Model;
@@ -97,7 +98,8 @@ fn sample_rng(seed: u64, episode: usize, t: usize, s: usize) -> ChaCha8Rng {
 }
 
 /// `[T, N, K, A]` samples of a Diffusion Policy for episode `e`: each frame's observation
-/// condition repeated for its N samples, `frames_per_batch` frames per sampling run.
+/// condition (cameras encoded once, centre-cropped) repeated for its N samples,
+/// `frames_per_batch` frames per sampling run.
 pub fn sample_diffusion_episode(
     dp: &Diffusion,
     data: &TrainingData,
@@ -108,8 +110,15 @@ pub fn sample_diffusion_episode(
 ) -> Result<ChunkSamples, PolicyError> {
     let (k, a) = (dp.config().horizon, dp.action_dim());
     in_batches(data, e, n, frames_per_batch, (k, a), |frames, o| {
-        let cond = Diffusion::condition(&o.state, o.env_state.as_ref())
-            .repeat_interleave_self_int(n as i64, 0, None);
+        let cond = tch::no_grad(|| {
+            dp.condition(
+                &o.state,
+                o.env_state.as_ref(),
+                o.images.as_ref(),
+                Crop::Centre,
+            )
+        })
+        .repeat_interleave_self_int(n as i64, 0, None);
         let mut rngs: Vec<ChaCha8Rng> = frames
             .flat_map(|t| (0..n).map(move |s| sample_rng(seed, e, t, s)))
             .collect();

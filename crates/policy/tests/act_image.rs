@@ -8,13 +8,13 @@ use std::sync::Arc;
 
 use demospeedup_data::{CameraSource, CameraStream, Dataset, Episode, Matrix};
 use demospeedup_policy::act::{Act, ActConfig, ActSpec, Preset};
-use demospeedup_policy::checkpoint::{load_weights, named_variables, read_tensors, save_tensors};
+use demospeedup_policy::checkpoint::{named_variables, read_tensors, save_tensors};
 use demospeedup_policy::normalize::{ActionNorm, Normalizer};
 use demospeedup_policy::resnet::ResNet18;
 use demospeedup_policy::sample::sample_episode;
 use demospeedup_policy::train::{train, CheckpointDir, TrainConfig, TrainingData};
 mod common;
-use common::{max_diff, tiny_config, torch_rng};
+use common::{backbone_value, max_diff, tiny_config, torch_rng};
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
@@ -49,37 +49,6 @@ fn lerobot_config() -> (ActConfig, ActSpec) {
     (c, image_spec(14, 0, 14, 64, 96))
 }
 
-/// The fixture script's `unit`: a 32-bit integer hash of (tensor number, element) in [0, 1).
-fn unit(k: u64, i: u64) -> f64 {
-    let mut h = ((i + 1) * 2_654_435_761 + (k + 1) * 40_503) % (1 << 32);
-    h ^= h >> 16;
-    h = (h * 2_246_822_519) % (1 << 32);
-    h ^= h >> 13;
-    h as f64 / (1u64 << 32) as f64
-}
-
-/// The fixture script's `backbone_value`.
-fn backbone_value(name: &str, shape: &[i64], k: u64) -> Tensor {
-    let n: i64 = shape.iter().product();
-    let v: Vec<f32> = (0..n as u64)
-        .map(|i| {
-            let u = unit(k, i);
-            let v = if name.ends_with("running_var") {
-                1.0 + 0.5 * u
-            } else if name.ends_with("running_mean") || name.ends_with("bias") {
-                0.1 * (2.0 * u - 1.0)
-            } else if shape.len() == 1 {
-                1.0 + 0.2 * (2.0 * u - 1.0)
-            } else {
-                let fan_in: i64 = shape[1..].iter().product();
-                (6.0 / fan_in as f64).sqrt() * (2.0 * u - 1.0)
-            };
-            v as f32
-        })
-        .collect();
-    Tensor::from_slice(&v).view(shape)
-}
-
 #[test]
 fn image_parameter_names_and_shapes_are_lerobots() {
     let _rng = torch_rng();
@@ -97,27 +66,6 @@ fn image_parameter_names_and_shapes_are_lerobots() {
     assert!(ours.contains_key("model.encoder_img_feat_input_proj.weight"));
 }
 
-/// LeRobot's weights: the saved rest plus the hashed backbone, through one safetensors file.
-fn load_lerobot_image_weights(vs: &mut VarStore, dir: &Path) {
-    let mut all: Vec<(String, Tensor)> = read_tensors(&fixture("rest.safetensors"))
-        .unwrap()
-        .into_iter()
-        .collect();
-    let names: BTreeMap<String, Vec<i64>> =
-        serde_json::from_str(&std::fs::read_to_string(fixture("names.json")).unwrap()).unwrap();
-    let backbone: Vec<(&String, &Vec<i64>)> = names
-        .iter()
-        .filter(|(n, _)| n.starts_with("model.backbone."))
-        .collect();
-    for (k, (name, shape)) in backbone.iter().enumerate() {
-        let short = name.trim_start_matches("model.backbone.");
-        all.push(((*name).clone(), backbone_value(short, shape, k as u64)));
-    }
-    let path = dir.join("all.safetensors");
-    save_tensors(&path, &all).unwrap();
-    load_weights(vs, &path).unwrap();
-}
-
 #[test]
 fn image_forward_matches_lerobot() {
     let _rng = torch_rng();
@@ -125,7 +73,7 @@ fn image_forward_matches_lerobot() {
     let (c, s) = lerobot_config();
     let mut vs = VarStore::new(Device::Cpu);
     let act = Act::new(vs.root() / "model", &c, s).unwrap();
-    load_lerobot_image_weights(&mut vs, dir.path());
+    common::load_hashed_weights(&mut vs, &fixture(""), "model.backbone.", dir.path());
     let io = read_tensors(&fixture("io.safetensors")).unwrap();
     let t = |k: &str| io[k].shallow_clone();
     let pad = t("action_is_pad").to_kind(Kind::Bool);

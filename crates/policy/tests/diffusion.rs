@@ -5,8 +5,12 @@
 
 use std::path::{Path, PathBuf};
 
-use demospeedup_policy::checkpoint::{load_weights, read_tensors};
-use demospeedup_policy::diffusion::{Diffusion, DiffusionConfig, Sampler};
+use std::collections::BTreeMap;
+
+use demospeedup_policy::act::ActSpec;
+use demospeedup_policy::checkpoint::{load_weights, named_variables, read_tensors};
+use demospeedup_policy::diffusion::vision::Crop;
+use demospeedup_policy::diffusion::{Diffusion, DiffusionConfig, Sampler, VisionConfig};
 use demospeedup_policy::normalize::{ActionNorm, Normalizer};
 use demospeedup_policy::sample::sample_diffusion_episode;
 use demospeedup_policy::train::{
@@ -37,9 +41,10 @@ fn lerobot_model(sampler: Sampler) -> (VarStore, Diffusion) {
         num_train_timesteps: 100,
         sampler,
         clip_sample_range: Some(1.0),
+        vision: Default::default(),
     };
     let mut vs = VarStore::new(Device::Cpu);
-    let dp = Diffusion::new(vs.root() / "diffusion", &c, 21, 14).unwrap();
+    let dp = Diffusion::new(vs.root() / "diffusion", &c, spec(14, 7, 14)).unwrap();
     load_weights(&mut vs, &fixture("model.safetensors")).unwrap();
     (vs, dp)
 }
@@ -60,7 +65,7 @@ fn network_loss_and_samplers_match_lerobot() {
         assert!(d < tol, "{what}: max |ours − LeRobot| = {d}");
     };
     let (_vs, dp) = lerobot_model(Sampler::Ddim { steps: 10 });
-    let cond = Diffusion::condition(&t("state"), Some(&t("env_state")));
+    let cond = dp.condition(&t("state"), Some(&t("env_state")), None, Crop::Centre);
     let ab: Vec<f32> = dp.alphas_cumprod().iter().map(|&v| v as f32).collect();
     close("ᾱ", &Tensor::from_slice(&ab), &t("alphas_cumprod"), 1e-6);
     tch::no_grad(|| {
@@ -94,6 +99,116 @@ fn network_loss_and_samplers_match_lerobot() {
     close("DDPM", &out, &t("ddpm_out"), 1e-5);
 }
 
+fn image_fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../fixtures/diffusion_lerobot_image")
+        .join(name)
+}
+
+/// The image fixture's network (scripts/make_diffusion_image_fixture.py): state 14, two 52×75
+/// cameras cropped to 45×70, 4 keypoints, environment state 7, action 14, horizon 8.
+fn lerobot_image_model(scratch: &Path) -> (VarStore, Diffusion) {
+    let c = DiffusionConfig {
+        horizon: 8,
+        down_dims: vec![16, 32],
+        kernel_size: 5,
+        n_groups: 8,
+        diffusion_step_embed_dim: 16,
+        vision: VisionConfig {
+            crop_shape: Some((45, 70)),
+            crop_is_random: true,
+            spatial_softmax_num_keypoints: 4,
+        },
+        ..DiffusionConfig::cpu()
+    };
+    let spec = ActSpec {
+        n_cameras: 2,
+        image_height: 52,
+        image_width: 75,
+        ..spec(14, 7, 14)
+    };
+    let mut vs = VarStore::new(Device::Cpu);
+    let dp = Diffusion::new(vs.root() / "diffusion", &c, spec).unwrap();
+    common::load_hashed_weights(
+        &mut vs,
+        &image_fixture(""),
+        "diffusion.rgb_encoder.backbone.",
+        scratch,
+    );
+    (vs, dp)
+}
+
+#[test]
+fn image_parameter_names_and_shapes_are_lerobots() {
+    let _rng = torch_rng();
+    let dir = tempfile::tempdir().unwrap();
+    let (vs, _dp) = lerobot_image_model(dir.path());
+    let ours: BTreeMap<String, Vec<i64>> = named_variables(&vs)
+        .into_iter()
+        .map(|(n, t)| (n, t.size()))
+        .collect();
+    let theirs: BTreeMap<String, Vec<i64>> =
+        serde_json::from_str(&std::fs::read_to_string(image_fixture("names.json")).unwrap())
+            .unwrap();
+    assert_eq!(ours, theirs);
+    // GroupNorm in the backbone (no running statistics), the keypoint grid saved as a buffer.
+    assert!(ours.contains_key("diffusion.rgb_encoder.backbone.7.1.bn2.weight"));
+    assert!(!ours.contains_key("diffusion.rgb_encoder.backbone.7.1.bn2.running_var"));
+    assert_eq!(ours["diffusion.rgb_encoder.pool.pos_grid"], [6, 2]);
+}
+
+#[test]
+fn camera_encoder_condition_loss_and_sampler_match_lerobot() {
+    let _rng = torch_rng();
+    let dir = tempfile::tempdir().unwrap();
+    let (_vs, dp) = lerobot_image_model(dir.path());
+    let io = read_tensors(&image_fixture("io.safetensors")).unwrap();
+    let t = |k: &str| io[k].shallow_clone();
+    let close = |what: &str, ours: &Tensor, theirs: &Tensor, tol: f64| {
+        assert_eq!(ours.size(), theirs.size(), "{what}");
+        let d = max_diff(ours, theirs);
+        assert!(d < tol, "{what}: max |ours − LeRobot| = {d}");
+    };
+    tch::no_grad(|| {
+        // LeRobot's eval mode: the centre crop (rows 4.., columns 2..: round(2.5) = 2).
+        let cond = dp.condition(
+            &t("state"),
+            Some(&t("env_state")),
+            Some(&t("images")),
+            Crop::Centre,
+        );
+        // [state 14 | top 8 | left 8 | env 7].
+        close(
+            "camera features",
+            &cond.narrow(1, 14, 16),
+            &t("features").view([2, 16]),
+            1e-5,
+        );
+        close("condition", &cond, &t("cond"), 1e-5);
+        let eps = dp.denoise(&t("unet_x"), &t("unet_t"), &cond);
+        close("unet", &eps, &t("unet_out"), 1e-5);
+        let steps: Vec<i64> = Vec::<i64>::try_from(&t("loss_t")).unwrap();
+        let none = Tensor::zeros([2, 8], (Kind::Bool, Device::Cpu));
+        let loss = dp.loss(&t("action"), &cond, &t("loss_eps"), &steps, &none);
+        close("loss", &loss.view([1]), &t("loss"), 1e-5);
+        let mut first = Some(t("ddim_xT"));
+        let out = dp.sample(&cond, &mut |_| first.take().expect("DDIM draws only x_T"));
+        close("DDIM", &out, &t("ddim_out"), 1e-5);
+    });
+}
+
+/// State-only inputs and outputs.
+fn spec(state_dim: usize, env_state_dim: usize, action_dim: usize) -> ActSpec {
+    ActSpec {
+        state_dim,
+        env_state_dim,
+        action_dim,
+        n_cameras: 0,
+        image_height: 0,
+        image_width: 0,
+    }
+}
+
 fn tiny(sampler: Sampler) -> DiffusionConfig {
     DiffusionConfig {
         horizon: 8,
@@ -118,8 +233,7 @@ fn trains_through_the_shared_loop() {
     let dp = Diffusion::new(
         vs.root() / "diffusion",
         &tiny(Sampler::Ddim { steps: 5 }),
-        5,
-        2,
+        ActSpec::of(&norm),
     )
     .unwrap();
     let dir = tempfile::tempdir().unwrap();
@@ -159,7 +273,7 @@ fn samples_follow_their_noise_for_every_sampler() {
     for sampler in [Sampler::Ddim { steps: 4 }, Sampler::Ddpm] {
         tch::manual_seed(1);
         let vs = VarStore::new(Device::Cpu);
-        let dp = Diffusion::new(vs.root() / "diffusion", &tiny(sampler), 5, 2).unwrap();
+        let dp = Diffusion::new(vs.root() / "diffusion", &tiny(sampler), spec(5, 0, 2)).unwrap();
         let cond = Tensor::randn([3, 5], (Kind::Float, Device::Cpu));
         let draw = |seed: u64| {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -198,7 +312,7 @@ fn settings_the_network_cannot_run_are_refused() {
         ),
         (tiny(Sampler::Ddim { steps: 50 }), "sampler.steps"),
     ] {
-        let e = Diffusion::new(vs.root() / "d", &c, 5, 2)
+        let e = Diffusion::new(vs.root() / "d", &c, spec(5, 0, 2))
             .unwrap_err()
             .to_string();
         assert!(e.contains(field), "{e}");
@@ -219,8 +333,7 @@ fn tiny_dp_run(
     let dp = Diffusion::new(
         vs.root() / "diffusion",
         &tiny(Sampler::Ddim { steps: 4 }),
-        5,
-        2,
+        ActSpec::of(&norm),
     )
     .unwrap();
     let ck = CheckpointDir(dir.join("checkpoints"));
@@ -336,8 +449,7 @@ fn samples_do_not_depend_on_the_batching() {
     let dp = Diffusion::new(
         vs.root() / "diffusion",
         &tiny(Sampler::Ddim { steps: 4 }),
-        5,
-        2,
+        ActSpec::of(&norm),
     )
     .unwrap();
     let one = sample_diffusion_episode(&dp, &data, 1, 3, 1, 9).unwrap();

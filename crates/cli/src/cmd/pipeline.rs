@@ -265,9 +265,6 @@ impl Stages {
     pub fn check(&self) -> Result<()> {
         self.image_size()?;
         if self.policy == Family::Diffusion {
-            if self.image_size.is_some() {
-                anyhow::bail!("--image-size: Diffusion Policy takes state observations only so far (drop --image-size or use --policy act)");
-            }
             for (flag, k) in [
                 ("--chunk", Some(self.chunk())),
                 ("--fast-chunk", self.fast_chunk(None)),

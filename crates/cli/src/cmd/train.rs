@@ -4,7 +4,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use demospeedup_data::read_any;
 use demospeedup_policy::act::{ActConfig, ActSpec, Execution, Preset};
-use demospeedup_policy::diffusion::DiffusionConfig;
+use demospeedup_policy::diffusion::{DiffusionConfig, VisionConfig};
 use demospeedup_policy::model::Model;
 use demospeedup_policy::normalize::{env_state_of, ActionNorm, Normalizer};
 use demospeedup_policy::run::{
@@ -17,7 +17,7 @@ use crate::run::{read_json, require, write_json, PlanFile};
 
 #[derive(clap::Args, Clone)]
 pub struct Args {
-    /// Policy family: `act`, or `diffusion` (Diffusion Policy on state observations).
+    /// Policy family: `act`, or `diffusion` (Diffusion Policy).
     #[arg(long, default_value = "act", value_parser = |s: &str| super::parse_kebab::<Family>(s, &super::FAMILIES))]
     pub policy: Family,
     /// Demonstrations (ACT HDF5, LeRobot, robomimic).
@@ -87,7 +87,8 @@ pub struct Args {
     #[arg(long)]
     pub no_env_state: bool,
     /// A camera the policy sees through the ResNet18 backbone (repeat for several; e.g. `top`
-    /// from `record --render`). Default: state observations only.
+    /// from `record --render`). Default: state observations only. Diffusion Policy encodes them
+    /// as LeRobot does: ResNet18 with GroupNorm, a spatial soft-argmax, one encoder for all.
     #[arg(long = "camera")]
     pub cameras: Vec<String>,
     /// Resize the cameras to "WxH" for the policy (a video while it decodes; evaluation renders
@@ -96,6 +97,11 @@ pub struct Args {
     pub image_size: Option<String>,
     #[command(flatten)]
     pub image_load: super::ImageLoad,
+    /// Diffusion Policy: crop each image to this share of its rows and columns (LeRobot's
+    /// `crop_ratio`, ⌊size·ratio⌋; at random places while training, centred otherwise; Chi et
+    /// al. used ≈ 0.9). Default 1: no crop, LeRobot's default.
+    #[arg(long, requires = "cameras", value_parser = |s: &str| s.parse::<f64>().ok().filter(|v| *v > 0.0 && *v <= 1.0).ok_or_else(|| format!("expected a ratio in (0, 1], found `{s}`")))]
+    pub crop_ratio: Option<f64>,
     /// Start the backbone from these torchvision `resnet18` weights (safetensors of its state
     /// dict); default: from scratch.
     #[arg(long)]
@@ -128,9 +134,12 @@ pub fn run(args: Args) -> Result<()> {
     if !diffusion && args.no_ema {
         bail!("--no-ema: ACT trains without a moving average; it is a Diffusion Policy setting");
     }
+    if !diffusion && args.crop_ratio.is_some() {
+        bail!("--crop-ratio: a Diffusion Policy setting (ACT does not crop)");
+    }
     if diffusion {
-        if !args.cameras.is_empty() {
-            bail!("--camera: Diffusion Policy takes state observations only so far");
+        if args.backbone_weights.is_some() {
+            bail!("--backbone-weights: Diffusion Policy's backbone has GroupNorm in place of batch norm (as LeRobot's), so torchvision's pretrained weights do not fit; it trains from scratch");
         }
         if args.kl_weight.is_some() || args.kl_free_bits > 0.0 || args.kl_anneal_steps > 0 {
             bail!("--kl-weight / --kl-free-bits / --kl-anneal-steps: ACT's CVAE settings; Diffusion Policy has no KL term");
@@ -237,6 +246,12 @@ pub fn run(args: Args) -> Result<()> {
                 ActionNorm::Std => 2.0,
                 ActionNorm::TwoStd | ActionNorm::MinMax => 1.0,
             }),
+            vision: VisionConfig {
+                crop_shape: norm.images.as_ref().and_then(|img| {
+                    VisionConfig::crop_for((img.height, img.width), args.crop_ratio.unwrap_or(1.0))
+                }),
+                ..VisionConfig::default()
+            },
             ..DiffusionConfig::preset(args.preset)
         };
         dp.validate()?;
@@ -429,6 +444,8 @@ struct TrainToml {
     cameras: Vec<String>,
     #[serde(skip_serializing_if = "Option::is_none")]
     image_size: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    crop_ratio: Option<f64>,
     backbone_weights: Option<PathBuf>,
     lr_backbone: Option<f64>,
     no_rbd: bool,
@@ -462,6 +479,7 @@ impl From<&Args> for TrainToml {
             no_env_state: a.no_env_state,
             cameras: a.cameras.clone(),
             image_size: a.image_size.clone(),
+            crop_ratio: a.crop_ratio,
             backbone_weights: a.backbone_weights.clone(),
             lr_backbone: a.lr_backbone,
             no_rbd: a.no_rbd,

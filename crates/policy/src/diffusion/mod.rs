@@ -1,15 +1,18 @@
 //! Diffusion Policy (Chi et al.): configuration, the ConditionalUnet1D ([`unet`]), the noise
 //! schedules and samplers ([`scheduler`]), training through the shared loop ([`Trainable`]) and
-//! N-sample chunk prediction. State observations for now (qpos, optionally `env_state`,
-//! `n_obs_steps` 1): the condition is their concatenation, as LeRobot's state-only model.
+//! N-sample chunk prediction. Observations (`n_obs_steps` 1): qpos, optionally cameras through
+//! LeRobot's encoder ([`vision`]) and optionally `env_state`; the condition is their
+//! concatenation in LeRobot's order (state, every camera's features, environment state).
 //!
-//! `train --policy diffusion`, `label` and `eval` run it; cameras are the next step.
+//! `train --policy diffusion`, `label` and `eval` run it.
 
 pub mod policy;
 pub mod scheduler;
 pub mod unet;
+pub mod vision;
 
 pub use policy::DiffusionPolicy;
+pub use vision::Crop;
 
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -17,10 +20,12 @@ use serde::{Deserialize, Serialize};
 use tch::nn::Path;
 use tch::{Device, Kind, Tensor};
 
+use crate::act::ActSpec;
 use crate::error::PolicyError;
 use crate::train::{normals, Batch, FamilyLoss, Trainable};
 use scheduler::{alphas_cumprod, Ddim, Ddpm, Scheduler};
 use unet::{Unet, UnetConfig};
+use vision::RgbEncoder;
 
 /// Which sampler predicts chunks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -56,6 +61,47 @@ pub struct DiffusionConfig {
     pub sampler: Sampler,
     /// x̂₀ is clipped to ±this (normalised action units); none: no clipping.
     pub clip_sample_range: Option<f64>,
+    /// The camera encoder's settings (used when the policy has cameras).
+    #[serde(default, skip_serializing_if = "VisionConfig::is_default")]
+    pub vision: VisionConfig,
+}
+
+/// LeRobot's camera-encoder settings (`crop_shape`, `crop_is_random`,
+/// `spatial_softmax_num_keypoints`; backbone ResNet18 with GroupNorm, not pretrained).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VisionConfig {
+    /// (rows, columns) cut from each image; none: the whole image.
+    pub crop_shape: Option<(usize, usize)>,
+    /// Training crops at a random place (one draw per batch); otherwise centred.
+    pub crop_is_random: bool,
+    /// Keypoint maps of the spatial soft-argmax (features per camera: twice this).
+    pub spatial_softmax_num_keypoints: usize,
+}
+
+impl Default for VisionConfig {
+    /// LeRobot 0.4.4's: no crop, random crops when there is one, 32 keypoints.
+    fn default() -> Self {
+        Self {
+            crop_shape: None,
+            crop_is_random: true,
+            spatial_softmax_num_keypoints: 32,
+        }
+    }
+}
+
+impl VisionConfig {
+    fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+
+    /// LeRobot's `crop_ratio` rule: (⌊rows·ratio⌋, ⌊columns·ratio⌋) for (rows, columns) images;
+    /// none at a ratio of 1 (no crop). Chi et al. cropped 84 to 76 (≈ 0.9).
+    pub fn crop_for((h, w): (usize, usize), ratio: f64) -> Option<(usize, usize)> {
+        (ratio < 1.0).then(|| {
+            let cut = |x: usize| ((x as f64 * ratio) as usize).max(1);
+            (cut(h), cut(w))
+        })
+    }
 }
 
 impl DiffusionConfig {
@@ -71,6 +117,7 @@ impl DiffusionConfig {
             num_train_timesteps: 100,
             sampler: Sampler::Ddim { steps: 10 },
             clip_sample_range: Some(1.0),
+            vision: VisionConfig::default(),
         }
     }
 
@@ -134,6 +181,13 @@ impl DiffusionConfig {
                 "≥ 2",
             ));
         }
+        if self.vision.spatial_softmax_num_keypoints == 0 {
+            return Err(bad(
+                "vision.spatial_softmax_num_keypoints",
+                "0".into(),
+                "≥ 1",
+            ));
+        }
         if let Sampler::Ddim { steps } = self.sampler {
             if steps == 0 || steps > self.num_train_timesteps {
                 return Err(bad(
@@ -147,30 +201,51 @@ impl DiffusionConfig {
     }
 }
 
-/// Diffusion Policy on state observations.
+/// Diffusion Policy.
 #[derive(Debug)]
 pub struct Diffusion {
     unet: Unet,
+    rgb: Option<RgbEncoder>,
     config: DiffusionConfig,
-    action_dim: usize,
+    spec: ActSpec,
     alphas_cumprod: Vec<f64>,
 }
 
 impl Diffusion {
-    /// Builds the network under `p` (LeRobot's prefix: `diffusion`), for `cond_dim` observation
-    /// features (state + env_state widths) and `action_dim` actions.
-    pub fn new(
-        p: Path,
-        config: &DiffusionConfig,
-        cond_dim: usize,
-        action_dim: usize,
-    ) -> Result<Self, PolicyError> {
+    /// Builds the network under `p` (LeRobot's prefix: `diffusion`) for the inputs and outputs
+    /// of `spec` (state, environment state, cameras, actions).
+    pub fn new(p: Path, config: &DiffusionConfig, spec: ActSpec) -> Result<Self, PolicyError> {
         config.validate()?;
+        let rgb = if spec.n_cameras > 0 {
+            let image = (spec.image_height, spec.image_width);
+            if let Some(c) = config.vision.crop_shape {
+                if c.0 < 1 || c.1 < 1 || c.0 > image.0 || c.1 > image.1 {
+                    return Err(PolicyError::Config {
+                        field: "vision.crop_shape".into(),
+                        value: format!("{}×{} (rows × columns)", c.0, c.1),
+                        expected: format!(
+                            "at least 1×1 and at most the images' {}×{}",
+                            image.0, image.1
+                        ),
+                    });
+                }
+            }
+            Some(RgbEncoder::new(
+                &p / "rgb_encoder",
+                image,
+                config.vision.crop_shape,
+                config.vision.spatial_softmax_num_keypoints,
+            ))
+        } else {
+            None
+        };
+        let image_features = rgb.as_ref().map_or(0, |r| r.feature_dim() * spec.n_cameras);
+        let action_dim = spec.action_dim;
         let unet = Unet::new(
             &p / "unet",
             &UnetConfig {
                 action_dim,
-                global_cond_dim: cond_dim,
+                global_cond_dim: spec.state_dim + image_features + spec.env_state_dim,
                 down_dims: config.down_dims.clone(),
                 kernel_size: config.kernel_size,
                 n_groups: config.n_groups,
@@ -180,8 +255,9 @@ impl Diffusion {
         );
         Ok(Self {
             unet,
+            rgb,
             config: config.clone(),
-            action_dim,
+            spec,
             alphas_cumprod: alphas_cumprod(config.num_train_timesteps),
         })
     }
@@ -198,14 +274,54 @@ impl Diffusion {
 
     /// Action width A.
     pub fn action_dim(&self) -> usize {
-        self.action_dim
+        self.spec.action_dim
     }
 
-    /// The observation features `[B, S(+E)]`: the state, then the object state.
-    pub fn condition(state: &Tensor, env_state: Option<&Tensor>) -> Tensor {
-        match env_state {
-            Some(e) => Tensor::cat(&[state, e], -1),
-            None => state.shallow_clone(),
+    /// The observation condition `[B, G]` (LeRobot's `_prepare_global_conditioning`): the state
+    /// `[B, S]`, each camera's features (images `[B, n_cameras, 3, H, W]`, normalised, cropped
+    /// as `crop` says), then the environment state `[B, E]`.
+    ///
+    /// # Panics
+    /// When the policy has cameras and `images` is none.
+    pub fn condition(
+        &self,
+        state: &Tensor,
+        env_state: Option<&Tensor>,
+        images: Option<&Tensor>,
+        crop: Crop,
+    ) -> Tensor {
+        let device = self.device();
+        let mut parts = vec![state.to_device(device)];
+        if let Some(rgb) = &self.rgb {
+            let img = images
+                .expect("a Diffusion Policy with cameras needs images")
+                .to_device(device);
+            let (b, n) = (img.size()[0], img.size()[1]);
+            let features = rgb.forward(&img.flatten(0, 1), crop);
+            // [B·n, F] → [B, n·F]: the cameras' features side by side, in order.
+            parts.push(features.view([b, n * rgb.feature_dim() as i64]));
+        }
+        if let Some(e) = env_state {
+            parts.push(e.to_device(device));
+        }
+        Tensor::cat(&parts, -1)
+    }
+
+    /// A training crop: one random place per batch when the encoder crops at random (drawn
+    /// from `rng`, torchvision's `RandomCrop` range), else centred.
+    fn training_crop(&self, rng: &mut ChaCha8Rng) -> Crop {
+        match &self.rgb {
+            Some(rgb) if self.config.vision.crop_is_random => match rgb.crop() {
+                Some((ch, cw)) => {
+                    let (h, w) = rgb.image();
+                    Crop::At {
+                        top: rng.gen_range(0..=h - ch),
+                        left: rng.gen_range(0..=w - cw),
+                    }
+                }
+                None => Crop::Centre,
+            },
+            _ => Crop::Centre,
         }
     }
 
@@ -227,7 +343,7 @@ impl Diffusion {
         let _g = tch::no_grad_guard();
         let device = self.device();
         let b = cond.size()[0];
-        let shape = [b, self.config.horizon as i64, self.action_dim as i64];
+        let shape = [b, self.config.horizon as i64, self.spec.action_dim as i64];
         let cond = cond.to_device(device);
         let s = self.scheduler();
         let mut x = noise(&shape).to_device(device);
@@ -290,21 +406,25 @@ impl Diffusion {
 
 impl Trainable for Diffusion {
     /// ε-prediction MSE at t ~ U{0..T−1} ([`Diffusion::loss`]). Draws the noise, then the
-    /// timesteps, from `rng`.
-    fn batch_loss(
-        &self,
-        b: &Batch,
-        rng: &mut ChaCha8Rng,
-        _train: bool,
-        _warmup: f64,
-    ) -> FamilyLoss {
+    /// timesteps, then (training, with a random crop) the crop's place, from `rng`.
+    fn batch_loss(&self, b: &Batch, rng: &mut ChaCha8Rng, train: bool, _warmup: f64) -> FamilyLoss {
         let size = b.action.size();
         let (rows, k, a) = (size[0], size[1], size[2]);
         let eps = normals(rng, (rows * k) as usize, a as usize).view([rows, k, a]);
         let t: Vec<i64> = (0..rows)
             .map(|_| rng.gen_range(0..self.config.num_train_timesteps) as i64)
             .collect();
-        let cond = Self::condition(&b.obs.state, b.obs.env_state.as_ref());
+        let crop = if train {
+            self.training_crop(rng)
+        } else {
+            Crop::Centre
+        };
+        let cond = self.condition(
+            &b.obs.state,
+            b.obs.env_state.as_ref(),
+            b.obs.images.as_ref(),
+            crop,
+        );
         let total = self.loss(&b.action, &cond, &eps, &t, &b.action_is_pad);
         let mse = total.double_value(&[]);
         FamilyLoss {

@@ -7,6 +7,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use tch::Device;
 
+use super::vision::Crop;
 use super::Diffusion;
 use crate::execution::{ChunkExecutor, Execution};
 use crate::normalize::Normalizer;
@@ -56,8 +57,8 @@ fn predict(
     seed: u64,
     episode: usize,
 ) -> Result<Vec<f32>, String> {
-    let (state, env, _) = norm.observation(obs)?;
-    let cond = Diffusion::condition(&state, env.as_ref());
+    let (state, env, images) = norm.observation(obs)?;
+    let cond = tch::no_grad(|| dp.condition(&state, env.as_ref(), images.as_ref(), Crop::Centre));
     let mut rng =
         ChaCha8Rng::seed_from_u64(seed ^ (episode as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
     rng.set_stream(obs.step as u64);

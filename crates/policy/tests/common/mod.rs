@@ -33,6 +33,65 @@ pub fn assert_names_and_shapes_match(vs: &tch::nn::VarStore, checkpoint: &std::p
     assert_eq!(ours, theirs);
 }
 
+/// `scripts/fixture_hash.py`'s `unit`: a 32-bit integer hash of (tensor number, element) in
+/// [0, 1).
+fn unit(k: u64, i: u64) -> f64 {
+    let mut h = ((i + 1) * 2_654_435_761 + (k + 1) * 40_503) % (1 << 32);
+    h ^= h >> 16;
+    h = (h * 2_246_822_519) % (1 << 32);
+    h ^= h >> 13;
+    h as f64 / (1u64 << 32) as f64
+}
+
+/// `scripts/fixture_hash.py`'s `backbone_value`: tensor number `k` of a backbone's state dict.
+pub fn backbone_value(name: &str, shape: &[i64], k: u64) -> Tensor {
+    let n: i64 = shape.iter().product();
+    let v: Vec<f32> = (0..n as u64)
+        .map(|i| {
+            let u = unit(k, i);
+            let v = if name.ends_with("running_var") {
+                1.0 + 0.5 * u
+            } else if name.ends_with("running_mean") || name.ends_with("bias") {
+                0.1 * (2.0 * u - 1.0)
+            } else if shape.len() == 1 {
+                1.0 + 0.2 * (2.0 * u - 1.0)
+            } else {
+                let fan_in: i64 = shape[1..].iter().product();
+                (6.0 / fan_in as f64).sqrt() * (2.0 * u - 1.0)
+            };
+            v as f32
+        })
+        .collect();
+    Tensor::from_slice(&v).view(shape)
+}
+
+/// A fixture's weights (`fixture_dir`: `rest.safetensors` and `names.json`): the saved rest
+/// plus the hashed backbone under `prefix` (numbered in sorted-name order, as the script
+/// hashes them), loaded into `vs` through one safetensors file in `scratch`.
+pub fn load_hashed_weights(
+    vs: &mut tch::nn::VarStore,
+    fixture_dir: &std::path::Path,
+    prefix: &str,
+    scratch: &std::path::Path,
+) {
+    use demospeedup_policy::checkpoint::{load_weights, read_tensors, save_tensors};
+    let mut all: Vec<(String, Tensor)> = read_tensors(&fixture_dir.join("rest.safetensors"))
+        .unwrap()
+        .into_iter()
+        .collect();
+    let names: std::collections::BTreeMap<String, Vec<i64>> =
+        serde_json::from_str(&std::fs::read_to_string(fixture_dir.join("names.json")).unwrap())
+            .unwrap();
+    let backbone = names.iter().filter(|(n, _)| n.starts_with(prefix));
+    for (k, (name, shape)) in backbone.enumerate() {
+        let short = name.trim_start_matches(prefix);
+        all.push((name.clone(), backbone_value(short, shape, k as u64)));
+    }
+    let path = scratch.join("all.safetensors");
+    save_tensors(&path, &all).unwrap();
+    load_weights(vs, &path).unwrap();
+}
+
 /// Largest absolute elementwise difference.
 pub fn max_diff(a: &Tensor, b: &Tensor) -> f64 {
     (a - b).abs().max().double_value(&[])
