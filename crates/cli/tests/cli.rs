@@ -507,7 +507,8 @@ fn act_train_label_eval_and_run_are_deterministic() {
 }
 
 /// The main job with Diffusion Policy as proxy and fast policy, tiny: its table, its fast
-/// horizon (half the proxy's, a multiple of 8), and flags it cannot take refused up front.
+/// horizon (half the proxy's, a multiple of 8), a flag it cannot take refused up front, and the
+/// same on the top camera (and `train --crop-ratio`).
 #[test]
 fn diffusion_run_end_to_end() {
     let tmp = tempfile::tempdir().unwrap();
@@ -555,22 +556,70 @@ fn diffusion_run_end_to_end() {
             .as_bool()
             .unwrap()
     );
-    for (extra, needle) in [
-        (&["--chunk", "20"][..], "multiple of 8"),
-        (&["--image-size", "64x48"][..], "state observations"),
-    ] {
-        let o = bin()
-            .args(["run", "--policy", "diffusion"])
-            .args(extra)
-            .arg("--out")
-            .arg(tmp.path().join("bad"))
-            .output()
-            .unwrap();
-        assert!(!o.status.success());
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert!(err.contains(needle), "{err}");
-        assert!(!tmp.path().join("bad").exists());
+    let o = bin()
+        .args(["run", "--policy", "diffusion", "--chunk", "20"])
+        .arg("--out")
+        .arg(tmp.path().join("bad"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("multiple of 8"), "{err}");
+    assert!(!tmp.path().join("bad").exists());
+
+    // On the top camera (LeRobot's encoder): both policies see qpos + the image, and the
+    // evaluations render it every step.
+    let cam = tmp.path().join("camera");
+    let o = run_ok(
+        &[&tiny[..], &["--image-size", "48x40"]].concat(),
+        &[("--assets", &assets), ("--out", &cam)],
+    );
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("on the top camera (48x40)"), "{stdout}");
+    for d in ["proxy", "fast"] {
+        let p = read_json(&cam.join(d).join("policy.json"));
+        assert_eq!(p["spec"]["n_cameras"], 1, "{d}");
+        assert_eq!(p["spec"]["env_state_dim"], 0, "{d}");
     }
+    let m = read_json(&cam.join("eval_demospeedup/metrics.json"));
+    assert_eq!(m["per_episode"].as_array().unwrap().len(), 1);
+    // A crop (LeRobot's crop_ratio): ⌊40·0.9⌋ × ⌊48·0.9⌋; ACT has none.
+    let crop = |policy: &str, out: &str| {
+        bin()
+            .args([
+                "train",
+                "--policy",
+                policy,
+                "--camera",
+                "top",
+                "--crop-ratio",
+                "0.9",
+            ])
+            .args([
+                "--steps",
+                "2",
+                "--batch-size",
+                "4",
+                "--chunk",
+                "16",
+                "--dataset",
+            ])
+            .arg(cam.join("demos"))
+            .arg("--out")
+            .arg(tmp.path().join(out))
+            .output()
+            .unwrap()
+    };
+    let o = crop("diffusion", "cropped");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let p = read_json(&tmp.path().join("cropped/policy.json"));
+    assert_eq!(
+        p["config"]["vision"]["crop_shape"],
+        serde_json::json!([36, 43])
+    );
+    let o = crop("act", "bad-crop");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--crop-ratio"));
+    assert!(!tmp.path().join("bad-crop").exists());
 }
 
 /// The main job on the `top` camera (ResNet18 from scratch, tiny): record with rendering, train
@@ -959,6 +1008,59 @@ fn compare_every_arm_tiny_resumes_and_reports() {
             "nothing written on a refused argument"
         );
     }
+}
+
+/// `compare --policy diffusion` at tiny size: every arm runs with Diffusion Policy as proxy and
+/// fast policy, the fast policies' horizon half the proxy's (a multiple of 8) wherever
+/// geometric consistency would pick K, the proxy's K for `no-geometric`.
+#[test]
+fn compare_diffusion_every_arm_tiny() {
+    let tmp = tempfile::tempdir().unwrap();
+    let assets = assets();
+    let out = tmp.path().join("cmp");
+    run_ok(
+        &[
+            "compare",
+            "--policy",
+            "diffusion",
+            "--episodes",
+            "3",
+            "--style",
+            "scripted",
+            "--chunk",
+            "16",
+            "--proxy-steps",
+            "4",
+            "--fast-steps",
+            "4",
+            "--batch-size",
+            "8",
+            "--samples",
+            "2",
+            "--eval-episodes",
+            "1",
+            "--videos",
+            "0",
+        ],
+        &[("--assets", &assets), ("--out", &out)],
+    );
+    let table = read_json(&out.join("table.json"));
+    let rows = table["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 16);
+    assert!(rows.iter().all(|r| r["policy"] == "diffusion"));
+    for r in rows {
+        let dir = Path::new(r["policy_dir"].as_str().unwrap());
+        let p = read_json(&dir.join("policy.json"));
+        assert_eq!(p["policy"], "diffusion", "{}", r["arm"]);
+        let k = p["config"]["horizon"].as_u64().unwrap();
+        let want = match r["arm"].as_str().unwrap() {
+            "origin" | "origin-high-gain" | "test-time-2x" | "no-geometric" => 16,
+            _ => 8,
+        };
+        assert_eq!(k, want, "{}", r["arm"]);
+    }
+    let md = std::fs::read_to_string(out.join("table.md")).unwrap();
+    assert!(md.contains("· Diffusion Policy ·"), "{md}");
 }
 
 /// `study labels` at tiny size: every proxy variant asked for is trained once, sampled once,

@@ -4,9 +4,7 @@
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
-use demospeedup_data::{CameraSource, CameraStream, Dataset, Episode, Matrix};
 use demospeedup_policy::act::{Act, ActConfig, ActSpec, Preset};
 use demospeedup_policy::checkpoint::{named_variables, read_tensors, save_tensors};
 use demospeedup_policy::normalize::{ActionNorm, Normalizer};
@@ -172,52 +170,9 @@ fn pretrained_backbone_loads_by_torchvision_names() {
 const H: usize = 32;
 const W: usize = 32;
 
-/// Episodes whose only clue to the action is the image: a bright square that moves with time;
-/// the state is constant.
-fn image_dataset(episodes: usize, len: usize) -> Dataset {
-    let eps = (0..episodes)
-        .map(|e| {
-            let (mut st, mut ac, mut px) = (Vec::new(), Vec::new(), Vec::new());
-            for t in 0..len {
-                let x = t as f32 / len as f32;
-                st.extend([0.5, 0.5]);
-                ac.extend([x, 1.0 - x]);
-                let col = (x * (W - 8) as f32) as usize;
-                for r in 0..H {
-                    for c in 0..W {
-                        let on = (12..20).contains(&r) && (col..col + 8).contains(&c);
-                        let v = if on { 230 } else { 20 + e as u8 };
-                        px.extend([v, v / 2, 255 - v]);
-                    }
-                }
-            }
-            Episode {
-                index: e,
-                state: Matrix::new(len, 2, st),
-                action: Matrix::new(len, 2, ac),
-                extra: vec![],
-                cameras: vec![CameraStream {
-                    name: "top".into(),
-                    height: H,
-                    width: W,
-                    frames: len,
-                    source: CameraSource::Memory {
-                        pixels: Arc::new(px),
-                    },
-                    frame_map: None,
-                }],
-                phases: None,
-                source: PathBuf::from(format!("toy/episode_{e}.hdf5")),
-                provenance: None,
-            }
-        })
-        .collect();
-    common::dataset(eps)
-}
-
 #[test]
 fn images_are_normalised_with_imagenet_statistics() {
-    let ds = image_dataset(2, 6);
+    let ds = common::image_dataset(H, W, 2, 6);
     let norm = Normalizer::from_dataset(&ds, false, ActionNorm::Std)
         .unwrap()
         .with_cameras(&ds, &["top".into()])
@@ -258,7 +213,7 @@ fn images_are_normalised_with_imagenet_statistics() {
 fn training_on_images_learns_and_samples() {
     let _rng = torch_rng();
     let dir = tempfile::tempdir().unwrap();
-    let ds = image_dataset(3, 12);
+    let ds = common::image_dataset(H, W, 3, 12);
     let norm = Normalizer::from_dataset(&ds, false, ActionNorm::Std)
         .unwrap()
         .with_cameras(&ds, &["top".into()])

@@ -317,6 +317,35 @@ fn settings_the_network_cannot_run_are_refused() {
             .to_string();
         assert!(e.contains(field), "{e}");
     }
+    // Cameras: a crop larger than the image, and images ResNet18 shrinks to one pixel.
+    let camera = |h, w| ActSpec {
+        n_cameras: 1,
+        image_height: h,
+        image_width: w,
+        ..spec(5, 0, 2)
+    };
+    let cropped = |crop| DiffusionConfig {
+        vision: VisionConfig {
+            crop_shape: Some(crop),
+            ..VisionConfig::default()
+        },
+        ..tiny(Sampler::Ddpm)
+    };
+    for (c, s, needle) in [
+        (
+            cropped((50, 10)),
+            camera(48, 64),
+            "at most the images' 48×64",
+        ),
+        (tiny(Sampler::Ddpm), camera(24, 32), "1×1 feature map"),
+        (cropped((30, 30)), camera(48, 64), "1×1 feature map"),
+    ] {
+        let e = Diffusion::new(vs.root() / "c", &c, s)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(needle), "{e}");
+    }
+    assert!(Diffusion::new(vs.root() / "ok", &tiny(Sampler::Ddpm), camera(24, 40)).is_ok());
 }
 
 /// Trains the tiny network on toy data with `cfg` into `dir`.
@@ -466,4 +495,96 @@ fn samples_do_not_depend_on_the_batching() {
     assert!(d < 1e-5, "frames per batch 1 vs 32: {d}");
     assert_eq!(many.as_slice(), again.as_slice(), "same seed, same samples");
     assert_ne!(many.as_slice(), other.as_slice());
+}
+
+/// On a camera (48×64, cropped to 43×57 at a random place per training batch): it trains through
+/// the shared loop with the backbone's GroupNorm and convolutions moving, validation uses the
+/// centre crop, and its samples see the image (frames differ only by it), whatever the batching.
+#[test]
+fn trains_and_samples_on_images() {
+    let _rng = torch_rng();
+    tch::manual_seed(5);
+    let dir = tempfile::tempdir().unwrap();
+    let ds = common::image_dataset(48, 64, 3, 12);
+    let norm = Normalizer::from_dataset(&ds, false, ActionNorm::MinMax)
+        .unwrap()
+        .with_cameras(&ds, &["top".into()])
+        .unwrap();
+    let data = TrainingData::new(&ds, &norm, 8, None).unwrap();
+    let spec = ActSpec::of(&norm);
+    assert_eq!(
+        (spec.n_cameras, spec.image_height, spec.image_width),
+        (1, 48, 64)
+    );
+    let c = DiffusionConfig {
+        vision: VisionConfig {
+            crop_shape: VisionConfig::crop_for((48, 64), 0.9),
+            spatial_softmax_num_keypoints: 4,
+            ..VisionConfig::default()
+        },
+        ..tiny(Sampler::Ddim { steps: 3 })
+    };
+    assert_eq!(c.vision.crop_shape, Some((43, 57)));
+    let mut vs = VarStore::new(Device::Cpu);
+    let dp = Diffusion::new(vs.root() / "diffusion", &c, spec).unwrap();
+    let before: BTreeMap<String, Tensor> = named_variables(&vs)
+        .into_iter()
+        .map(|(n, t)| (n, t.detach().copy()))
+        .collect();
+    let vars = vs.variables();
+    // The image reaches the condition and the chunk, at the initial weights (the keypoint logits
+    // start small, so the soft-argmax is near uniform; this toy's 30 fast steps flatten it more): the same frame with other pixels (noise)
+    // changes the camera's features, not the state's columns, and the chunk from the same x_T.
+    let o = data.observations(0, 0..1);
+    let images = o.images.unwrap();
+    let cond =
+        |img: &Tensor| tch::no_grad(|| dp.condition(&o.state, None, Some(img), Crop::Centre));
+    let (first, last) = (cond(&images), cond(&images.randn_like()));
+    assert!(
+        first.narrow(1, 0, 2).equal(&last.narrow(1, 0, 2)),
+        "same state"
+    );
+    assert!(max_diff(&first, &last) > 1e-3, "the image features differ");
+    let x_t = Tensor::randn([1, 8, 2], (Kind::Float, Device::Cpu));
+    let chunk = |c: &Tensor| dp.sample(c, &mut |_| x_t.shallow_clone());
+    assert!(max_diff(&chunk(&first), &chunk(&last)) > 1e-5);
+    let cfg = TrainConfig {
+        steps: 30,
+        batch_size: 8,
+        lr: 3e-3,
+        val_fraction: 0.0,
+        val_every: 10,
+        checkpoint_every: 30,
+        seed: 2,
+        ..TrainConfig::default()
+    };
+    let ck = CheckpointDir(dir.path().join("ck"));
+    let st = train(&dp, &mut vs, &data, &cfg, &ck, false, &mut |_| {}).unwrap();
+    let losses: Vec<f64> = st.history.iter().map(|p| p.train_loss).collect();
+    assert!(losses.last() < losses.first(), "{losses:?}");
+    for name in [
+        "diffusion.rgb_encoder.backbone.0.weight",
+        "diffusion.rgb_encoder.backbone.4.0.bn1.weight",
+        "diffusion.rgb_encoder.pool.nets.weight",
+        "diffusion.rgb_encoder.out.weight",
+    ] {
+        assert!(
+            max_diff(&vars[name], &before[name]) > 0.0,
+            "{name} did not train"
+        );
+    }
+    let grid = "diffusion.rgb_encoder.pool.pos_grid";
+    assert!(
+        vars[grid].equal(&before[grid]),
+        "the keypoint grid is a buffer"
+    );
+    let one = sample_diffusion_episode(&dp, &data, 0, 2, 1, 4).unwrap();
+    let many = sample_diffusion_episode(&dp, &data, 0, 2, 12, 4).unwrap();
+    let d = one
+        .as_slice()
+        .iter()
+        .zip(many.as_slice())
+        .map(|(a, b)| (a - b).abs())
+        .fold(0f32, f32::max);
+    assert!(d < 1e-5, "frames per batch 1 vs 12: {d}");
 }

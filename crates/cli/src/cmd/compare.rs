@@ -10,7 +10,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use demospeedup_core::stats::mcnemar_exact;
 use demospeedup_data::write_atomic;
-use demospeedup_policy::run::{Family, Which};
+use demospeedup_policy::run::Which;
 use demospeedup_sim::rollout::wilson_ci95;
 use demospeedup_sim::Task;
 use serde::{Deserialize, Serialize};
@@ -267,6 +267,9 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
     let mut planned = Vec::new();
     let mut films = Vec::new();
     let eval_cost = st.eval_episodes as f64 * 6.0;
+    // The fast policies' K: ACT's by geometric consistency (none here); Diffusion Policy's half
+    // the proxy's horizon, a multiple of 8 for its U-Net, as `run` (48 → 24).
+    let fast_k = st.fast_chunk(None);
     for &seed in &args.seeds {
         let record = st.record(args.task, seed)?;
         let demos = g.add(
@@ -294,7 +297,7 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                     &demos,
                     cells::Labelling {
                         auto_rates,
-                        ..st.labelling(seed, None)
+                        ..st.labelling(seed, fast_k)
                     },
                     &st.assets,
                 );
@@ -342,7 +345,7 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                     r_high,
                     invert,
                 } => {
-                    let req = plan_req(Some(&demos), None, r_low, r_high, invert, None);
+                    let req = plan_req(Some(&demos), None, r_low, r_high, invert, fast_k);
                     Some(add_plan(&mut g, req, 5.0))
                 }
                 Source::EntropyProxyChunk => {
@@ -361,7 +364,7 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                     let labels = label(&mut g);
                     let req = cells::Plan {
                         contacts: Some((demos.clone(), labels)),
-                        ..plan_req(None, None, st.r_low, st.r_high, false, None)
+                        ..plan_req(None, None, st.r_low, st.r_high, false, fast_k)
                     };
                     Some(add_plan(&mut g, req, 100.0))
                 }
@@ -369,7 +372,7 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                     let labels = label(&mut g);
                     let req = cells::Plan {
                         awe: Some(labels),
-                        ..plan_req(Some(&demos), None, st.r_low, st.r_high, false, None)
+                        ..plan_req(Some(&demos), None, st.r_low, st.r_high, false, fast_k)
                     };
                     Some(add_plan(&mut g, req, 20.0))
                 }
@@ -662,7 +665,10 @@ pub fn markdown(pooled: &[Pooled]) -> String {
     let mut t = format!(
         "#### {} · {} · `{}` · seeds {} · {} rollouts per seed\n\n",
         first.task,
-        first.policy.to_uppercase(),
+        match first.policy.as_str() {
+            "diffusion" => "Diffusion Policy".to_string(),
+            other => other.to_uppercase(),
+        },
         first.benchmark,
         seeds(first),
         first.rollouts / first.seeds.len().max(1)
@@ -708,9 +714,6 @@ pub fn run(args: Args) -> Result<()> {
         return report(dir, args.update.as_deref());
     }
     args.stages.check()?;
-    if args.stages.policy != Family::Act {
-        bail!("--policy diffusion: `compare` runs ACT arms only so far (its arms' fast horizons are not yet rounded to the U-Net's multiples of 8); `run --policy diffusion` runs the main experiment");
-    }
     let arms: Vec<String> = if args.arms.is_empty() {
         ARMS.iter().map(|s| s.to_string()).collect()
     } else {

@@ -45,8 +45,7 @@ pub struct Args {
 #[derive(clap::Args, Clone)]
 pub struct Stages {
     /// Policy family of the proxy and every fast policy: `act` or `diffusion` (Diffusion
-    /// Policy, state observations; its defaults: horizon 48 → fast 24, LeRobot's optimiser,
-    /// min–max scaling, EMA).
+    /// Policy; its defaults: horizon 48 → fast 24, LeRobot's optimiser, min–max scaling, EMA).
     #[arg(long, default_value = "act", value_parser = |s: &str| super::parse_kebab::<Family>(s, &super::FAMILIES))]
     pub policy: Family,
     /// Device: `auto` (CUDA when libtorch sees a GPU, else the CPU), `cpu`, `cuda` or `cuda:N`.

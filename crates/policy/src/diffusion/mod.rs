@@ -230,6 +230,15 @@ impl Diffusion {
                     });
                 }
             }
+            // A 1×1 map makes the soft-argmax constant: the camera would carry nothing.
+            let seen = config.vision.crop_shape.unwrap_or(image);
+            if crate::resnet::feature_size(seen.0, seen.1) == (1, 1) {
+                return Err(PolicyError::Config {
+                    field: "image size".into(),
+                    value: format!("{}×{} (rows × columns, after the crop)", seen.0, seen.1),
+                    expected: "more than 32 pixels in rows or columns: ResNet18 shrinks 32 to 1 pixel, and a spatial soft-argmax over a 1×1 feature map is constant".into(),
+                });
+            }
             Some(RgbEncoder::new(
                 &p / "rgb_encoder",
                 image,

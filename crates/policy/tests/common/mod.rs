@@ -153,3 +153,46 @@ pub fn toy_dataset(episodes: usize, len: usize) -> Dataset {
         .collect();
     dataset(eps)
 }
+
+/// Episodes whose only clue to the action is the `top` camera (h × w, h ≥ 20): a bright square
+/// that moves with time; the state is constant.
+pub fn image_dataset(h: usize, w: usize, episodes: usize, len: usize) -> Dataset {
+    let eps = (0..episodes)
+        .map(|e| {
+            let (mut st, mut ac, mut px) = (Vec::new(), Vec::new(), Vec::new());
+            for t in 0..len {
+                let x = t as f32 / len as f32;
+                st.extend([0.5, 0.5]);
+                ac.extend([x, 1.0 - x]);
+                let col = (x * (w - 8) as f32) as usize;
+                for r in 0..h {
+                    for c in 0..w {
+                        let on = (12..20).contains(&r) && (col..col + 8).contains(&c);
+                        let v = if on { 230 } else { 20 + e as u8 };
+                        px.extend([v, v / 2, 255 - v]);
+                    }
+                }
+            }
+            Episode {
+                index: e,
+                state: Matrix::new(len, 2, st),
+                action: Matrix::new(len, 2, ac),
+                extra: vec![],
+                cameras: vec![demospeedup_data::CameraStream {
+                    name: "top".into(),
+                    height: h,
+                    width: w,
+                    frames: len,
+                    source: demospeedup_data::CameraSource::Memory {
+                        pixels: std::sync::Arc::new(px),
+                    },
+                    frame_map: None,
+                }],
+                phases: None,
+                source: PathBuf::from(format!("toy/episode_{e}.hdf5")),
+                provenance: None,
+            }
+        })
+        .collect();
+    dataset(eps)
+}
