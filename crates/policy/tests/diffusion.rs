@@ -533,8 +533,9 @@ fn trains_and_samples_on_images() {
         .collect();
     let vars = vs.variables();
     // The image reaches the condition and the chunk, at the initial weights (the keypoint logits
-    // start small, so the soft-argmax is near uniform; this toy's 30 fast steps flatten it more): the same frame with other pixels (noise)
-    // changes the camera's features, not the state's columns, and the chunk from the same x_T.
+    // start small, so the soft-argmax is near uniform; this toy's 30 fast steps flatten it
+    // more): the same frame with other pixels (noise) changes the camera's features, not the
+    // state's columns, and the chunk from the same x_T.
     let o = data.observations(0, 0..1);
     let images = o.images.unwrap();
     let cond =
