@@ -44,7 +44,7 @@ fn lerobot_model(sampler: Sampler) -> (VarStore, Diffusion) {
         vision: Default::default(),
     };
     let mut vs = VarStore::new(Device::Cpu);
-    let dp = Diffusion::new(vs.root() / "diffusion", &c, spec(14, 7, 14)).unwrap();
+    let dp = Diffusion::new(vs.root() / "diffusion", &c, ActSpec::state(14, 7, 14)).unwrap();
     load_weights(&mut vs, &fixture("model.safetensors")).unwrap();
     (vs, dp)
 }
@@ -125,7 +125,7 @@ fn lerobot_image_model(scratch: &Path) -> (VarStore, Diffusion) {
         n_cameras: 2,
         image_height: 52,
         image_width: 75,
-        ..spec(14, 7, 14)
+        ..ActSpec::state(14, 7, 14)
     };
     let mut vs = VarStore::new(Device::Cpu);
     let dp = Diffusion::new(vs.root() / "diffusion", &c, spec).unwrap();
@@ -197,16 +197,12 @@ fn camera_encoder_condition_loss_and_sampler_match_lerobot() {
     });
 }
 
-/// State-only inputs and outputs.
-fn spec(state_dim: usize, env_state_dim: usize, action_dim: usize) -> ActSpec {
-    ActSpec {
-        state_dim,
-        env_state_dim,
-        action_dim,
-        n_cameras: 0,
-        image_height: 0,
-        image_width: 0,
-    }
+/// Largest |a − b| over two equally long sample arrays.
+fn largest_gap(a: &[f32], b: &[f32]) -> f32 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
 }
 
 fn tiny(sampler: Sampler) -> DiffusionConfig {
@@ -273,7 +269,12 @@ fn samples_follow_their_noise_for_every_sampler() {
     for sampler in [Sampler::Ddim { steps: 4 }, Sampler::Ddpm] {
         tch::manual_seed(1);
         let vs = VarStore::new(Device::Cpu);
-        let dp = Diffusion::new(vs.root() / "diffusion", &tiny(sampler), spec(5, 0, 2)).unwrap();
+        let dp = Diffusion::new(
+            vs.root() / "diffusion",
+            &tiny(sampler),
+            ActSpec::state(5, 0, 2),
+        )
+        .unwrap();
         let cond = Tensor::randn([3, 5], (Kind::Float, Device::Cpu));
         let draw = |seed: u64| {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -312,7 +313,7 @@ fn settings_the_network_cannot_run_are_refused() {
         ),
         (tiny(Sampler::Ddim { steps: 50 }), "sampler.steps"),
     ] {
-        let e = Diffusion::new(vs.root() / "d", &c, spec(5, 0, 2))
+        let e = Diffusion::new(vs.root() / "d", &c, ActSpec::state(5, 0, 2))
             .unwrap_err()
             .to_string();
         assert!(e.contains(field), "{e}");
@@ -322,7 +323,7 @@ fn settings_the_network_cannot_run_are_refused() {
         n_cameras: 1,
         image_height: h,
         image_width: w,
-        ..spec(5, 0, 2)
+        ..ActSpec::state(5, 0, 2)
     };
     let cropped = |crop| DiffusionConfig {
         vision: VisionConfig {
@@ -486,12 +487,7 @@ fn samples_do_not_depend_on_the_batching() {
     let again = sample_diffusion_episode(&dp, &data, 1, 3, 32, 9).unwrap();
     let other = sample_diffusion_episode(&dp, &data, 1, 3, 32, 10).unwrap();
     assert_eq!(one.as_slice().len(), 40 * 3 * 8 * 2);
-    let d = one
-        .as_slice()
-        .iter()
-        .zip(many.as_slice())
-        .map(|(a, b)| (a - b).abs())
-        .fold(0f32, f32::max);
+    let d = largest_gap(one.as_slice(), many.as_slice());
     assert!(d < 1e-5, "frames per batch 1 vs 32: {d}");
     assert_eq!(many.as_slice(), again.as_slice(), "same seed, same samples");
     assert_ne!(many.as_slice(), other.as_slice());
@@ -581,11 +577,6 @@ fn trains_and_samples_on_images() {
     );
     let one = sample_diffusion_episode(&dp, &data, 0, 2, 1, 4).unwrap();
     let many = sample_diffusion_episode(&dp, &data, 0, 2, 12, 4).unwrap();
-    let d = one
-        .as_slice()
-        .iter()
-        .zip(many.as_slice())
-        .map(|(a, b)| (a - b).abs())
-        .fold(0f32, f32::max);
+    let d = largest_gap(one.as_slice(), many.as_slice());
     assert!(d < 1e-5, "frames per batch 1 vs 12: {d}");
 }
