@@ -507,7 +507,8 @@ fn ratio(a: Option<f64>, b: Option<f64>) -> Option<f64> {
     }
 }
 
-/// Paired over (seed, pose): the discordant counts and the lengths where both succeeded.
+/// Paired over (seed, pose) on the seeds both have: the discordant counts and the lengths where
+/// both succeeded.
 struct Pairing {
     only_reference: usize,
     only_arm: usize,
@@ -520,11 +521,16 @@ fn pair(reference: &[&Row], arm: &[&Row]) -> Option<Pairing> {
         only_arm: 0,
         both: Vec::new(),
     };
+    let mut common = 0;
     for r in arm {
-        let o = reference.iter().find(|o| o.seed == r.seed)?;
+        // A seed the reference has not run yet pairs with nothing.
+        let Some(o) = reference.iter().find(|o| o.seed == r.seed) else {
+            continue;
+        };
         if o.lengths.len() != r.lengths.len() {
             return None;
         }
+        common += 1;
         for (x, y) in o.lengths.iter().zip(&r.lengths) {
             match (x, y) {
                 (Some(x), Some(y)) => p.both.push((*x as f64, *y as f64)),
@@ -534,7 +540,7 @@ fn pair(reference: &[&Row], arm: &[&Row]) -> Option<Pairing> {
             }
         }
     }
-    Some(p)
+    (common > 0).then_some(p)
 }
 
 impl Pairing {
@@ -565,10 +571,16 @@ pub fn pool(rows: &[Row]) -> Vec<Pooled> {
                 .flat_map(|r| r.lengths.iter().flatten().map(|&l| l as f64)),
         )
     };
-    let origin_len = pooled_len(&origin);
     keys.iter()
         .map(|(arm, ckpt)| {
             let rs = select(arm, ckpt);
+            // Origin on this arm's seeds only (seeds may not all have run every arm yet).
+            let origin_here: Vec<&Row> = origin
+                .iter()
+                .copied()
+                .filter(|o| rs.iter().any(|r| r.seed == o.seed))
+                .collect();
+            let origin_len = pooled_len(&origin_here);
             let n: usize = rs.iter().map(|r| r.lengths.len()).sum();
             let k: usize = rs.iter().map(|r| r.n_success).sum();
             let len = pooled_len(&rs);
@@ -663,7 +675,7 @@ pub fn markdown(pooled: &[Pooled]) -> String {
             .join(",")
     };
     let mut t = format!(
-        "#### {} · {} · `{}` · seeds {} · {} rollouts per seed\n\n",
+        "#### {} · {} · `{}` · seeds {}{} · {} rollouts per seed\n\n",
         first.task,
         match first.policy.as_str() {
             "diffusion" => "Diffusion Policy".to_string(),
@@ -671,6 +683,11 @@ pub fn markdown(pooled: &[Pooled]) -> String {
         },
         first.benchmark,
         seeds(first),
+        if pooled.iter().any(|p| p.seeds != first.seeds) {
+            " (other arms: as listed)"
+        } else {
+            ""
+        },
         first.rollouts / first.seeds.len().max(1)
     );
     if let Some(p) = premise(pooled) {
@@ -678,13 +695,20 @@ pub fn markdown(pooled: &[Pooled]) -> String {
         t.push_str("\n\n");
     }
     t.push_str("| arm | checkpoint | success [95 % CI] | mean successful length | speed-up (ratio of means) [seed range] | paired speed-up (n) | McNemar p vs origin | vs phase-oracle |\n|---|---|---|---|---|---|---|---|\n");
+    // Arms whose seeds differ from the first's say theirs.
+    let uneven = pooled.iter().any(|p| p.seeds != first.seeds);
     for p in pooled {
+        let arm = if uneven {
+            format!("{} (seeds {})", p.arm, seeds(p))
+        } else {
+            p.arm.clone()
+        };
         let range = p
             .speedup_seed_range
             .map_or(String::new(), |[a, b]| format!(" [{a:.2}, {b:.2}]"));
         t.push_str(&format!(
             "| {} | {} | {:.2} [{:.2}, {:.2}] | {} | {}×{range} | {}× ({}) | {} | {} |\n",
-            p.arm,
+            arm,
             p.checkpoint,
             p.success_rate,
             p.success_ci95[0],
@@ -1007,6 +1031,26 @@ mod tests {
         assert_eq!(fast.mcnemar_p_vs_phase_oracle, None);
         let [lo, hi] = fast.speedup_seed_range.unwrap();
         assert!((lo - 250.0 / 95.0).abs() < 1e-12 && (hi - 1200.0 / 350.0).abs() < 1e-12);
+    }
+
+    /// An arm that has run on fewer seeds than Origin is compared with Origin on its seeds.
+    #[test]
+    fn arms_on_fewer_seeds_compare_on_their_own() {
+        let rows = vec![
+            row("origin", 0, &[Some(300), Some(200)]),
+            row("origin", 1, &[Some(500), None]),
+            row("fast", 0, &[Some(100), None]),
+        ];
+        let p = pool(&rows);
+        let fast = &p[1];
+        assert_eq!(fast.seeds, [0]);
+        // Origin's seed 0 only: 250 / 100, not 1000/3 / 100.
+        assert!((fast.speedup_ratio_of_means.unwrap() - 2.5).abs() < 1e-12);
+        // Paired on seed 0: origin alone on pose 1 → b 1, c 0: p = 1.
+        assert_eq!((fast.paired_n, fast.mcnemar_p_vs_origin), (1, Some(1.0)));
+        let md = markdown(&p);
+        assert!(md.contains("| fast (seeds 0) |") && md.contains("| origin (seeds 0,1) |"));
+        assert!(md.contains("seeds 0,1 (other arms: as listed)"), "{md}");
     }
 
     #[test]
