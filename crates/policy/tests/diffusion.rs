@@ -29,9 +29,10 @@ fn fixture(name: &str) -> PathBuf {
         .join(name)
 }
 
-/// The fixture's network: state 14 + environment state 7, action 14, horizon 8, widths 16/32.
-fn lerobot_model(sampler: Sampler) -> (VarStore, Diffusion) {
-    let c = DiffusionConfig {
+/// Both fixture scripts' U-Net: horizon 8, widths 16/32, kernel 5, 8 groups, step embedding 16,
+/// FiLM scale, T 100, x̂₀ clipped to ±1, no crop.
+fn lerobot_config(sampler: Sampler) -> DiffusionConfig {
+    DiffusionConfig {
         horizon: 8,
         down_dims: vec![16, 32],
         kernel_size: 5,
@@ -42,7 +43,12 @@ fn lerobot_model(sampler: Sampler) -> (VarStore, Diffusion) {
         sampler,
         clip_sample_range: Some(1.0),
         vision: Default::default(),
-    };
+    }
+}
+
+/// The fixture's network: state 14 + environment state 7, action 14, horizon 8, widths 16/32.
+fn lerobot_model(sampler: Sampler) -> (VarStore, Diffusion) {
+    let c = lerobot_config(sampler);
     let mut vs = VarStore::new(Device::Cpu);
     let dp = Diffusion::new(vs.root() / "diffusion", &c, ActSpec::state(14, 7, 14)).unwrap();
     load_weights(&mut vs, &fixture("model.safetensors")).unwrap();
@@ -109,17 +115,12 @@ fn image_fixture(name: &str) -> PathBuf {
 /// cameras cropped to 45×70, 4 keypoints, environment state 7, action 14, horizon 8.
 fn lerobot_image_model(scratch: &Path) -> (VarStore, Diffusion) {
     let c = DiffusionConfig {
-        horizon: 8,
-        down_dims: vec![16, 32],
-        kernel_size: 5,
-        n_groups: 8,
-        diffusion_step_embed_dim: 16,
         vision: VisionConfig {
             crop_shape: Some((45, 70)),
             crop_is_random: true,
             spatial_softmax_num_keypoints: 4,
         },
-        ..DiffusionConfig::cpu()
+        ..lerobot_config(Sampler::Ddim { steps: 10 })
     };
     let spec = ActSpec {
         n_cameras: 2,

@@ -674,6 +674,8 @@ pub fn markdown(pooled: &[Pooled]) -> String {
             .collect::<Vec<_>>()
             .join(",")
     };
+    // Arms whose seeds differ from the first's say theirs.
+    let uneven = pooled.iter().any(|p| p.seeds != first.seeds);
     let mut t = format!(
         "#### {} · {} · `{}` · seeds {}{} · {} rollouts per seed\n\n",
         first.task,
@@ -683,7 +685,7 @@ pub fn markdown(pooled: &[Pooled]) -> String {
         },
         first.benchmark,
         seeds(first),
-        if pooled.iter().any(|p| p.seeds != first.seeds) {
+        if uneven {
             " (other arms: as listed)"
         } else {
             ""
@@ -695,8 +697,6 @@ pub fn markdown(pooled: &[Pooled]) -> String {
         t.push_str("\n\n");
     }
     t.push_str("| arm | checkpoint | success [95 % CI] | mean successful length | speed-up (ratio of means) [seed range] | paired speed-up (n) | McNemar p vs origin | vs phase-oracle |\n|---|---|---|---|---|---|---|---|\n");
-    // Arms whose seeds differ from the first's say theirs.
-    let uneven = pooled.iter().any(|p| p.seeds != first.seeds);
     for p in pooled {
         let arm = if uneven {
             format!("{} (seeds {})", p.arm, seeds(p))
