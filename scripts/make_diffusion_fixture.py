@@ -14,6 +14,12 @@ down_dims 16/32) is built by LeRobot with seed 0 and saved as `model.safetensors
 - `ddpm_xT`, `ddpm_noise`, `ddpm_out`: a full DDPM generation (100 steps) whose per-step noise
   is recorded (diffusers' `randn_tensor` replaced by the recorded draws, in order);
 - `alphas_cumprod`: the scheduler's ᾱ (float32, as diffusers keeps it).
+
+It also writes fixtures/diffusion_lerobot_obs2/, the same network with `n_obs_steps` 2 (its
+condition sees two steps, its window of 8 actions starts one step back): `state`/`env_state`
+`[B, 2, ·]`, `cond` (`_prepare_global_conditioning`), `unet_out`, the masked loss (padding
+before frame 0 included) and a DDIM generation, whole (`ddim_out`) and as `generate_actions`
+keeps it (`ddim_actions`, from the current step on).
 """
 
 import os
@@ -31,14 +37,14 @@ os.makedirs(OUT, exist_ok=True)
 B, K, A, S, E = 3, 8, 14, 14, 7
 
 
-def config(scheduler, steps, mask):
+def config(scheduler, steps, mask, n_obs=1):
     return DiffusionConfig(
         input_features={
             "observation.state": PolicyFeature(type=FeatureType.STATE, shape=(S,)),
             "observation.environment_state": PolicyFeature(type=FeatureType.ENV, shape=(E,)),
         },
         output_features={"action": PolicyFeature(type=FeatureType.ACTION, shape=(A,))},
-        n_obs_steps=1, horizon=K, n_action_steps=K, drop_n_last_frames=0,
+        n_obs_steps=n_obs, horizon=K, n_action_steps=K - n_obs + 1, drop_n_last_frames=0,
         down_dims=(16, 32), kernel_size=5, n_groups=8, diffusion_step_embed_dim=16,
         use_film_scale_modulation=True, noise_scheduler_type=scheduler, num_train_timesteps=100,
         num_inference_steps=steps, clip_sample=True, clip_sample_range=1.0,
@@ -120,3 +126,51 @@ save_file(
     os.path.join(OUT, "io.safetensors"),
 )
 print("wrote", OUT, {k: tuple(v.shape) for k, v in weights.items()} if os.environ.get("VERBOSE") else len(weights), "tensors")
+
+
+# n_obs_steps 2, its own weights and inputs.
+OUT2 = OUT + "_obs2"
+os.makedirs(OUT2, exist_ok=True)
+torch.manual_seed(2)
+policy2 = DiffusionPolicy(config("DDIM", 10, True, n_obs=2))
+weights2 = {k: v.contiguous() for k, v in policy2.state_dict().items()}
+save_file(weights2, os.path.join(OUT2, "model.safetensors"))
+policy2.eval()
+g = torch.Generator().manual_seed(3)
+state2 = torch.randn(B, 2, S, generator=g)
+env2 = torch.randn(B, 2, E, generator=g)
+action2 = torch.randn(B, K, A, generator=g).clamp(-1, 1)
+pad2 = torch.zeros(B, K, dtype=torch.bool)
+pad2[0, 0] = True  # a first frame: the step before it is padding
+pad2[2, 6:] = True
+batch2 = {
+    "observation.state": state2,
+    "observation.environment_state": env2,
+    "action": action2,
+    "action_is_pad": pad2,
+}
+with torch.no_grad():
+    cond2 = policy2.diffusion._prepare_global_conditioning(batch2)
+    unet_x2 = torch.randn(B, K, A, generator=g)
+    unet_out2 = policy2.diffusion.unet(unet_x2, unet_t, global_cond=cond2)
+    loss_eps2 = torch.randn(B, K, A, generator=g)
+    real_randn, real_randint = torch.randn, torch.randint
+    torch.randn = lambda *a, **k: loss_eps2.clone()
+    torch.randint = lambda *a, **k: loss_t.clone()
+    try:
+        loss_masked2, _ = policy2.forward(batch2)
+    finally:
+        torch.randn, torch.randint = real_randn, real_randint
+    ddim_xT2 = torch.randn(B, K, A, generator=g)
+    ddim_out2 = policy2.diffusion.conditional_sample(B, global_cond=cond2, noise=ddim_xT2)
+    ddim_actions2 = policy2.diffusion.generate_actions(batch2, noise=ddim_xT2)
+save_file(
+    {k: v.contiguous() for k, v in {
+        "state": state2, "env_state": env2, "action": action2, "action_is_pad": pad2.to(torch.uint8),
+        "cond": cond2, "unet_x": unet_x2, "unet_t": unet_t, "unet_out": unet_out2,
+        "loss_eps": loss_eps2, "loss_t": loss_t, "loss_masked": loss_masked2.reshape(1),
+        "ddim_xT": ddim_xT2, "ddim_out": ddim_out2, "ddim_actions": ddim_actions2,
+    }.items()},
+    os.path.join(OUT2, "io.safetensors"),
+)
+print("wrote", OUT2, len(weights2), "tensors")

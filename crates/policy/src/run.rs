@@ -96,11 +96,20 @@ impl FamilyConfig {
         }
     }
 
-    /// The predicted chunk's length K (Diffusion: its horizon).
+    /// The predicted chunk's length K from the current step on (Diffusion: its horizon less
+    /// the To − 1 past steps of its window).
     pub fn chunk_size(&self) -> usize {
         match self {
             FamilyConfig::Act(c) => c.chunk_size,
-            FamilyConfig::Diffusion(c) => c.horizon,
+            FamilyConfig::Diffusion(c) => c.chunk(),
+        }
+    }
+
+    /// Past observation steps the policy sees (Diffusion's To − 1; ACT: none).
+    pub fn history(&self) -> usize {
+        match self {
+            FamilyConfig::Act(_) => 0,
+            FamilyConfig::Diffusion(c) => c.history(),
         }
     }
 }

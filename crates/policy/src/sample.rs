@@ -41,7 +41,8 @@ pub fn sample_episode(
     );
     let kind = act.kind();
     let _g = tch::no_grad_guard();
-    in_batches(data, e, n, frames_per_batch, (k, a), |frames, o| {
+    in_batches(data, e, n, frames_per_batch, (k, a), |frames, mut window| {
+        let o = window.pop().expect("the current step");
         let cast = |x: Option<&Tensor>| x.map(|x| x.to_kind(kind));
         // The observation tokens (backbone included) once per frame, shared by its N latents.
         let tokens = act.observe(
@@ -58,15 +59,16 @@ pub fn sample_episode(
 }
 
 /// The sampling loop every family shares: episode `e`'s frames `frames_per_batch` at a time,
-/// `chunks(frames, observations)` giving `[frames × n, K, A]` chunks (frame-major), gathered on
-/// the host as `[T, N, K, A]`.
+/// `chunks(frames, observation window)` giving `[frames × n, K, A]` chunks (frame-major),
+/// gathered on the host as `[T, N, K, A]`. The window is the data's history steps, oldest
+/// first, then the frames' own observations ([`TrainingData::observation_window`]).
 fn in_batches(
     data: &TrainingData,
     e: usize,
     n: usize,
     frames_per_batch: usize,
     (k, a): (usize, usize),
-    mut chunks: impl FnMut(std::ops::Range<usize>, crate::train::Obs) -> Tensor,
+    mut chunks: impl FnMut(std::ops::Range<usize>, Vec<crate::train::Obs>) -> Tensor,
 ) -> Result<ChunkSamples, PolicyError> {
     if n == 0 || frames_per_batch == 0 {
         return Err(PolicyError::Input(format!(
@@ -78,7 +80,7 @@ fn in_batches(
     let mut t0 = 0;
     while t0 < len {
         let t1 = (t0 + frames_per_batch).min(len);
-        let chunk = chunks(t0..t1, data.observations(e, t0..t1));
+        let chunk = chunks(t0..t1, data.observation_window(e, t0..t1));
         debug_assert_eq!(chunk.size()[0], ((t1 - t0) * n) as i64);
         out.extend(Vec::<f32>::try_from(
             chunk.flatten(0, -1).to_device(tch::Device::Cpu),
@@ -97,9 +99,12 @@ fn sample_rng(seed: u64, episode: usize, t: usize, s: usize) -> ChaCha8Rng {
     r
 }
 
-/// `[T, N, K, A]` samples of a Diffusion Policy for episode `e`: each frame's observation
-/// condition (cameras encoded once, centre-cropped) repeated for its N samples,
-/// `frames_per_batch` frames per sampling run.
+/// `[T, N, K, A]` samples of a Diffusion Policy for episode `e` (K = [`DiffusionConfig::chunk`],
+/// from each frame on): each frame's observation condition (its `n_obs_steps` window from
+/// `data`, which must hold that history; cameras encoded once, centre-cropped) repeated for its
+/// N samples, `frames_per_batch` frames per sampling run.
+///
+/// [`DiffusionConfig::chunk`]: crate::diffusion::DiffusionConfig::chunk
 pub fn sample_diffusion_episode(
     dp: &Diffusion,
     data: &TrainingData,
@@ -108,17 +113,19 @@ pub fn sample_diffusion_episode(
     frames_per_batch: usize,
     seed: u64,
 ) -> Result<ChunkSamples, PolicyError> {
-    let (k, a) = (dp.config().horizon, dp.action_dim());
-    in_batches(data, e, n, frames_per_batch, (k, a), |frames, o| {
-        let cond = tch::no_grad(|| {
-            dp.condition(
-                &o.state,
-                o.env_state.as_ref(),
-                o.images.as_ref(),
-                Crop::Centre,
-            )
-        })
-        .repeat_interleave_self_int(n as i64, 0, None);
+    let (k, a) = (dp.config().chunk(), dp.action_dim());
+    let horizon = dp.config().horizon;
+    if data.history() != dp.config().history() {
+        return Err(PolicyError::Input(format!(
+            "the policy sees {} observation steps, the labelling data holds {} (TrainingData::with_history)",
+            dp.config().n_obs_steps,
+            data.history() + 1
+        )));
+    }
+    in_batches(data, e, n, frames_per_batch, (k, a), |frames, steps| {
+        let steps: Vec<&crate::train::Obs> = steps.iter().collect();
+        let cond = tch::no_grad(|| dp.condition_window(&steps, Crop::Centre))
+            .repeat_interleave_self_int(n as i64, 0, None);
         let mut rngs: Vec<ChaCha8Rng> = frames
             .flat_map(|t| (0..n).map(move |s| sample_rng(seed, e, t, s)))
             .collect();
@@ -126,7 +133,7 @@ pub fn sample_diffusion_episode(
         let mut noise = |shape: &[i64]| {
             let rows: Vec<Tensor> = rngs
                 .iter_mut()
-                .map(|r| normals(r, k, a).unsqueeze(0))
+                .map(|r| normals(r, horizon, a).unsqueeze(0))
                 .collect();
             Tensor::cat(&rows, 0).view(shape)
         };

@@ -219,9 +219,12 @@ impl Default for LoadOptions {
 pub struct Batch {
     /// The observations.
     pub obs: Obs,
-    /// `[B, K, A]` targets.
+    /// The observations of the steps before, oldest first (empty without a history: ACT, and
+    /// Diffusion Policy at `n_obs_steps` 1).
+    pub history: Vec<Obs>,
+    /// `[B, h + K, A]` targets: the h past steps' actions (history h), then the K from now.
     pub action: Tensor,
-    /// `[B, K]` bool, true where a target is padding.
+    /// `[B, h + K]` bool, true where a target is padding (also a past step before frame 0).
     pub action_is_pad: Tensor,
 }
 
@@ -235,6 +238,10 @@ pub struct TrainingData {
     images: Option<crate::normalize::ImageNorm>,
     /// Per episode, the frames trained on (None: every frame).
     frames: Option<Vec<Vec<usize>>>,
+    /// Past observation steps per frame (Diffusion Policy's To − 1).
+    history: usize,
+    /// Per episode and frame, the frame one control step before, where a plan defines it.
+    previous: Option<Vec<Vec<usize>>>,
 }
 
 impl TrainingData {
@@ -327,7 +334,49 @@ impl TrainingData {
             chunk,
             images: norm.images.clone(),
             frames: None,
+            history: 0,
+            previous: None,
         })
+    }
+
+    /// Gives every frame the observations (and past targets) of `steps` control steps before
+    /// it, as Diffusion Policy with `n_obs_steps` To = steps + 1 sees them. One control step
+    /// before frame t is frame t − 1 on the demonstrations; on a plan's accelerated episodes it
+    /// is the earliest frame one step of whose walk reaches t (its first target ≥ t − 1). Steps
+    /// before frame 0 repeat frame 0's observation, and their targets are padding (LeRobot).
+    pub fn with_history(mut self, steps: usize) -> Self {
+        self.history = steps;
+        self.previous = match (&self.plans, steps) {
+            (Some(plans), 1..) => Some(plans.iter().map(previous_frames).collect()),
+            _ => None,
+        };
+        self
+    }
+
+    /// Past observation steps per frame ([`Self::with_history`]).
+    pub fn history(&self) -> usize {
+        self.history
+    }
+
+    /// The observation frames of the `history` steps before frame t, oldest first, each with
+    /// whether it lies before frame 0 (then it is frame 0).
+    fn past(&self, e: usize, t: usize) -> Vec<(usize, bool)> {
+        let mut out = Vec::with_capacity(self.history);
+        let (mut f, mut before) = (t, false);
+        for _ in 0..self.history {
+            match f {
+                0 => before = true,
+                _ => {
+                    f = match &self.previous {
+                        Some(p) => p[e][f],
+                        None => f - 1,
+                    }
+                }
+            }
+            out.push((f, before));
+        }
+        out.reverse();
+        out
     }
 
     /// Trains on these frames of each episode only (the ablation without
@@ -393,6 +442,30 @@ impl TrainingData {
         self.obs(&frames)
     }
 
+    /// The observation window of frames `range` of episode `e`: the history's steps, oldest
+    /// first, then the frames themselves ([`Self::with_history`]).
+    pub fn observation_window(&self, e: usize, range: std::ops::Range<usize>) -> Vec<Obs> {
+        let frames: Vec<(usize, usize)> = range.map(|t| (e, t)).collect();
+        let mut out = self.history_obs(&frames);
+        out.push(self.obs(&frames));
+        out
+    }
+
+    /// The history's observations of `frames`, oldest step first.
+    fn history_obs(&self, frames: &[(usize, usize)]) -> Vec<Obs> {
+        let past: Vec<Vec<(usize, bool)>> = frames.iter().map(|&(e, t)| self.past(e, t)).collect();
+        (0..self.history)
+            .map(|j| {
+                let at: Vec<(usize, usize)> = frames
+                    .iter()
+                    .zip(&past)
+                    .map(|(&(e, _), p)| (e, p[j].0))
+                    .collect();
+                self.obs(&at)
+            })
+            .collect()
+    }
+
     /// Observations of the given (episode, t) frames.
     fn obs(&self, frames: &[(usize, usize)]) -> Obs {
         let (s, en, _) = self.dims;
@@ -429,12 +502,20 @@ impl TrainingData {
     /// Assembles a batch.
     pub fn batch(&self, frames: &[(usize, usize)]) -> Batch {
         let (_, _, a) = self.dims;
-        let k = self.chunk;
+        let k = self.history + self.chunk;
         let b = frames.len();
         let (mut action, mut pad) = (Vec::with_capacity(b * k * a), Vec::with_capacity(b * k));
         for &(e, t) in frames {
             let ep = &self.episodes[e];
-            let (idx, p) = self.targets(e, t);
+            let (mut idx, mut p) = (Vec::with_capacity(k), Vec::with_capacity(k));
+            for (f, before) in self.past(e, t) {
+                // A past step's target: the first of its own chunk.
+                idx.push(self.targets(e, f).0[0]);
+                p.push(before);
+            }
+            let (now, now_pad) = self.targets(e, t);
+            idx.extend(now);
+            p.extend(now_pad);
             for &i in &idx {
                 action.extend_from_slice(&ep.action[i * a..(i + 1) * a]);
             }
@@ -443,12 +524,31 @@ impl TrainingData {
         let b = b as i64;
         Batch {
             obs: self.obs(frames),
+            history: self.history_obs(frames),
             action: Tensor::from_slice(&action).view([b, k as i64, a as i64]),
             action_is_pad: Tensor::from_slice(&pad)
                 .view([b, k as i64])
                 .to_kind(Kind::Bool),
         }
     }
+}
+
+/// Per frame t of a plan's episode, the frame one accelerated control step before it: the
+/// earliest s < t whose walk's first step lands at or past t (first target + 1 ≥ t); frame 0
+/// for frame 0.
+fn previous_frames(plan: &EpisodePlan) -> Vec<usize> {
+    let n = plan.frames();
+    let mut prev: Vec<Option<usize>> = vec![None; n];
+    for s in 0..n {
+        let reach = (plan.chunk_of(s).0[0] + 1).min(n - 1);
+        for p in prev.iter_mut().take(reach + 1).skip(s + 1) {
+            p.get_or_insert(s);
+        }
+    }
+    prev.iter()
+        .enumerate()
+        .map(|(t, p)| p.unwrap_or(t.saturating_sub(1)))
+        .collect()
 }
 
 /// Bytes as GiB, or MiB under one GiB.
@@ -1154,6 +1254,18 @@ pub fn train(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_step_before_on_a_plan_is_the_earliest_that_reaches() {
+        // First targets by hand: frame s's walk steps to first target + 1.
+        let plan = EpisodePlan {
+            chunk: 1,
+            indices: vec![1, 2, 3, 3, 4, 5, 6, 7],
+            pad: vec![false; 8],
+        };
+        // 0 → 2 covers 1 and 2; 1 → 3; 2 → 4; 3 → 4 again; then one frame a step.
+        assert_eq!(previous_frames(&plan), [0, 0, 0, 1, 2, 4, 5, 6]);
+    }
 
     #[test]
     fn loss_points_keep_a_familys_parts_in_order() {

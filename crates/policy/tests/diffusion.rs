@@ -43,6 +43,7 @@ fn lerobot_config(sampler: Sampler) -> DiffusionConfig {
         sampler,
         clip_sample_range: Some(1.0),
         vision: Default::default(),
+        n_obs_steps: 1,
     }
 }
 
@@ -103,6 +104,50 @@ fn network_loss_and_samplers_match_lerobot() {
     let mut draws = std::iter::once(t("ddpm_xT")).chain(t("ddpm_noise").unbind(0));
     let out = dp.sample(&cond, &mut |_| draws.next().expect("x_T and 100 draws"));
     close("DDPM", &out, &t("ddpm_out"), 1e-5);
+}
+
+#[test]
+fn two_observation_steps_match_lerobot() {
+    // fixtures/diffusion_lerobot_obs2: the same U-Net with n_obs_steps 2, LeRobot's own weights.
+    let dir = fixture("").with_file_name("diffusion_lerobot_obs2");
+    let io = read_tensors(&dir.join("io.safetensors")).unwrap();
+    let t = |k: &str| io[k].shallow_clone();
+    let c = DiffusionConfig {
+        n_obs_steps: 2,
+        ..lerobot_config(Sampler::Ddim { steps: 10 })
+    };
+    assert_eq!((c.history(), c.chunk()), (1, 7));
+    let mut vs = VarStore::new(Device::Cpu);
+    let dp = Diffusion::new(vs.root() / "diffusion", &c, ActSpec::state(14, 7, 14)).unwrap();
+    common::assert_names_and_shapes_match(&vs, &dir.join("model.safetensors"));
+    load_weights(&mut vs, &dir.join("model.safetensors")).unwrap();
+    let step = |i: i64| demospeedup_policy::train::Obs {
+        state: t("state").select(1, i),
+        env_state: Some(t("env_state").select(1, i)),
+        images: None,
+    };
+    let (before, now) = (step(0), step(1));
+    let cond = dp.condition_window(&[&before, &now], Crop::Centre);
+    assert!(max_diff(&cond, &t("cond")) < 1e-6, "the condition's order");
+    tch::no_grad(|| {
+        let eps = dp.denoise(&t("unet_x"), &t("unet_t"), &cond);
+        assert!(max_diff(&eps, &t("unet_out")) < 1e-5);
+        let steps: Vec<i64> = Vec::<i64>::try_from(&t("loss_t")).unwrap();
+        let pad = t("action_is_pad").to_kind(Kind::Bool);
+        let ours = dp.loss(&t("action"), &cond, &t("loss_eps"), &steps, &pad);
+        let valid = pad.logical_not().to_kind(Kind::Float).sum(Kind::Float).double_value(&[]);
+        let rescaled = t("loss_masked") * (3.0 * 8.0 / valid);
+        assert!(max_diff(&ours.view([1]), &rescaled) < 1e-5);
+        // `sample` keeps the window from the current step on, as `generate_actions` does.
+        let mut first = Some(t("ddim_xT"));
+        let out = dp.sample(&cond, &mut |shape| {
+            assert_eq!(shape, [3, 8, 14], "noise for the whole window");
+            first.take().expect("DDIM draws only x_T")
+        });
+        assert_eq!(out.size(), [3, 7, 14]);
+        assert!(max_diff(&out, &t("ddim_actions")) < 1e-5);
+        assert!(max_diff(&out, &t("ddim_out").narrow(1, 1, 7)) < 1e-5);
+    });
 }
 
 fn image_fixture(name: &str) -> PathBuf {
@@ -492,6 +537,70 @@ fn samples_do_not_depend_on_the_batching() {
     assert!(d < 1e-5, "frames per batch 1 vs 32: {d}");
     assert_eq!(many.as_slice(), again.as_slice(), "same seed, same samples");
     assert_ne!(many.as_slice(), other.as_slice());
+}
+
+/// `n_obs_steps` 2: each frame's batch carries the step before it (frame 0 stands in for the
+/// step before frame 0, whose target is padding), the targets start one step back, the
+/// condition is twice as wide, the loss falls, and labelling sees the window and returns chunks
+/// of H − 1 from each frame on, whatever the batching.
+#[test]
+fn two_observation_steps_train_and_label() {
+    let _rng = torch_rng();
+    tch::manual_seed(5);
+    let ds = common::toy_dataset(3, 30);
+    let norm = Normalizer::from_dataset(&ds, true, ActionNorm::MinMax).unwrap();
+    let data = TrainingData::new(&ds, &norm, 7, None).unwrap().with_history(1);
+    let b = data.batch(&[(0, 0), (1, 3), (2, 29)]);
+    assert_eq!(b.history.len(), 1);
+    assert_eq!(b.action.size(), [3, 8, 2]);
+    let now = TrainingData::new(&ds, &norm, 8, None).unwrap();
+    let raw = now.batch(&[(0, 0), (1, 2), (2, 28), (1, 3)]);
+    let row = |t: &Tensor, i: i64| t.get(i);
+    // The history's observations: frame 0 for frame 0, else the frame before.
+    assert_eq!(b.history[0].state.get(0), raw.obs.state.get(0));
+    assert_eq!(b.history[0].state.get(1), raw.obs.state.get(1));
+    assert_eq!(b.history[0].state.get(2), raw.obs.state.get(2));
+    assert_eq!(b.obs.state.get(1), raw.obs.state.get(3));
+    // The window of targets: the step before (padding before frame 0), then 7 from now.
+    let pad: Vec<u8> = Vec::try_from(b.action_is_pad.to_kind(Kind::Uint8).flatten(0, -1)).unwrap();
+    assert_eq!(&pad[..8], &[1, 0, 0, 0, 0, 0, 0, 0]);
+    assert_eq!(&pad[8..16], &[0; 8]);
+    assert_eq!(&pad[16..24], &[0, 0, 1, 1, 1, 1, 1, 1], "frame 29 of 30: a 28, a 29, then padding");
+    assert_eq!(row(&b.action, 1), row(&raw.action, 1), "frame 3's window is frame 2's chunk");
+    assert_eq!(row(&b.action, 2).narrow(0, 0, 2), row(&raw.action, 2).narrow(0, 0, 2));
+
+    let config = DiffusionConfig {
+        n_obs_steps: 2,
+        ..tiny(Sampler::Ddim { steps: 4 })
+    };
+    let mut vs = VarStore::new(Device::Cpu);
+    let dp = Diffusion::new(vs.root() / "diffusion", &config, ActSpec::of(&norm)).unwrap();
+    let widths: BTreeMap<String, Vec<i64>> =
+        named_variables(&vs).into_iter().map(|(n, t)| (n, t.size())).collect();
+    let film = "diffusion.unet.mid_modules.0.cond_encoder.1.weight";
+    // FiLM sees the step embedding (16) and two steps of state 3 + environment state 2.
+    assert_eq!(widths[film][1], 16 + 2 * (3 + 2), "{:?}", widths[film]);
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = TrainConfig {
+        steps: 60,
+        batch_size: 16,
+        val_every: 20,
+        checkpoint_every: 60,
+        lr: 3e-3,
+        ..TrainConfig::default()
+    };
+    let st = train(&dp, &mut vs, &data, &cfg, &CheckpointDir(dir.path().join("ck")), false, &mut |_| {})
+        .unwrap();
+    let (first, last) = (st.history.first().unwrap(), st.history.last().unwrap());
+    assert!(last.train_loss < first.train_loss, "{:?}", st.history);
+
+    let one = sample_diffusion_episode(&dp, &data, 1, 2, 1, 3).unwrap();
+    let many = sample_diffusion_episode(&dp, &data, 1, 2, 32, 3).unwrap();
+    assert_eq!((one.frames(), one.samples(), one.chunk()), (30, 2, 7));
+    assert!(largest_gap(one.as_slice(), many.as_slice()) < 1e-5);
+    // Labelling data without the history is refused, not misread.
+    let err = sample_diffusion_episode(&dp, &now, 1, 2, 32, 3).unwrap_err();
+    assert!(err.to_string().contains("2 observation steps"), "{err}");
 }
 
 /// On a camera (48×64, cropped to 43×57 at a random place per training batch): it trains through

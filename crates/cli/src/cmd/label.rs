@@ -284,7 +284,8 @@ pub fn run(args: Args) -> Result<()> {
         setup.k,
         None,
         args.image_load.options(),
-    )?;
+    )?
+    .with_history(setup.proxy.file.family.history());
     let frames: usize = positions.iter().map(|&p| lengths[p]).sum();
     let pb = crate::progress::bar(frames as u64, "label");
     let mut sampled = Sampled::default();

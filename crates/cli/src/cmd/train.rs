@@ -34,6 +34,8 @@ pub struct Args {
     #[arg(long, default_value = "cpu", value_parser = |s: &str| super::parse_kebab::<Preset>(s, &["cpu", "paper"]))]
     pub preset: Preset,
     /// Chunk K, 1–1000 (default: ACT 50, Diffusion Policy 48; the plan's K with --plan).
+    /// Diffusion Policy: its horizon, the window of actions from To − 1 steps back (with
+    /// --plan: the plan's K + To − 1).
     #[arg(long, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
     pub chunk: Option<usize>,
     /// KL weight of the loss.
@@ -102,6 +104,11 @@ pub struct Args {
     /// al. used ≈ 0.9). Default 1: no crop, LeRobot's default.
     #[arg(long, requires = "cameras", value_parser = |s: &str| s.parse::<f64>().ok().filter(|v| *v > 0.0 && *v <= 1.0).ok_or_else(|| format!("expected a ratio in (0, 1], found `{s}`")))]
     pub crop_ratio: Option<f64>,
+    /// Diffusion Policy: observation steps the condition sees, the current one and To − 1
+    /// before it (LeRobot's `n_obs_steps`; the paper and the official code: 1). Its window of
+    /// `--chunk` actions then starts To − 1 steps back, and `--chunk` − To + 1 are executed.
+    #[arg(long, default_value_t = 1, value_parser = |s: &str| super::usize_in(s, 1, 16))]
+    pub n_obs_steps: usize,
     /// Start the backbone from these torchvision `resnet18` weights (safetensors of its state
     /// dict); default: from scratch.
     #[arg(long)]
@@ -137,6 +144,9 @@ pub fn run(args: Args) -> Result<()> {
     if !diffusion && args.crop_ratio.is_some() {
         bail!("--crop-ratio: a Diffusion Policy setting (ACT does not crop)");
     }
+    if !diffusion && args.n_obs_steps != 1 {
+        bail!("--n-obs-steps: a Diffusion Policy setting (ACT sees the current observation only)");
+    }
     if diffusion {
         if args.backbone_weights.is_some() {
             bail!("--backbone-weights: Diffusion Policy's backbone has GroupNorm in place of batch norm (as LeRobot's), so torchvision's pretrained weights do not fit; it trains from scratch");
@@ -161,20 +171,30 @@ pub fn run(args: Args) -> Result<()> {
         }
         None => None,
     };
+    // Diffusion Policy's window (its horizon) holds To − 1 past actions before the chunk.
+    let history = args.n_obs_steps - 1;
     let chunk = args
         .chunk
-        .or(plans.as_ref().map(|p| p.chunk))
+        .or(plans.as_ref().map(|p| p.chunk + history))
         .unwrap_or(if diffusion {
             defaults.chunk
         } else {
             ActConfig::preset(args.preset).chunk_size
         });
+    if chunk <= history {
+        bail!("--chunk {chunk}: the window must hold more than the n_obs_steps − 1 = {history} past actions");
+    }
     if let Some(p) = &plans {
-        if p.chunk != chunk {
+        if p.chunk + history != chunk {
+            let past = match history {
+                0 => String::new(),
+                h => format!(" (the horizon less the {h} past steps of --n-obs-steps)"),
+            };
             bail!(
-                "--chunk {chunk}: the plan in {} was made for K = {}; re-run `demospeedup plan --chunk {chunk}` or drop --chunk",
+                "--chunk {chunk}: the plan in {} was made for K = {}; re-run `demospeedup plan --chunk {}`{past} or drop --chunk",
                 args.plan.as_deref().unwrap_or(Path::new("")).display(),
-                p.chunk
+                p.chunk,
+                chunk - history
             );
         }
     }
@@ -216,7 +236,14 @@ pub fn run(args: Args) -> Result<()> {
         (Some(p), true) => Some(p.iter().map(|e| e.walk_observations()).collect()),
         _ => None,
     };
-    let mut data = TrainingData::load(&ds, &norm, chunk, plan_vec, args.image_load.options())?;
+    let mut data = TrainingData::load(
+        &ds,
+        &norm,
+        chunk - history,
+        plan_vec,
+        args.image_load.options(),
+    )?
+    .with_history(history);
     if let Some(f) = walk_frames {
         data = data.with_frames(f)?;
     }
@@ -252,15 +279,15 @@ pub fn run(args: Args) -> Result<()> {
                 }),
                 ..VisionConfig::default()
             },
+            n_obs_steps: args.n_obs_steps,
             ..DiffusionConfig::preset(args.preset)
         };
         dp.validate()?;
         // The official code executes the whole chunk open loop, then queries again.
+        let n_action_steps = dp.chunk();
         (
             FamilyConfig::Diffusion(dp),
-            Execution::Chunk {
-                n_action_steps: chunk,
-            },
+            Execution::Chunk { n_action_steps },
         )
     } else {
         (
@@ -446,6 +473,8 @@ struct TrainToml {
     image_size: Option<String>,
     #[serde(skip_serializing_if = "Option::is_none")]
     crop_ratio: Option<f64>,
+    #[serde(skip_serializing_if = "is_one")]
+    n_obs_steps: usize,
     backbone_weights: Option<PathBuf>,
     lr_backbone: Option<f64>,
     no_rbd: bool,
@@ -480,12 +509,17 @@ impl From<&Args> for TrainToml {
             cameras: a.cameras.clone(),
             image_size: a.image_size.clone(),
             crop_ratio: a.crop_ratio,
+            n_obs_steps: a.n_obs_steps,
             backbone_weights: a.backbone_weights.clone(),
             lr_backbone: a.lr_backbone,
             no_rbd: a.no_rbd,
             seed: a.seed,
         }
     }
+}
+
+fn is_one(v: &usize) -> bool {
+    *v == 1
 }
 
 /// A path made absolute against the working directory (not canonicalised: symlinks stay).

@@ -1,8 +1,13 @@
 //! Diffusion Policy (Chi et al.): configuration, the ConditionalUnet1D ([`unet`]), the noise
 //! schedules and samplers ([`scheduler`]), training through the shared loop ([`Trainable`]) and
-//! N-sample chunk prediction. Observations (`n_obs_steps` 1): qpos, optionally cameras through
-//! LeRobot's encoder ([`vision`]) and optionally `env_state`; the condition is their
-//! concatenation in LeRobot's order (state, every camera's features, environment state).
+//! N-sample chunk prediction. Observations: qpos, optionally cameras through LeRobot's encoder
+//! ([`vision`]) and optionally `env_state`; a step's condition is their concatenation in
+//! LeRobot's order (state, every camera's features, environment state), and with
+//! `n_obs_steps` To > 1 the last To steps' conditions stand side by side, oldest first.
+//!
+//! The U-Net's window of `horizon` H actions starts To − 1 steps in the past (LeRobot's
+//! `action_delta_indices`); what is executed and labelled is the rest, from the current step:
+//! [`DiffusionConfig::chunk`] = H − To + 1 actions.
 //!
 //! `train --policy diffusion`, `label` and `eval` run it.
 
@@ -22,7 +27,7 @@ use tch::{Device, Kind, Tensor};
 
 use crate::act::ActSpec;
 use crate::error::PolicyError;
-use crate::train::{normals, Batch, FamilyLoss, Trainable};
+use crate::train::{normals, Batch, FamilyLoss, Obs, Trainable};
 use scheduler::{alphas_cumprod, Ddim, Ddpm, Scheduler};
 use unet::{Unet, UnetConfig};
 use vision::RgbEncoder;
@@ -64,6 +69,18 @@ pub struct DiffusionConfig {
     /// The camera encoder's settings (used when the policy has cameras).
     #[serde(default, skip_serializing_if = "VisionConfig::is_default")]
     pub vision: VisionConfig,
+    /// Observation steps To the condition sees (the current one and To − 1 before it); absent
+    /// from files where 1 (the paper's and the official code's).
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub n_obs_steps: usize,
+}
+
+fn one() -> usize {
+    1
+}
+
+fn is_one(v: &usize) -> bool {
+    *v == 1
 }
 
 /// LeRobot's camera-encoder settings (`crop_shape`, `crop_is_random`,
@@ -118,7 +135,18 @@ impl DiffusionConfig {
             sampler: Sampler::Ddim { steps: 10 },
             clip_sample_range: Some(1.0),
             vision: VisionConfig::default(),
+            n_obs_steps: 1,
         }
+    }
+
+    /// Past observation steps the condition sees besides the current one (To − 1).
+    pub fn history(&self) -> usize {
+        self.n_obs_steps.saturating_sub(1)
+    }
+
+    /// The chunk from the current step on that execution and labelling see: H − To + 1.
+    pub fn chunk(&self) -> usize {
+        self.horizon - self.history()
     }
 
     /// The paper's network (Chi et al.'s and LeRobot's widths 512/1024/2048, horizon 48, DDIM 10):
@@ -165,6 +193,13 @@ impl DiffusionConfig {
                 "horizon",
                 self.horizon.to_string(),
                 &format!("a positive multiple of {factor} (2^levels, as LeRobot requires)"),
+            ));
+        }
+        if self.n_obs_steps == 0 || self.n_obs_steps > self.horizon {
+            return Err(bad(
+                "n_obs_steps",
+                self.n_obs_steps.to_string(),
+                &format!("1 ≤ To ≤ the horizon {}", self.horizon),
             ));
         }
         if self.kernel_size.is_multiple_of(2) || self.diffusion_step_embed_dim < 4 {
@@ -254,7 +289,8 @@ impl Diffusion {
             &p / "unet",
             &UnetConfig {
                 action_dim,
-                global_cond_dim: spec.state_dim + image_features + spec.env_state_dim,
+                global_cond_dim: (spec.state_dim + image_features + spec.env_state_dim)
+                    * config.n_obs_steps,
                 down_dims: config.down_dims.clone(),
                 kernel_size: config.kernel_size,
                 n_groups: config.n_groups,
@@ -316,6 +352,28 @@ impl Diffusion {
         Tensor::cat(&parts, -1)
     }
 
+    /// The condition `[B, To·G]` of a window of observation steps, oldest first: each step's
+    /// [`Diffusion::condition`] side by side (LeRobot flattens `[B, To, G]` in time order),
+    /// every step cropped at the same place.
+    ///
+    /// # Panics
+    /// When the window does not hold `n_obs_steps` steps.
+    pub fn condition_window(&self, steps: &[&Obs], crop: Crop) -> Tensor {
+        assert_eq!(
+            steps.len(),
+            self.config.n_obs_steps,
+            "a window of n_obs_steps observations"
+        );
+        let parts: Vec<Tensor> = steps
+            .iter()
+            .map(|o| self.condition(&o.state, o.env_state.as_ref(), o.images.as_ref(), crop))
+            .collect();
+        match parts.len() {
+            1 => parts.into_iter().next().expect("one step"),
+            _ => Tensor::cat(&parts, -1),
+        }
+    }
+
     /// A training crop: one random place per batch when the encoder crops at random (drawn
     /// from `rng`, torchvision's `RandomCrop` range), else centred.
     fn training_crop(&self, rng: &mut ChaCha8Rng) -> Crop {
@@ -345,9 +403,11 @@ impl Diffusion {
         }
     }
 
-    /// `[B, K, A]` chunks for conditions `cond` `[B, G]`: starting from `noise(shape)` and, for a
-    /// stochastic sampler, a fresh `noise(shape)` at every step (the caller seeds it, e.g. per
-    /// (episode, frame, sample), so samples do not depend on batching).
+    /// `[B, H − To + 1, A]` chunks from the current step on (the window of H actions without its
+    /// To − 1 past ones, as LeRobot's `generate_actions` keeps) for conditions `cond`
+    /// `[B, To·G]`: starting from `noise([B, H, A])` and, for a stochastic sampler, a fresh
+    /// `noise([B, H, A])` at every step (the caller seeds it, e.g. per (episode, frame, sample),
+    /// so samples do not depend on batching).
     pub fn sample(&self, cond: &Tensor, noise: &mut dyn FnMut(&[i64]) -> Tensor) -> Tensor {
         let _g = tch::no_grad_guard();
         let device = self.device();
@@ -362,7 +422,10 @@ impl Diffusion {
             let z = s.needs_noise().then(|| noise(&shape).to_device(device));
             x = s.step(&eps, t, &x, z.as_ref());
         }
-        x
+        match self.config.history() {
+            0 => x,
+            h => x.narrow(1, h as i64, self.config.chunk() as i64),
+        }
     }
 
     /// The network's ε prediction for noisy chunks `x` `[B, K, A]` at timesteps `t` `[B]`.
@@ -428,12 +491,8 @@ impl Trainable for Diffusion {
         } else {
             Crop::Centre
         };
-        let cond = self.condition(
-            &b.obs.state,
-            b.obs.env_state.as_ref(),
-            b.obs.images.as_ref(),
-            crop,
-        );
+        let steps: Vec<&Obs> = b.history.iter().chain([&b.obs]).collect();
+        let cond = self.condition_window(&steps, crop);
         let total = self.loss(&b.action, &cond, &eps, &t, &b.action_is_pad);
         let mse = total.double_value(&[]);
         FamilyLoss {
