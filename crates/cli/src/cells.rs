@@ -67,7 +67,8 @@ pub fn hash<T: Serialize>(request: &T) -> String {
     crate::shard::fnv(text.bytes())
 }
 
-fn is_one(v: &usize) -> bool {
+/// Serde's test for settings left out of a request or a file at 1.
+pub fn is_one(v: &usize) -> bool {
     *v == 1
 }
 
@@ -156,6 +157,9 @@ pub struct Training {
     /// earlier cell keeps its name).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cuda: Option<usize>,
+    /// Diffusion Policy's observation steps (1: no part of the request's name).
+    #[serde(skip_serializing_if = "is_one")]
+    pub n_obs_steps: usize,
 }
 
 fn is_act(f: &Family) -> bool {
@@ -277,6 +281,9 @@ impl Train {
         ];
         if t.camera {
             v.extend(["--camera".into(), "top".into(), "--no-env-state".into()]);
+        }
+        if t.n_obs_steps != 1 {
+            v.extend(["--n-obs-steps".into(), t.n_obs_steps.to_string()]);
         }
         if let Some(p) = &self.plan {
             v.extend(["--plan".into(), s(p)]);

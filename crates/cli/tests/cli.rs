@@ -620,6 +620,41 @@ fn diffusion_run_end_to_end() {
     let o = crop("act", "bad-crop");
     assert!(String::from_utf8_lossy(&o.stderr).contains("--crop-ratio"));
     assert!(!tmp.path().join("bad-crop").exists());
+
+    // Two observation steps (LeRobot's n_obs_steps): the proxy's window of 16 holds one past
+    // action, so its samples and the plan's proxy K are 15; the fast policy's horizon 8 holds
+    // the plan's K 7 after its past step, and executes those 7.
+    let two = tmp.path().join("obs2");
+    run_ok(
+        &[&tiny[..], &["--n-obs-steps", "2"]].concat(),
+        &[("--assets", &assets), ("--out", &two)],
+    );
+    let plan = read_json(&two.join("label/plan.json"));
+    assert_eq!(
+        (plan["proxy_chunk"].as_u64(), plan["chunk"].as_u64()),
+        (Some(15), Some(7))
+    );
+    for (d, horizon) in [("proxy", 16), ("fast", 8)] {
+        let p = read_json(&two.join(d).join("policy.json"));
+        assert_eq!(p["config"]["n_obs_steps"], 2, "{d}");
+        assert_eq!(p["config"]["horizon"], horizon, "{d}");
+        assert_eq!(p["execution"]["n_action_steps"], horizon - 1, "{d}");
+    }
+    let m = read_json(&two.join("eval_demospeedup/metrics.json"));
+    assert_eq!(m["per_episode"].as_array().unwrap().len(), 1);
+    // ACT sees one step: refused before anything is written.
+    for cmd in [&["run"][..], &["train", "--dataset", "x"][..]] {
+        let bad = tmp.path().join("bad-obs");
+        let o = bin()
+            .args(cmd)
+            .args(["--n-obs-steps", "2", "--out"])
+            .arg(&bad)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains("--n-obs-steps"), "{err}");
+        assert!(!bad.exists());
+    }
 }
 
 /// The main job on the `top` camera (ResNet18 from scratch, tiny): record with rendering, train

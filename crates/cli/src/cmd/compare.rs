@@ -322,7 +322,7 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                 labels: labels.map(Path::to_path_buf),
                 r_low,
                 r_high,
-                proxy_chunk: st.chunk(),
+                proxy_chunk: st.proxy_chunk(),
                 chunk,
                 assets: st.assets.clone(),
             };
@@ -356,7 +356,7 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                         st.r_low,
                         st.r_high,
                         false,
-                        Some(st.chunk()),
+                        Some(st.proxy_chunk()),
                     );
                     Some(add_plan(&mut g, req, 5.0))
                 }

@@ -60,9 +60,13 @@ pub struct Stages {
     /// ACT preset of every policy: `cpu` or `paper`.
     #[arg(long, default_value = "cpu", value_parser = |s: &str| super::parse_kebab::<Preset>(s, &["cpu", "paper"]))]
     pub preset: Preset,
-    /// Proxy chunk K (1–1000; default: ACT 50, Diffusion Policy 48).
+    /// Proxy chunk K (1–1000; default: ACT 50, Diffusion Policy 48, its horizon).
     #[arg(long, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
     pub chunk: Option<usize>,
+    /// Diffusion Policy: observation steps every policy's condition sees (`train
+    /// --n-obs-steps`; the paper's: 1).
+    #[arg(long, default_value_t = 1, value_parser = |s: &str| super::usize_in(s, 1, 16))]
+    pub n_obs_steps: usize,
     /// Training steps of the proxy (Origin).
     #[arg(long, default_value_t = 4000, value_parser = super::steps)]
     pub proxy_steps: usize,
@@ -148,6 +152,7 @@ impl Stages {
             seed,
             camera: self.image_size()?.is_some(),
             cuda: self.cuda(),
+            n_obs_steps: self.n_obs_steps,
         })
     }
 
@@ -218,9 +223,20 @@ impl Stages {
         }
     }
 
-    /// The proxy's K.
+    /// The proxy's K (Diffusion Policy: its horizon).
     pub fn chunk(&self) -> usize {
         self.chunk.unwrap_or(self.policy.defaults().chunk)
+    }
+
+    /// Past observation steps of every policy (Diffusion Policy's To − 1).
+    pub fn history(&self) -> usize {
+        self.n_obs_steps - 1
+    }
+
+    /// The proxy's chunk from the current step on, as its samples have it: K, or a Diffusion
+    /// Policy's horizon less its past steps.
+    pub fn proxy_chunk(&self) -> usize {
+        self.chunk() - self.history()
     }
 
     /// Every training's learning rate.
@@ -234,14 +250,20 @@ impl Stages {
             .unwrap_or(self.policy.defaults().action_norm)
     }
 
-    /// The fast policy's K when `--fast-chunk` does not give one: ACT's from geometric
-    /// consistency (None); Diffusion Policy's half the proxy's, a multiple of 8 for the U-Net
-    /// (the paper: 48 → 24).
-    pub fn fast_chunk(&self, asked: Option<usize>) -> Option<usize> {
+    /// The fast policy's K (ACT) or horizon (Diffusion Policy) when `--fast-chunk` does not
+    /// give one: ACT's from geometric consistency (None); Diffusion Policy's half the proxy's, a
+    /// multiple of 8 for the U-Net (the paper: 48 → 24).
+    fn fast_horizon(&self, asked: Option<usize>) -> Option<usize> {
         match self.policy {
             Family::Act => asked,
             Family::Diffusion => Some(asked.unwrap_or_else(|| (self.chunk() / 2 / 8 * 8).max(8))),
         }
+    }
+
+    /// The K of the fast policies' plans: [`Self::fast_horizon`], less a Diffusion Policy's
+    /// past steps (its window's first To − 1 actions are not the plan's).
+    pub fn fast_chunk(&self, asked: Option<usize>) -> Option<usize> {
+        self.fast_horizon(asked).map(|k| k - self.history())
     }
 
     /// `--device` as the cells record it: the GPU's index, None on the CPU.
@@ -266,12 +288,17 @@ impl Stages {
         if self.policy == Family::Diffusion {
             for (flag, k) in [
                 ("--chunk", Some(self.chunk())),
-                ("--fast-chunk", self.fast_chunk(None)),
+                ("--fast-chunk", self.fast_horizon(None)),
             ] {
                 if let Some(k) = k.filter(|k| k % 8 != 0) {
                     anyhow::bail!("{flag} {k}: Diffusion Policy's horizon must be a multiple of 8 (2^levels of its U-Net)");
                 }
+                if let Some(k) = k.filter(|&k| k <= self.history()) {
+                    anyhow::bail!("{flag} {k}: the horizon must hold more than the n_obs_steps − 1 = {} past actions", self.history());
+                }
             }
+        } else if self.n_obs_steps != 1 {
+            anyhow::bail!("--n-obs-steps: a Diffusion Policy setting (ACT sees the current observation only)");
         }
         Ok(())
     }
@@ -425,6 +452,8 @@ struct RunToml {
     episodes: usize,
     preset: String,
     chunk: usize,
+    #[serde(skip_serializing_if = "crate::cells::is_one")]
+    n_obs_steps: usize,
     proxy_steps: usize,
     fast_steps: usize,
     batch_size: usize,
@@ -457,6 +486,7 @@ impl From<&Args> for RunToml {
             episodes: a.episodes,
             preset: super::kebab_name(a.preset),
             chunk: a.chunk(),
+            n_obs_steps: a.n_obs_steps,
             proxy_steps: a.proxy_steps,
             fast_steps: a.fast_steps,
             batch_size: a.batch_size,

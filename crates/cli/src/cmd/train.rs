@@ -473,7 +473,7 @@ struct TrainToml {
     image_size: Option<String>,
     #[serde(skip_serializing_if = "Option::is_none")]
     crop_ratio: Option<f64>,
-    #[serde(skip_serializing_if = "is_one")]
+    #[serde(skip_serializing_if = "crate::cells::is_one")]
     n_obs_steps: usize,
     backbone_weights: Option<PathBuf>,
     lr_backbone: Option<f64>,
@@ -516,10 +516,6 @@ impl From<&Args> for TrainToml {
             seed: a.seed,
         }
     }
-}
-
-fn is_one(v: &usize) -> bool {
-    *v == 1
 }
 
 /// A path made absolute against the working directory (not canonicalised: symlinks stay).
