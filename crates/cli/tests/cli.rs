@@ -652,7 +652,10 @@ fn diffusion_run_end_to_end() {
             .output()
             .unwrap();
         let err = String::from_utf8_lossy(&o.stderr);
-        assert!(!o.status.success() && err.contains("--n-obs-steps"), "{err}");
+        assert!(
+            !o.status.success() && err.contains("--n-obs-steps"),
+            "{err}"
+        );
         assert!(!bad.exists());
     }
 }

@@ -41,21 +41,28 @@ pub fn sample_episode(
     );
     let kind = act.kind();
     let _g = tch::no_grad_guard();
-    in_batches(data, e, n, frames_per_batch, (k, a), |frames, mut window| {
-        let o = window.pop().expect("the current step");
-        let cast = |x: Option<&Tensor>| x.map(|x| x.to_kind(kind));
-        // The observation tokens (backbone included) once per frame, shared by its N latents.
-        let tokens = act.observe(
-            &o.state.to_kind(kind),
-            cast(o.env_state.as_ref()).as_ref(),
-            cast(o.images.as_ref()).as_ref(),
-        );
-        let z: Vec<Tensor> = frames
-            .map(|t| normals(&mut frame_rng(seed, e, t), n, l))
-            .collect();
-        act.decode_observed(&tokens, &Tensor::cat(&z, 0).to_kind(kind), false)
-            .to_kind(tch::Kind::Float)
-    })
+    in_batches(
+        data,
+        e,
+        n,
+        frames_per_batch,
+        (k, a),
+        |frames, mut window| {
+            let o = window.pop().expect("the current step");
+            let cast = |x: Option<&Tensor>| x.map(|x| x.to_kind(kind));
+            // The observation tokens (backbone included) once per frame, shared by its N latents.
+            let tokens = act.observe(
+                &o.state.to_kind(kind),
+                cast(o.env_state.as_ref()).as_ref(),
+                cast(o.images.as_ref()).as_ref(),
+            );
+            let z: Vec<Tensor> = frames
+                .map(|t| normals(&mut frame_rng(seed, e, t), n, l))
+                .collect();
+            act.decode_observed(&tokens, &Tensor::cat(&z, 0).to_kind(kind), false)
+                .to_kind(tch::Kind::Float)
+        },
+    )
 }
 
 /// The sampling loop every family shares: episode `e`'s frames `frames_per_batch` at a time,

@@ -135,7 +135,11 @@ fn two_observation_steps_match_lerobot() {
         let steps: Vec<i64> = Vec::<i64>::try_from(&t("loss_t")).unwrap();
         let pad = t("action_is_pad").to_kind(Kind::Bool);
         let ours = dp.loss(&t("action"), &cond, &t("loss_eps"), &steps, &pad);
-        let valid = pad.logical_not().to_kind(Kind::Float).sum(Kind::Float).double_value(&[]);
+        let valid = pad
+            .logical_not()
+            .to_kind(Kind::Float)
+            .sum(Kind::Float)
+            .double_value(&[]);
         let rescaled = t("loss_masked") * (3.0 * 8.0 / valid);
         assert!(max_diff(&ours.view([1]), &rescaled) < 1e-5);
         // `sample` keeps the window from the current step on, as `generate_actions` does.
@@ -549,7 +553,9 @@ fn two_observation_steps_train_and_label() {
     tch::manual_seed(5);
     let ds = common::toy_dataset(3, 30);
     let norm = Normalizer::from_dataset(&ds, true, ActionNorm::MinMax).unwrap();
-    let data = TrainingData::new(&ds, &norm, 7, None).unwrap().with_history(1);
+    let data = TrainingData::new(&ds, &norm, 7, None)
+        .unwrap()
+        .with_history(1);
     let b = data.batch(&[(0, 0), (1, 3), (2, 29)]);
     assert_eq!(b.history.len(), 1);
     assert_eq!(b.action.size(), [3, 8, 2]);
@@ -565,9 +571,20 @@ fn two_observation_steps_train_and_label() {
     let pad: Vec<u8> = Vec::try_from(b.action_is_pad.to_kind(Kind::Uint8).flatten(0, -1)).unwrap();
     assert_eq!(&pad[..8], &[1, 0, 0, 0, 0, 0, 0, 0]);
     assert_eq!(&pad[8..16], &[0; 8]);
-    assert_eq!(&pad[16..24], &[0, 0, 1, 1, 1, 1, 1, 1], "frame 29 of 30: a 28, a 29, then padding");
-    assert_eq!(row(&b.action, 1), row(&raw.action, 1), "frame 3's window is frame 2's chunk");
-    assert_eq!(row(&b.action, 2).narrow(0, 0, 2), row(&raw.action, 2).narrow(0, 0, 2));
+    assert_eq!(
+        &pad[16..24],
+        &[0, 0, 1, 1, 1, 1, 1, 1],
+        "frame 29 of 30: a 28, a 29, then padding"
+    );
+    assert_eq!(
+        row(&b.action, 1),
+        row(&raw.action, 1),
+        "frame 3's window is frame 2's chunk"
+    );
+    assert_eq!(
+        row(&b.action, 2).narrow(0, 0, 2),
+        row(&raw.action, 2).narrow(0, 0, 2)
+    );
 
     let config = DiffusionConfig {
         n_obs_steps: 2,
@@ -575,8 +592,10 @@ fn two_observation_steps_train_and_label() {
     };
     let mut vs = VarStore::new(Device::Cpu);
     let dp = Diffusion::new(vs.root() / "diffusion", &config, ActSpec::of(&norm)).unwrap();
-    let widths: BTreeMap<String, Vec<i64>> =
-        named_variables(&vs).into_iter().map(|(n, t)| (n, t.size())).collect();
+    let widths: BTreeMap<String, Vec<i64>> = named_variables(&vs)
+        .into_iter()
+        .map(|(n, t)| (n, t.size()))
+        .collect();
     let film = "diffusion.unet.mid_modules.0.cond_encoder.1.weight";
     // FiLM sees the step embedding (16) and two steps of state 3 + environment state 2.
     assert_eq!(widths[film][1], 16 + 2 * (3 + 2), "{:?}", widths[film]);
@@ -589,8 +608,16 @@ fn two_observation_steps_train_and_label() {
         lr: 3e-3,
         ..TrainConfig::default()
     };
-    let st = train(&dp, &mut vs, &data, &cfg, &CheckpointDir(dir.path().join("ck")), false, &mut |_| {})
-        .unwrap();
+    let st = train(
+        &dp,
+        &mut vs,
+        &data,
+        &cfg,
+        &CheckpointDir(dir.path().join("ck")),
+        false,
+        &mut |_| {},
+    )
+    .unwrap();
     let (first, last) = (st.history.first().unwrap(), st.history.last().unwrap());
     assert!(last.train_loss < first.train_loss, "{:?}", st.history);
 

@@ -298,7 +298,9 @@ impl Stages {
                 }
             }
         } else if self.n_obs_steps != 1 {
-            anyhow::bail!("--n-obs-steps: a Diffusion Policy setting (ACT sees the current observation only)");
+            anyhow::bail!(
+                "--n-obs-steps: a Diffusion Policy setting (ACT sees the current observation only)"
+            );
         }
         Ok(())
     }

@@ -157,7 +157,8 @@ mod tests {
 
     #[test]
     fn the_window_repeats_the_first_observation_until_there_are_enough() {
-        let states = |w: Vec<&Obs>| -> Vec<f64> { w.iter().map(|o| o.state.double_value(&[0])).collect() };
+        let states =
+            |w: Vec<&Obs>| -> Vec<f64> { w.iter().map(|o| o.state.double_value(&[0])).collect() };
         let now = obs(9.0);
         let mut past = VecDeque::new();
         assert_eq!(states(window(&past, &now, 0)), [9.0]);
