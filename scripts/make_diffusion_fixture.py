@@ -66,6 +66,19 @@ def same_weights(cfg):
     return p
 
 
+def fixed_noise_loss(p, batch, eps, t):
+    """`p.forward(batch)`'s loss with its noise and timesteps (torch.randn / torch.randint)
+    replaced by `eps` and `t`."""
+    real_randn, real_randint = torch.randn, torch.randint
+    torch.randn = lambda *a, **k: eps.clone()
+    torch.randint = lambda *a, **k: t.clone()
+    try:
+        loss, _ = p.forward(batch)
+    finally:
+        torch.randn, torch.randint = real_randn, real_randint
+    return loss
+
+
 g = torch.Generator().manual_seed(1)
 state = torch.randn(B, S, generator=g)
 env = torch.randn(B, E, generator=g)
@@ -88,14 +101,8 @@ with torch.no_grad():
 
     loss_eps = torch.randn(B, K, A, generator=g)
     loss_t = torch.tensor([3, 50, 96])
-    real_randn, real_randint = torch.randn, torch.randint
-    torch.randn = lambda *a, **k: loss_eps.clone()
-    torch.randint = lambda *a, **k: loss_t.clone()
-    try:
-        loss_unmasked, _ = policy.forward(batch)
-        loss_masked, _ = same_weights(config("DDIM", 10, True)).forward(batch)
-    finally:
-        torch.randn, torch.randint = real_randn, real_randint
+    loss_unmasked = fixed_noise_loss(policy, batch, loss_eps, loss_t)
+    loss_masked = fixed_noise_loss(same_weights(config("DDIM", 10, True)), batch, loss_eps, loss_t)
 
     ddim_xT = torch.randn(B, K, A, generator=g)
     ddim_out = policy.diffusion.conditional_sample(B, global_cond=cond, noise=ddim_xT)
@@ -154,13 +161,7 @@ with torch.no_grad():
     unet_x2 = torch.randn(B, K, A, generator=g)
     unet_out2 = policy2.diffusion.unet(unet_x2, unet_t, global_cond=cond2)
     loss_eps2 = torch.randn(B, K, A, generator=g)
-    real_randn, real_randint = torch.randn, torch.randint
-    torch.randn = lambda *a, **k: loss_eps2.clone()
-    torch.randint = lambda *a, **k: loss_t.clone()
-    try:
-        loss_masked2, _ = policy2.forward(batch2)
-    finally:
-        torch.randn, torch.randint = real_randn, real_randint
+    loss_masked2 = fixed_noise_loss(policy2, batch2, loss_eps2, loss_t)
     ddim_xT2 = torch.randn(B, K, A, generator=g)
     ddim_out2 = policy2.diffusion.conditional_sample(B, global_cond=cond2, noise=ddim_xT2)
     ddim_actions2 = policy2.diffusion.generate_actions(batch2, noise=ddim_xT2)

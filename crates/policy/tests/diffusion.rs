@@ -268,6 +268,27 @@ fn tiny(sampler: Sampler) -> DiffusionConfig {
     }
 }
 
+/// `steps` steps of batch 16 at lr 3e-3 through the shared loop, validated three times,
+/// checkpoints under `dir`.
+fn fit(
+    dp: &Diffusion,
+    vs: &mut VarStore,
+    data: &TrainingData,
+    steps: usize,
+    dir: &Path,
+) -> demospeedup_policy::train::TrainState {
+    let cfg = TrainConfig {
+        steps,
+        batch_size: 16,
+        lr: 3e-3,
+        val_every: steps / 3,
+        checkpoint_every: 60,
+        ..TrainConfig::default()
+    };
+    let ck = CheckpointDir(dir.join("checkpoints"));
+    train(dp, vs, data, &cfg, &ck, false, &mut |_| {}).unwrap()
+}
+
 #[test]
 fn trains_through_the_shared_loop() {
     let _rng = torch_rng();
@@ -283,24 +304,7 @@ fn trains_through_the_shared_loop() {
     )
     .unwrap();
     let dir = tempfile::tempdir().unwrap();
-    let cfg = TrainConfig {
-        steps: 120,
-        batch_size: 16,
-        lr: 3e-3,
-        val_every: 40,
-        checkpoint_every: 60,
-        ..TrainConfig::default()
-    };
-    let st = train(
-        &dp,
-        &mut vs,
-        &data,
-        &cfg,
-        &CheckpointDir(dir.path().join("checkpoints")),
-        false,
-        &mut |_| {},
-    )
-    .unwrap();
+    let st = fit(&dp, &mut vs, &data, 120, dir.path());
     let first = st.history.first().unwrap();
     let last = st.history.last().unwrap();
     assert!(last.train_loss < first.train_loss * 0.7, "{:?}", st.history);
@@ -600,24 +604,7 @@ fn two_observation_steps_train_and_label() {
     // FiLM sees the step embedding (16) and two steps of state 3 + environment state 2.
     assert_eq!(widths[film][1], 16 + 2 * (3 + 2), "{:?}", widths[film]);
     let dir = tempfile::tempdir().unwrap();
-    let cfg = TrainConfig {
-        steps: 60,
-        batch_size: 16,
-        val_every: 20,
-        checkpoint_every: 60,
-        lr: 3e-3,
-        ..TrainConfig::default()
-    };
-    let st = train(
-        &dp,
-        &mut vs,
-        &data,
-        &cfg,
-        &CheckpointDir(dir.path().join("ck")),
-        false,
-        &mut |_| {},
-    )
-    .unwrap();
+    let st = fit(&dp, &mut vs, &data, 60, dir.path());
     let (first, last) = (st.history.first().unwrap(), st.history.last().unwrap());
     assert!(last.train_loss < first.train_loss, "{:?}", st.history);
 
