@@ -342,8 +342,9 @@ impl TrainingData {
     /// Gives every frame the observations (and past targets) of `steps` control steps before
     /// it, as Diffusion Policy with `n_obs_steps` To = steps + 1 sees them. One control step
     /// before frame t is frame t − 1 on the demonstrations; on a plan's accelerated episodes it
-    /// is the earliest frame one step of whose walk reaches t (its first target ≥ t − 1). Steps
-    /// before frame 0 repeat frame 0's observation, and their targets are padding (LeRobot).
+    /// is the earliest frame one step of whose walk reaches t (its first target ≥ t − 1), and
+    /// on the walk alone ([`Self::with_frames`]) the walk's frame before t. Steps before frame 0
+    /// repeat frame 0's observation, and their targets are padding (LeRobot).
     pub fn with_history(mut self, steps: usize) -> Self {
         self.history = steps;
         self.previous = match (&self.plans, steps) {
@@ -358,6 +359,20 @@ impl TrainingData {
         self.history
     }
 
+    /// The frame one control step before frame `t` ≥ 1 of episode `e`: on the walk alone
+    /// ([`Self::with_frames`]) the walk's frame before it, else as [`Self::with_history`] says.
+    fn step_before(&self, e: usize, t: usize) -> usize {
+        if let Some(walk) = &self.frames {
+            if let Ok(i @ 1..) = walk[e].binary_search(&t) {
+                return walk[e][i - 1];
+            }
+        }
+        match &self.previous {
+            Some(p) => p[e][t],
+            None => t - 1,
+        }
+    }
+
     /// The observation frames of the `history` steps before frame t, oldest first, each with
     /// whether it lies before frame 0 (then it is frame 0).
     fn past(&self, e: usize, t: usize) -> Vec<(usize, bool)> {
@@ -366,12 +381,7 @@ impl TrainingData {
         for _ in 0..self.history {
             match f {
                 0 => before = true,
-                _ => {
-                    f = match &self.previous {
-                        Some(p) => p[e][f],
-                        None => f - 1,
-                    }
-                }
+                _ => f = self.step_before(e, f),
             }
             out.push((f, before));
         }

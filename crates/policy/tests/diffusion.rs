@@ -590,6 +590,43 @@ fn two_observation_steps_train_and_label() {
         row(&raw.action, 2).narrow(0, 0, 2)
     );
 
+    // On a plan (stride 4 from frames 0–3, then 2): the step before frame 6 is frame 2, the
+    // earliest whose walk reaches 6; on the walk alone (0, 4, 6, …) it is the walk's frame 4.
+    let plan = |_| {
+        let (mut indices, mut pad) = (Vec::new(), Vec::new());
+        for s in 0..30 {
+            let r = if s < 4 { 4 } else { 2 };
+            for j in 0..7 {
+                indices.push((s + r - 1 + j * r).min(29));
+                pad.push(s + r - 1 + j * r > 29);
+            }
+        }
+        demospeedup_core::EpisodePlan {
+            chunk: 7,
+            indices,
+            pad,
+        }
+    };
+    let plans: Vec<_> = (0..3).map(plan).collect();
+    let walk = plans[0].walk_observations();
+    assert_eq!(&walk[..4], &[0, 4, 6, 8]);
+    let planned = TrainingData::new(&ds, &norm, 7, Some(plans.clone())).unwrap();
+    let on_plan = planned.with_history(1).batch(&[(0, 6)]);
+    let on_walk = TrainingData::new(&ds, &norm, 7, Some(plans))
+        .unwrap()
+        .with_frames(vec![walk; 3])
+        .unwrap()
+        .with_history(1)
+        .batch(&[(0, 6)]);
+    let raw_frames = now.batch(&[(0, 2), (0, 4)]);
+    let raw_at = |t: i64| raw_frames.obs.state.get(t);
+    assert_eq!(on_plan.history[0].state.get(0), raw_at(0));
+    assert_eq!(on_walk.history[0].state.get(0), raw_at(1));
+    // Both past targets are the first of the step's own chunk: frame 5 (2 + 4 − 1, 4 + 2 − 1).
+    let first = |b: &demospeedup_policy::train::Batch| b.action.get(0).get(0);
+    assert_eq!(first(&on_plan), now.batch(&[(0, 5)]).action.get(0).get(0));
+    assert_eq!(first(&on_plan), first(&on_walk));
+
     let config = DiffusionConfig {
         n_obs_steps: 2,
         ..tiny(Sampler::Ddim { steps: 4 })
