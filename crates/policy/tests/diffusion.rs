@@ -56,6 +56,13 @@ fn lerobot_model(sampler: Sampler) -> (VarStore, Diffusion) {
     (vs, dp)
 }
 
+/// LeRobot 0.4.4's masked loss (the masked sum over every element of `pad`'s `[B, K]` × A)
+/// rescaled to our divisor, the valid elements.
+fn our_divisor(lerobot: &Tensor, pad: &Tensor) -> Tensor {
+    let valid = pad.logical_not().to_kind(Kind::Float).sum(Kind::Float);
+    lerobot * (pad.numel() as f64 / valid.double_value(&[]))
+}
+
 #[test]
 fn parameter_names_and_shapes_are_lerobots() {
     let (vs, _dp) = lerobot_model(Sampler::Ddim { steps: 10 });
@@ -85,14 +92,8 @@ fn network_loss_and_samplers_match_lerobot() {
         let none = pad.zeros_like();
         let ours = dp.loss(&t("action"), &cond, &t("loss_eps"), &steps, &none);
         close("loss", &ours.view([1]), &t("loss_unmasked"), 1e-5);
-        // LeRobot 0.4.4 divides the masked sum by every element; we divide by the valid ones.
         let ours = dp.loss(&t("action"), &cond, &t("loss_eps"), &steps, &pad);
-        let valid = pad
-            .logical_not()
-            .to_kind(Kind::Float)
-            .sum(Kind::Float)
-            .double_value(&[]);
-        let rescaled = t("loss_masked") * (3.0 * 8.0 / valid);
+        let rescaled = our_divisor(&t("loss_masked"), &pad);
         close("masked loss", &ours.view([1]), &rescaled, 1e-5);
         // A whole DDIM generation (10 steps) from a fixed x_T.
         let mut first = Some(t("ddim_xT"));
@@ -135,13 +136,7 @@ fn two_observation_steps_match_lerobot() {
         let steps: Vec<i64> = Vec::<i64>::try_from(&t("loss_t")).unwrap();
         let pad = t("action_is_pad").to_kind(Kind::Bool);
         let ours = dp.loss(&t("action"), &cond, &t("loss_eps"), &steps, &pad);
-        let valid = pad
-            .logical_not()
-            .to_kind(Kind::Float)
-            .sum(Kind::Float)
-            .double_value(&[]);
-        let rescaled = t("loss_masked") * (3.0 * 8.0 / valid);
-        assert!(max_diff(&ours.view([1]), &rescaled) < 1e-5);
+        assert!(max_diff(&ours.view([1]), &our_divisor(&t("loss_masked"), &pad)) < 1e-5);
         // `sample` keeps the window from the current step on, as `generate_actions` does.
         let mut first = Some(t("ddim_xT"));
         let out = dp.sample(&cond, &mut |shape| {
