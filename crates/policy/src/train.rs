@@ -446,29 +446,28 @@ impl TrainingData {
         }
     }
 
-    /// Observations of frames `range` of episode `e`.
-    pub fn observations(&self, e: usize, range: std::ops::Range<usize>) -> Obs {
-        let frames: Vec<(usize, usize)> = range.map(|t| (e, t)).collect();
-        self.obs(&frames)
-    }
-
     /// The observation window of frames `range` of episode `e`: the history's steps, oldest
     /// first, then the frames themselves ([`Self::with_history`]).
     pub fn observation_window(&self, e: usize, range: std::ops::Range<usize>) -> Vec<Obs> {
         let frames: Vec<(usize, usize)> = range.map(|t| (e, t)).collect();
-        let mut out = self.history_obs(&frames);
+        let mut out = self.history_obs(&frames, &self.pasts(&frames));
         out.push(self.obs(&frames));
         out
     }
 
-    /// The history's observations of `frames`, oldest step first.
-    fn history_obs(&self, frames: &[(usize, usize)]) -> Vec<Obs> {
-        let past: Vec<Vec<(usize, bool)>> = frames.iter().map(|&(e, t)| self.past(e, t)).collect();
+    /// [`Self::past`] of every frame.
+    fn pasts(&self, frames: &[(usize, usize)]) -> Vec<Vec<(usize, bool)>> {
+        frames.iter().map(|&(e, t)| self.past(e, t)).collect()
+    }
+
+    /// The history's observations of `frames` (whose [`Self::pasts`] are `past`), oldest step
+    /// first.
+    fn history_obs(&self, frames: &[(usize, usize)], past: &[Vec<(usize, bool)>]) -> Vec<Obs> {
         (0..self.history)
             .map(|j| {
                 let at: Vec<(usize, usize)> = frames
                     .iter()
-                    .zip(&past)
+                    .zip(past)
                     .map(|(&(e, _), p)| (e, p[j].0))
                     .collect();
                 self.obs(&at)
@@ -515,10 +514,11 @@ impl TrainingData {
         let k = self.history + self.chunk;
         let b = frames.len();
         let (mut action, mut pad) = (Vec::with_capacity(b * k * a), Vec::with_capacity(b * k));
-        for &(e, t) in frames {
+        let past = self.pasts(frames);
+        for (&(e, t), steps) in frames.iter().zip(&past) {
             let ep = &self.episodes[e];
             let (mut idx, mut p) = (Vec::with_capacity(k), Vec::with_capacity(k));
-            for (f, before) in self.past(e, t) {
+            for &(f, before) in steps {
                 // A past step's target: the first of its own chunk.
                 idx.push(self.targets(e, f).0[0]);
                 p.push(before);
@@ -534,7 +534,7 @@ impl TrainingData {
         let b = b as i64;
         Batch {
             obs: self.obs(frames),
-            history: self.history_obs(frames),
+            history: self.history_obs(frames, &past),
             action: Tensor::from_slice(&action).view([b, k as i64, a as i64]),
             action_is_pad: Tensor::from_slice(&pad)
                 .view([b, k as i64])

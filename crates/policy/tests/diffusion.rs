@@ -688,7 +688,7 @@ fn trains_and_samples_on_images() {
     // start small, so the soft-argmax is near uniform; this toy's 30 fast steps flatten it
     // more): the same frame with other pixels (noise) changes the camera's features, not the
     // state's columns, and the chunk from the same x_T.
-    let o = data.observations(0, 0..1);
+    let o = data.observation_window(0, 0..1).pop().unwrap();
     let images = o.images.unwrap();
     let cond =
         |img: &Tensor| tch::no_grad(|| dp.condition(&o.state, None, Some(img), Crop::Centre));
