@@ -104,7 +104,7 @@ def criterion_tables():
                 p0 = pooled["origin"]
                 need = 0.20 if p0 >= 0.40 else p0 / 2
                 drop = lambda a: p0 - pooled[a] if a in pooled else float("nan")
-                print(f"\ncriterion ({len(seeds)} of 3 seeds): needs a drop ≥ {need:.2f} for constant-4x ({drop('constant-4x'):+.2f} → {'met' if drop('constant-4x') >= need else 'not met'}) "
+                print(f"\ncriterion (pooled over {len(seeds)} of the 3 planned seeds): needs a drop ≥ {need:.2f} for constant-4x ({drop('constant-4x'):+.2f} → {'met' if drop('constant-4x') >= need else 'not met'}) "
                       f"and inverse-oracle ({drop('inverse-oracle'):+.2f} → {'met' if drop('inverse-oracle') >= need else 'not met'}); "
                       f"phase-oracle within 0.10 of Origin ({-drop('phase-oracle'):+.2f} → {'met' if abs(drop('phase-oracle')) <= 0.10 or drop('phase-oracle') < 0 else 'not met'})")
 
