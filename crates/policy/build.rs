@@ -10,4 +10,17 @@ fn main() {
         panic!("{}/libtorch_cpu.so is missing: run scripts/setup.sh (it fetches libtorch 2.13.0 from PyPI)", lib.display());
     }
     println!("cargo::rustc-link-arg=-Wl,-rpath,{}", lib.display());
+    // The version results record as where they ran (`host::Host`).
+    let version_py = std::path::Path::new(&dir).join("version.py");
+    println!("cargo::rerun-if-changed={}", version_py.display());
+    let version = std::fs::read_to_string(&version_py)
+        .ok()
+        .and_then(|t| {
+            t.lines().find_map(|l| {
+                let v = l.strip_prefix("__version__")?.trim().strip_prefix('=')?;
+                Some(v.trim().trim_matches(|c| c == '\'' || c == '"').to_string())
+            })
+        })
+        .unwrap_or_else(|| "unknown".into());
+    println!("cargo::rustc-env=DEMOSPEEDUP_LIBTORCH={version}");
 }

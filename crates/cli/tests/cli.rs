@@ -989,6 +989,21 @@ fn compare_every_arm_tiny_resumes_and_reports() {
         let gif = format!("videos/{arm}/videos/episode_0.gif");
         assert!(html.contains(&gif) && out.join(&gif).is_file(), "{gif}");
     }
+    // Each result file says where its policy was trained and evaluated (one libtorch thread per
+    // rollout), since the same seed is another sample on another CPU.
+    let result = read_json(&out.join("results/servo-lag/transfer_cube/act/origin/seed0-last.json"));
+    let (train_host, eval_host) = (&result["train_host"], &result["eval_host"]);
+    assert!(train_host["cpu"].is_string() && train_host["features"].is_array());
+    assert_eq!(train_host["cpu"], eval_host["cpu"]);
+    assert_eq!(eval_host["threads"], 1);
+    assert!(train_host["libtorch"]
+        .as_str()
+        .unwrap()
+        .starts_with("2.13.0"));
+    let policy = read_json(
+        &std::path::PathBuf::from(dir_of("origin").as_str().unwrap()).join("policy.json"),
+    );
+    assert_eq!(&policy["host"], train_host);
     // The result files give back the same table.
     let md = std::fs::read_to_string(out.join("table.md")).unwrap();
     let report = run_ok(&["compare"], &[("--report", &out.join("results"))]);

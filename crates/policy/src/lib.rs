@@ -7,7 +7,8 @@
 //! - [`train`]: seeded split, batches (recorded or planned chunks), AdamW, checkpoints, resume;
 //! - [`sample`]: batched N-sample prediction from the CVAE prior, for labelling;
 //! - [`checkpoint`]: safetensors in and out, with name and shape checks;
-//! - [`run`]: the run directory of a trained policy.
+//! - [`run`]: the run directory of a trained policy;
+//! - [`host`]: the machine a stage ran on (the bits are exact per machine).
 #![deny(missing_docs)]
 
 pub mod act;
@@ -15,6 +16,7 @@ pub mod checkpoint;
 pub mod diffusion;
 pub mod error;
 pub mod execution;
+pub mod host;
 pub mod model;
 pub mod nn;
 pub mod normalize;

@@ -140,6 +140,10 @@ pub struct PolicyFile {
     /// device. Absent (CPU) in files written before devices.
     #[serde(default = "cpu", skip_serializing_if = "is_cpu")]
     pub trained_on: String,
+    /// The machine of the (last) training run: the same seed trains other weights on another
+    /// CPU. Absent in files written before it was recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host: Option<crate::host::Host>,
 }
 
 fn cpu() -> String {

@@ -14,8 +14,9 @@ use crate::error::PolicyError;
 use crate::model::Model;
 use crate::train::{normals, TrainingData};
 
-/// The latent generator of (episode, frame): a frame's samples do not depend on how frames are
-/// batched.
+/// The latent generator of (episode, frame): a frame's latents do not depend on how frames are
+/// batched (its samples then agree across batchings to float rounding: on some CPUs libtorch's
+/// GEMM kernels round differently by batch size).
 fn frame_rng(seed: u64, episode: usize, t: usize) -> ChaCha8Rng {
     let mut r =
         ChaCha8Rng::seed_from_u64(seed ^ (episode as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));

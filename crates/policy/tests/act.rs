@@ -10,7 +10,7 @@ use demospeedup_policy::normalize::{ActionNorm, Normalizer};
 use demospeedup_policy::sample::sample_episode;
 use demospeedup_policy::train::{train, CheckpointDir, TrainConfig, TrainingData};
 mod common;
-use common::{max_diff, tiny_config, torch_rng, toy_dataset};
+use common::{largest_gap, max_diff, tiny_config, torch_rng, toy_dataset};
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
@@ -181,7 +181,9 @@ fn checkpoint_round_trip_gives_identical_outputs_and_samples_follow_z() {
         let b = act2.decode(&s, Some(&e), None, &z, false);
         assert!(a.equal(&b));
     });
-    // Samples: different across z, identical for the same seed, independent of batching.
+    // Samples: different across z, identical for the same seed and batching, and another
+    // batching draws the same latents (values equal to float rounding: libtorch's kernels
+    // depend on the batch size on some CPUs).
     let ds = toy_dataset(2, 12);
     let norm = Normalizer::from_dataset(&ds, true, ActionNorm::Std).unwrap();
     let data = TrainingData::new(&ds, &norm, 4, None).unwrap();
@@ -190,8 +192,11 @@ fn checkpoint_round_trip_gives_identical_outputs_and_samples_follow_z() {
         (a.frames(), a.samples(), a.chunk(), a.action_dim()),
         (12, 5, 4, 2)
     );
+    let again = sample_episode(&act, &data, 1, 5, 4, 7).unwrap();
+    assert_eq!(a.as_slice(), again.as_slice(), "same seed, same batching");
     let b = sample_episode(&act, &data, 1, 5, 5, 7).unwrap();
-    assert_eq!(a.as_slice(), b.as_slice());
+    let d = largest_gap(a.as_slice(), b.as_slice());
+    assert!(d < 1e-5, "frames per batch 4 vs 5: {d}");
     let c = sample_episode(&act, &data, 1, 5, 4, 8).unwrap();
     assert_ne!(a.as_slice(), c.as_slice());
     let per_sample = 4 * 2;

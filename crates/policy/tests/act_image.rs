@@ -12,7 +12,7 @@ use demospeedup_policy::resnet::ResNet18;
 use demospeedup_policy::sample::sample_episode;
 use demospeedup_policy::train::{train, CheckpointDir, TrainConfig, TrainingData};
 mod common;
-use common::{backbone_value, max_diff, tiny_config, torch_rng};
+use common::{backbone_value, largest_gap, max_diff, tiny_config, torch_rng};
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
@@ -257,7 +257,9 @@ fn training_on_images_learns_and_samples() {
             assert!(moved, "{n} did not train");
         }
     }
-    // Samples: [T, N, K, A], the same again with the same seed, different across latents.
+    // Samples: [T, N, K, A], the same again with the same seed, different across latents;
+    // another batching changes them by float rounding only (libtorch's convolution and GEMM
+    // kernels depend on the batch size on some CPUs).
     let s1 = sample_episode(&act, &data, 1, 3, 5, 7).unwrap();
     let s2 = sample_episode(&act, &data, 1, 3, 2, 7).unwrap();
     assert_eq!(
@@ -266,9 +268,11 @@ fn training_on_images_learns_and_samples() {
     );
     assert_eq!(
         s1.as_slice(),
-        s2.as_slice(),
-        "batching must not change the samples"
+        sample_episode(&act, &data, 1, 3, 5, 7).unwrap().as_slice(),
+        "same seed and batching, same samples"
     );
+    let d = largest_gap(s1.as_slice(), s2.as_slice());
+    assert!(d < 1e-5, "batching moved the samples by {d}");
     let first = &s1.as_slice()[..8];
     assert_ne!(
         first,

@@ -21,7 +21,7 @@ use rand_chacha::ChaCha8Rng;
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 mod common;
-use common::{max_diff, torch_rng};
+use common::{largest_gap, max_diff, torch_rng};
 
 fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -243,13 +243,6 @@ fn camera_encoder_condition_loss_and_sampler_match_lerobot() {
 }
 
 /// Largest |a − b| over two equally long sample arrays.
-fn largest_gap(a: &[f32], b: &[f32]) -> f32 {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f32::max)
-}
-
 fn tiny(sampler: Sampler) -> DiffusionConfig {
     DiffusionConfig {
         horizon: 8,

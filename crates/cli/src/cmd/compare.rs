@@ -3,14 +3,15 @@
 //! paired statistics. Every stage is a cell keyed by a hash of its request (`cells.rs`), so arms
 //! share what they have in common (one Origin per seed, one label stage) and a re-run resumes.
 
-use std::collections::{BTreeMap, HashMap, HashSet};
+use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use demospeedup_core::stats::mcnemar_exact;
 use demospeedup_data::write_atomic;
-use demospeedup_policy::run::Which;
+use demospeedup_policy::host::Host;
+use demospeedup_policy::run::{PolicyFile, Which};
 use demospeedup_sim::rollout::wilson_ci95;
 use demospeedup_sim::Task;
 use serde::{Deserialize, Serialize};
@@ -731,6 +732,12 @@ struct ResultFile {
     commit: String,
     command: String,
     config: Value,
+    /// The machine that trained the row's policy and the one that evaluated it (absent in
+    /// files written before they were recorded): the same seed is another sample on another CPU.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    train_host: Option<Host>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    eval_host: Option<Host>,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -791,8 +798,14 @@ pub fn run(args: Args) -> Result<()> {
     }
     let benchmark = super::kebab_name(args.stages.benchmark);
     let mut rows = Vec::new();
+    let mut hosts = Vec::new();
     for p in &planned {
         let m: Value = read_json(&p.eval.join("metrics.json"))?;
+        let policy: PolicyFile = read_json(&p.policy.join("policy.json"))?;
+        hosts.push((
+            policy.host,
+            serde_json::from_value::<Option<Host>>(m["host"].clone())?,
+        ));
         let lengths: Vec<Option<usize>> = m["per_episode"]
             .as_array()
             .context("metrics.json: per_episode")?
@@ -837,7 +850,7 @@ pub fn run(args: Args) -> Result<()> {
     write_atomic(&args.out.join("table.md"), md.as_bytes())?;
     let commit = env!("DEMOSPEEDUP_COMMIT");
     let command = std::env::args().collect::<Vec<_>>().join(" ");
-    for (r, p) in rows.iter().zip(&planned) {
+    for ((r, p), (train_host, eval_host)) in rows.iter().zip(&planned).zip(hosts) {
         let path = args
             .out
             .join("results")
@@ -853,6 +866,8 @@ pub fn run(args: Args) -> Result<()> {
                 commit: commit.into(),
                 command: command.clone(),
                 config: p.config.clone(),
+                train_host,
+                eval_host,
             },
         )?;
     }
@@ -923,8 +938,20 @@ fn report(dir: &Path, update: Option<&Path>) -> Result<()> {
         bail!("{}: no result files (`seed<S>-<checkpoint>.json` under <benchmark>/<task>/<policy>/<arm>/, written by `demospeedup compare` into its results/)", dir.display());
     }
     let mut groups: BTreeMap<(String, String, String), Vec<Row>> = BTreeMap::new();
+    let mut machines: BTreeMap<(String, String, String, u64), BTreeSet<String>> = BTreeMap::new();
     for path in &files {
         let r: ResultFile = read_json(path)?;
+        if let Some(h) = &r.train_host {
+            let seen = machines
+                .entry((
+                    r.row.benchmark.clone(),
+                    r.row.task.clone(),
+                    r.row.policy.clone(),
+                    r.row.seed,
+                ))
+                .or_default();
+            seen.insert(h.summary());
+        }
         groups
             .entry((
                 r.row.benchmark.clone(),
@@ -940,6 +967,7 @@ fn report(dir: &Path, update: Option<&Path>) -> Result<()> {
         rows.sort_by_key(|r| (arm_rank(&r.arm), r.checkpoint != "last", r.seed));
         set_speedups(rows);
         md.push_str(&markdown(&pool(rows)));
+        md.push_str(&mixed_machines(&machines, &rows[0]));
         md.push('\n');
     }
     match update {
@@ -954,6 +982,26 @@ fn report(dir: &Path, update: Option<&Path>) -> Result<()> {
             Ok(())
         }
     }
+}
+
+/// A note under a table where one seed's arms were trained on more than one machine: its
+/// label-based arms use that seed's Origin as their proxy, and the same seed on another CPU is
+/// another sample, so such a seed's rows are not one paired experiment.
+fn mixed_machines(
+    machines: &BTreeMap<(String, String, String, u64), BTreeSet<String>>,
+    of: &Row,
+) -> String {
+    let mut out = String::new();
+    for ((b, t, p, seed), seen) in machines {
+        if (b, t, p) == (&of.benchmark, &of.task, &of.policy) && seen.len() > 1 {
+            out.push_str(&format!(
+                "\n> Seed {seed}: its arms were trained on {} machines ({}); the same seed on another CPU is another sample.\n",
+                seen.len(),
+                seen.iter().cloned().collect::<Vec<_>>().join("; ")
+            ));
+        }
+    }
+    out
 }
 
 fn arm_rank(arm: &str) -> usize {
@@ -1051,6 +1099,53 @@ mod tests {
         let md = markdown(&p);
         assert!(md.contains("| fast (seeds 0) |") && md.contains("| origin (seeds 0,1) |"));
         assert!(md.contains("seeds 0,1 (other arms: as listed)"), "{md}");
+    }
+
+    fn host(cpu: &str) -> Host {
+        Host {
+            cpu: cpu.into(),
+            features: vec!["avx2".into()],
+            threads: 2,
+            libtorch: "2.13.0".into(),
+        }
+    }
+
+    /// `--report` notes a seed whose arms were trained on different machines, and only that one.
+    #[test]
+    fn a_seed_trained_on_two_machines_is_flagged() {
+        let tmp = tempfile::tempdir().unwrap();
+        for (arm, seed, cpu) in [
+            ("origin", 0, "A"),
+            ("constant-2x", 0, "A"),
+            ("origin", 2, "A"),
+            ("constant-2x", 2, "B"),
+        ] {
+            let file = ResultFile {
+                row: row(arm, seed, &[Some(100), None]),
+                commit: "c".into(),
+                command: "compare".into(),
+                config: Value::Null,
+                train_host: Some(host(cpu)),
+                eval_host: None,
+            };
+            let path = tmp.path().join(format!(
+                "servo-lag/transfer_cube/act/{arm}/seed{seed}-last.json"
+            ));
+            write_json(&path, &file).unwrap();
+        }
+        let md_file = tmp.path().join("B.md");
+        std::fs::write(
+            &md_file,
+            "x\n<!-- compare begin -->\n<!-- compare end -->\n",
+        )
+        .unwrap();
+        report(tmp.path(), Some(&md_file)).unwrap();
+        let md = std::fs::read_to_string(&md_file).unwrap();
+        assert!(
+            md.contains("> Seed 2: its arms were trained on 2 machines (A (avx2), 2 threads, libtorch 2.13.0; B (avx2), 2 threads, libtorch 2.13.0)"),
+            "{md}"
+        );
+        assert!(!md.contains("Seed 0:"), "{md}");
     }
 
     #[test]

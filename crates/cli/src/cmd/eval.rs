@@ -5,6 +5,7 @@ use demospeedup_core::policy::Policy;
 use demospeedup_data::read_any;
 use demospeedup_policy::act::{ActPolicy, Execution};
 use demospeedup_policy::diffusion::DiffusionPolicy;
+use demospeedup_policy::host::Host;
 use demospeedup_policy::model::Model;
 use demospeedup_policy::normalize::env_state_of;
 use demospeedup_policy::run::{load_model, read_policy_file, PolicyFile, Which};
@@ -121,6 +122,8 @@ pub fn run(args: Args) -> Result<()> {
         .unwrap_or(demospeedup_sim::Benchmark::Standard);
     let model = super::load_model(&args.assets, args.task, high_gain, benchmark.dynamics())?;
     let max_steps = args.max_steps.unwrap_or(args.task.episode_len());
+    // A learned policy's rollouts: where they ran (libtorch's kernels differ across CPUs).
+    let mut host = None;
     let (results, name) = match args.policy.as_str() {
         "replay" => {
             let Some(path) = &args.dataset else {
@@ -229,6 +232,7 @@ pub fn run(args: Args) -> Result<()> {
             // One libtorch thread per rollout: rollouts already run in parallel.
             let threads = demospeedup_policy::threads();
             demospeedup_policy::set_threads(1);
+            host = Some(Host::current());
             let r = rollouts(&model, &make, &poses, max_steps, camera);
             demospeedup_policy::set_threads(threads);
             (r?, name)
@@ -251,7 +255,11 @@ pub fn run(args: Args) -> Result<()> {
             test_time_stride: args.test_time_stride,
         },
     )?;
-    crate::run::write_json(&args.out.join("metrics.json"), &m)?;
+    let mut file = serde_json::to_value(&m)?;
+    if let Some(h) = host {
+        file["host"] = serde_json::to_value(h)?;
+    }
+    crate::run::write_json(&args.out.join("metrics.json"), &file)?;
     let fmt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.1}"));
     println!(
         "eval: {} {} ({}): success {:.3} [{:.3}, {:.3}] over {} episodes, mean successful length {} steps (median {}, official {}) → {}",

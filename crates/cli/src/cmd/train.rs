@@ -5,6 +5,7 @@ use anyhow::{bail, Context, Result};
 use demospeedup_data::read_any;
 use demospeedup_policy::act::{ActConfig, ActSpec, Execution, Preset};
 use demospeedup_policy::diffusion::{DiffusionConfig, VisionConfig};
+use demospeedup_policy::host::Host;
 use demospeedup_policy::model::Model;
 use demospeedup_policy::normalize::{env_state_of, ActionNorm, Normalizer};
 use demospeedup_policy::run::{
@@ -306,6 +307,7 @@ pub fn run(args: Args) -> Result<()> {
         execution,
         high_gain_gripper: args.plan.is_some(),
         trained_on: demospeedup_policy::run::device_name(args.device),
+        host: Some(Host::current()),
     };
     let ckpt = checkpoints(&args.out);
     // Without a checkpoint the folder holds only a start that failed or was killed before its
@@ -317,6 +319,7 @@ pub fn run(args: Args) -> Result<()> {
         old.plan = old.plan.as_deref().map(absolute);
         // A run may resume on another device.
         old.trained_on = file.trained_on.clone();
+        old.host = file.host.clone();
         if !args.resume {
             bail!(
                 "{}: already holds a trained policy; pass --resume to continue it, or choose another --out",

@@ -16,6 +16,17 @@ pub fn torch_rng() -> std::sync::MutexGuard<'static, ()> {
     TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// The largest element-wise gap between two equally long slices: batched samples agree across
+/// batchings only to float rounding, since libtorch picks GEMM and convolution kernels by the
+/// batch's size on some CPUs (on an AMD EPYC the last bits differ).
+pub fn largest_gap(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
+}
+
 /// The store's parameter names and shapes equal those of a checkpoint written by the
 /// reference implementation.
 pub fn assert_names_and_shapes_match(vs: &tch::nn::VarStore, checkpoint: &std::path::Path) {
