@@ -22,7 +22,7 @@ arms=origin,phase-oracle,inverse-oracle,constant-4x
 $B compare --task "$task" --seeds "$seed" --benchmark "$setting" --arms "$arms" --videos 0 \
     --estimator "${ESTIMATOR:-paper}" --bandwidth "${BANDWIDTH:-1}" --out "$dir"
 python3 - "$dir" "$res" "$seed" "$setting" <<'PY'
-import json, pathlib, shutil, subprocess, sys
+import json, os, pathlib, shutil, subprocess, sys
 dir, res, seed, setting = pathlib.Path(sys.argv[1]), pathlib.Path(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
 res.mkdir(parents=True, exist_ok=True)
 rows = [r for r in json.loads((dir / "table.json").read_text())["rows"] if r["seed"] == seed and r["checkpoint"] == "last"]
@@ -34,7 +34,9 @@ for r in rows:
 shutil.copy(demos / "summary.json", res / "demos_summary.json")
 commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
 task = rows[0]["task"]
-(res / "provenance.json").write_text(json.dumps({"commit": commit, "task": task, "seed": seed, "benchmark": setting, "command": f"scripts/benchmark_criterion.sh {task} {seed} {setting}"}) + "\n")
+# The environment switches that change the arms or the labeller belong to the command.
+env = "".join(f"{k}={os.environ[k]} " for k in ("DEMOSPEEDUP", "CONSTANT_3X", "ESTIMATOR", "BANDWIDTH") if k in os.environ)
+(res / "provenance.json").write_text(json.dumps({"commit": commit, "task": task, "seed": seed, "benchmark": setting, "command": f"{env}scripts/benchmark_criterion.sh {task} {seed} {setting}"}) + "\n")
 for r in rows:
     ci = r["success_ci95"]
     print(f"{r['arm']:15s} success {r['success_rate']:.2f} [{ci[0]:.2f}, {ci[1]:.2f}]  length {r['mean_success_len'] or float('nan'):.1f}")
