@@ -242,7 +242,6 @@ fn camera_encoder_condition_loss_and_sampler_match_lerobot() {
     });
 }
 
-/// Largest |a − b| over two equally long sample arrays.
 fn tiny(sampler: Sampler) -> DiffusionConfig {
     DiffusionConfig {
         horizon: 8,

@@ -11,7 +11,7 @@ use anyhow::{bail, Context, Result};
 use demospeedup_core::stats::mcnemar_exact;
 use demospeedup_data::write_atomic;
 use demospeedup_policy::host::Host;
-use demospeedup_policy::run::{PolicyFile, Which};
+use demospeedup_policy::run::{read_policy_file, Which};
 use demospeedup_sim::rollout::wilson_ci95;
 use demospeedup_sim::Task;
 use serde::{Deserialize, Serialize};
@@ -801,9 +801,8 @@ pub fn run(args: Args) -> Result<()> {
     let mut hosts = Vec::new();
     for p in &planned {
         let m: Value = read_json(&p.eval.join("metrics.json"))?;
-        let policy: PolicyFile = read_json(&p.policy.join("policy.json"))?;
         hosts.push((
-            policy.host,
+            read_policy_file(&p.policy)?.host,
             serde_json::from_value::<Option<Host>>(m["host"].clone())?,
         ));
         let lengths: Vec<Option<usize>> = m["per_episode"]
@@ -937,37 +936,30 @@ fn report(dir: &Path, update: Option<&Path>) -> Result<()> {
     if files.is_empty() {
         bail!("{}: no result files (`seed<S>-<checkpoint>.json` under <benchmark>/<task>/<policy>/<arm>/, written by `demospeedup compare` into its results/)", dir.display());
     }
-    let mut groups: BTreeMap<(String, String, String), Vec<Row>> = BTreeMap::new();
-    let mut machines: BTreeMap<(String, String, String, u64), BTreeSet<String>> = BTreeMap::new();
+    // Per table: its rows, and per seed the machines that trained them.
+    type Group = (Vec<Row>, BTreeMap<u64, BTreeSet<String>>);
+    let mut groups: BTreeMap<(String, String, String), Group> = BTreeMap::new();
     for path in &files {
         let r: ResultFile = read_json(path)?;
-        if let Some(h) = &r.train_host {
-            let seen = machines
-                .entry((
-                    r.row.benchmark.clone(),
-                    r.row.task.clone(),
-                    r.row.policy.clone(),
-                    r.row.seed,
-                ))
-                .or_default();
-            seen.insert(h.summary());
-        }
-        groups
+        let (rows, machines) = groups
             .entry((
                 r.row.benchmark.clone(),
                 r.row.task.clone(),
                 r.row.policy.clone(),
             ))
-            .or_default()
-            .push(r.row);
+            .or_default();
+        if let Some(h) = &r.train_host {
+            machines.entry(r.row.seed).or_default().insert(h.summary());
+        }
+        rows.push(r.row);
     }
     let mut md = String::new();
-    for rows in groups.values_mut() {
+    for (rows, machines) in groups.values_mut() {
         // Contract order of the arms, then seed and checkpoint (last first).
         rows.sort_by_key(|r| (arm_rank(&r.arm), r.checkpoint != "last", r.seed));
         set_speedups(rows);
         md.push_str(&markdown(&pool(rows)));
-        md.push_str(&mixed_machines(&machines, &rows[0]));
+        md.push_str(&mixed_machines(machines));
         md.push('\n');
     }
     match update {
@@ -987,13 +979,10 @@ fn report(dir: &Path, update: Option<&Path>) -> Result<()> {
 /// A note under a table where one seed's arms were trained on more than one machine: its
 /// label-based arms use that seed's Origin as their proxy, and the same seed on another CPU is
 /// another sample, so such a seed's rows are not one paired experiment.
-fn mixed_machines(
-    machines: &BTreeMap<(String, String, String, u64), BTreeSet<String>>,
-    of: &Row,
-) -> String {
+fn mixed_machines(machines: &BTreeMap<u64, BTreeSet<String>>) -> String {
     let mut out = String::new();
-    for ((b, t, p, seed), seen) in machines {
-        if (b, t, p) == (&of.benchmark, &of.task, &of.policy) && seen.len() > 1 {
+    for (seed, seen) in machines {
+        if seen.len() > 1 {
             out.push_str(&format!(
                 "\n> Seed {seed}: its arms were trained on {} machines ({}); the same seed on another CPU is another sample.\n",
                 seen.len(),
