@@ -13,40 +13,14 @@ Prints frames/s of sampling + entropy; compare with `demospeedup label`'s metric
 """
 
 import argparse
-import json
 import os
 import time
 
 import h5py
-import numpy as np
 import torch
-from safetensors.torch import load_file
 
 from bench_official_entropy import kde_entropy
-from lerobot.configs.types import FeatureType, PolicyFeature
-from lerobot.policies.act.configuration_act import ACTConfig
-from lerobot.policies.act.modeling_act import ACTPolicy
-
-
-def build(run):
-    pf = json.load(open(os.path.join(run, "policy.json")))
-    c, s = pf["config"], pf["spec"]
-    inputs = {"observation.state": PolicyFeature(type=FeatureType.STATE, shape=(s["state_dim"],))}
-    if s["env_state_dim"]:
-        inputs["observation.environment_state"] = PolicyFeature(type=FeatureType.ENV, shape=(s["env_state_dim"],))
-    cfg = ACTConfig(
-        input_features=inputs,
-        output_features={"action": PolicyFeature(type=FeatureType.ACTION, shape=(s["action_dim"],))},
-        chunk_size=c["chunk_size"], n_action_steps=c["chunk_size"], dim_model=c["dim_model"], n_heads=c["n_heads"],
-        dim_feedforward=c["dim_feedforward"], n_encoder_layers=c["n_encoder_layers"],
-        n_decoder_layers=c["n_decoder_layers"], n_vae_encoder_layers=c["n_vae_encoder_layers"],
-        latent_dim=c["latent_dim"], dropout=c["dropout"], kl_weight=c["kl_weight"],
-    )
-    policy = ACTPolicy(cfg)
-    policy.load_state_dict(load_file(os.path.join(run, "checkpoints/best/model.safetensors")), strict=True)
-    policy.eval()
-    norm = json.load(open(os.path.join(run, "normalization.json")))
-    return policy.model, cfg, norm
+from lerobot_act import build_act
 
 
 def get_samples(model, cfg, state, env, n):
@@ -71,7 +45,8 @@ def main():
     a = ap.parse_args()
     torch.set_num_threads(os.cpu_count() or 1)
     torch.manual_seed(2)
-    model, cfg, norm = build(a.proxy)
+    policy, cfg, norm = build_act(a.proxy)
+    model = policy.model
     sm, ss = torch.tensor(norm["state"]["mean"]), torch.tensor(norm["state"]["scale"])
     env_norm = norm.get("env_state")
     files = sorted(f for f in os.listdir(a.dataset) if f.startswith("episode_") and f.endswith(".hdf5"))

@@ -27,12 +27,11 @@ tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 if $cuda; then
   # With its dependencies: pip resolves the nvidia-* wheels torch 2.13.0 names.
-  # The nvidia wheels carry older manylinux tags than torch's.
+  # The nvidia wheels carry older manylinux tags than torch's, each its own (NCCL's is
+  # manylinux_2_18 only): offer every glibc from torch's 2.28 down to 2.17.
   plat=()
-  for p in manylinux_2_28_x86_64 manylinux_2_27_x86_64 manylinux_2_26_x86_64 \
-           manylinux_2_25_x86_64 manylinux_2_17_x86_64 manylinux2014_x86_64 any; do
-    plat+=(--platform "$p")
-  done
+  for minor in $(seq 28 -1 17); do plat+=(--platform "manylinux_2_${minor}_x86_64"); done
+  plat+=(--platform manylinux2014_x86_64 --platform any)
   python3 -m pip download -q --only-binary=:all: "${plat[@]}" \
     --python-version 3.11 --implementation cp torch==2.13.0 -d "$tmp"
 else

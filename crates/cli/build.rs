@@ -2,6 +2,8 @@
 //! dynamically from `third_party/`; rpaths let it start without LD_LIBRARY_PATH (the same rules
 //! as crates/sim/build.rs and crates/policy/build.rs). It also records the commit the binary is
 //! built from, for the result files `compare` writes.
+include!("../policy/libtorch_cuda.rs");
+
 fn main() {
     let commit = std::process::Command::new("git")
         .args(["rev-parse", "--short=12", "HEAD"])
@@ -33,5 +35,11 @@ fn main() {
             .map(|p| p.display().to_string())
             .unwrap_or(dir);
         println!("cargo::rustc-link-arg=-Wl,-rpath,{libdir}");
+    }
+    // The CUDA-enabled libtorch (scripts/fetch-libtorch.sh --cuda) must stay linked.
+    let torch = std::env::var("LIBTORCH").unwrap_or_default();
+    let lib = std::path::Path::new(&torch).join("lib");
+    if libtorch_is_cuda_set(&lib) {
+        link_libtorch_cuda(&lib);
     }
 }

@@ -1,5 +1,7 @@
 //! libtorch is linked dynamically from `third_party/` (scripts/fetch-libtorch.sh); an rpath lets the
 //! tests find it without LD_LIBRARY_PATH.
+include!("libtorch_cuda.rs");
+
 fn main() {
     println!("cargo::rerun-if-env-changed=LIBTORCH");
     let Ok(dir) = std::env::var("LIBTORCH") else {
@@ -10,6 +12,16 @@ fn main() {
         panic!("{}/libtorch_cpu.so is missing: run scripts/setup.sh (it fetches libtorch 2.13.0 from PyPI)", lib.display());
     }
     println!("cargo::rustc-link-arg=-Wl,-rpath,{}", lib.display());
+    // The CUDA-enabled set (fetch-libtorch.sh --cuda): link libtorch_cuda for this crate's tests
+    // and examples (the binary's crates/cli/build.rs does the same), and tell `parse_device`.
+    let cuda = libtorch_is_cuda_set(&lib);
+    if cuda {
+        link_libtorch_cuda(&lib);
+    }
+    println!(
+        "cargo::rustc-env=DEMOSPEEDUP_LIBTORCH_CUDA={}",
+        u8::from(cuda)
+    );
     // The version results record as where they ran (`host::Host`).
     let version_py = std::path::Path::new(&dir).join("version.py");
     println!("cargo::rerun-if-changed={}", version_py.display());

@@ -766,7 +766,12 @@ fn benchmark_settings_oracle_plans_and_speed_test() {
         &[("--assets", &assets), ("--dataset", &data), ("--out", &ev)],
     );
     assert!(String::from_utf8_lossy(&o.stdout).contains("(realistic)"));
-    assert_eq!(read_json(&ev.join("metrics.json"))["success_rate"], 1.0);
+    let m = read_json(&ev.join("metrics.json"));
+    assert_eq!(m["success_rate"], 1.0);
+    // Throughput: the rollouts' wall time and the rate it gives for the 2 rollouts.
+    let seconds = m["seconds"].as_f64().unwrap();
+    assert!(seconds > 0.0);
+    assert!((m["rollouts_per_second"].as_f64().unwrap() - 2.0 / seconds).abs() < 1e-9);
     assert!(std::fs::read_to_string(ev.join("config.toml"))
         .unwrap()
         .contains("benchmark = \"realistic\""));

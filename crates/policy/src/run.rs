@@ -154,6 +154,9 @@ fn is_cpu(d: &String) -> bool {
     d == "cpu"
 }
 
+/// Whether this build links the CUDA-enabled libtorch (crates/policy/build.rs).
+const LIBTORCH_CUDA: bool = matches!(env!("DEMOSPEEDUP_LIBTORCH_CUDA").as_bytes(), b"1");
+
 /// `--device`: `cpu`, `cuda` (= `cuda:0`), `cuda:i`, or `auto` (CUDA when libtorch sees a GPU).
 /// Asking for a GPU that libtorch does not see is an error, never a silent CPU run.
 pub fn parse_device(text: &str) -> Result<Device, String> {
@@ -162,9 +165,11 @@ pub fn parse_device(text: &str) -> Result<Device, String> {
         if i < gpus {
             Ok(Device::Cuda(i))
         } else if gpus == 0 {
-            Err(format!(
-                "`{text}`: this libtorch sees no GPU (the CPU build, or no driver); build with scripts/fetch-libtorch.sh --cuda, or pass --device cpu"
-            ))
+            Err(if LIBTORCH_CUDA {
+                format!("`{text}`: this binary has the CUDA libtorch, but it sees no GPU (no NVIDIA driver or no visible device: check nvidia-smi and CUDA_VISIBLE_DEVICES), or pass --device cpu")
+            } else {
+                format!("`{text}`: this binary has the CPU libtorch (the default build), which sees no GPU; build with scripts/fetch-libtorch.sh --cuda (README \"GPUs\"), or pass --device cpu")
+            })
         } else {
             Err(format!(
                 "`{text}`: libtorch sees {gpus} GPU(s), cuda:0..cuda:{}",
@@ -327,13 +332,16 @@ mod device_tests {
             .contains("expected auto, cpu, cuda"));
         assert!(parse_device("gpu").is_err());
         if tch::Cuda::device_count() == 0 {
-            // The CPU set of libtorch (this repository's default build).
+            // No GPU: the CPU set (the default build) says how to get the CUDA set; the CUDA
+            // set on a machine without a driver says what to check.
             assert_eq!(parse_device("auto"), Ok(Device::Cpu));
             let e = parse_device("cuda").unwrap_err();
-            assert!(
-                e.contains("sees no GPU") && e.contains("fetch-libtorch.sh --cuda"),
-                "{e}"
-            );
+            let hint = if LIBTORCH_CUDA {
+                "nvidia-smi"
+            } else {
+                "fetch-libtorch.sh --cuda"
+            };
+            assert!(e.contains("sees no GPU") && e.contains(hint), "{e}");
         } else {
             assert_eq!(parse_device("auto"), Ok(Device::Cuda(0)));
         }

@@ -124,6 +124,7 @@ pub fn run(args: Args) -> Result<()> {
     let max_steps = args.max_steps.unwrap_or(args.task.episode_len());
     // A learned policy's rollouts: where they ran (libtorch's kernels differ across CPUs).
     let mut host = None;
+    let started = std::time::Instant::now();
     let (results, name) = match args.policy.as_str() {
         "replay" => {
             let Some(path) = &args.dataset else {
@@ -238,6 +239,9 @@ pub fn run(args: Args) -> Result<()> {
             (r?, name)
         }
     };
+    // Throughput (README "Evaluation throughput"): the wall time of the rollouts, policy
+    // loading and any --video rollouts included.
+    let seconds = started.elapsed().as_secs_f64();
     let m = metrics(args.task, &name, results);
     std::fs::create_dir_all(&args.out)?;
     crate::run::write_config(
@@ -259,6 +263,8 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(h) = host {
         file["host"] = serde_json::to_value(h)?;
     }
+    file["seconds"] = seconds.into();
+    file["rollouts_per_second"] = (m.episodes as f64 / seconds).into();
     crate::run::write_json(&args.out.join("metrics.json"), &file)?;
     let fmt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.1}"));
     println!(
