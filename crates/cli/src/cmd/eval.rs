@@ -239,7 +239,7 @@ pub fn run(args: Args) -> Result<()> {
             (r?, name)
         }
     };
-    // Throughput (README "Evaluation throughput"): the wall time of the rollouts, policy
+    // Throughput (BENCHMARKS.md "Evaluation throughput"): the wall time of the rollouts, policy
     // loading and any --video rollouts included.
     let seconds = started.elapsed().as_secs_f64();
     let m = metrics(args.task, &name, results);
