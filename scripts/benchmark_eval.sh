@@ -8,10 +8,11 @@
 # Records 20 scripted transfer-cube demonstrations with the `top` camera (64×48, `scene`
 # quality: MuJoCo's default scene, as gym-aloha renders), trains two ACT `cpu` policies: joints +
 # object pose (1500 steps; gym-aloha's observation gains the pose through a wrapper) and joints +
-# camera (400 steps), then evaluates each with ROLLOUTS (state) or CAMERA_ROLLOUTS (camera:
-# ~0.1 s per rendered step here) rollouts here and LEROBOT_ROLLOUTS (one batch) through LeRobot (transfer cube, 400 steps, temporal ensembling 0.01), one after the
-# other, nothing else running. gym-aloha renders three 640×480 cameras per step (~0.2 s here),
-# so 50 LeRobot rollouts would take ~70 min; the rates are per rollout and per env step.
+# camera (400 steps), then evaluates each (transfer cube, 400 steps, temporal ensembling 0.01),
+# one after the other, nothing else running: ROLLOUTS (state) or CAMERA_ROLLOUTS (camera: ~0.2 s
+# per `scene` frame, two rollouts side by side) rollouts here, and LEROBOT_ROLLOUTS (one batch)
+# through LeRobot. gym-aloha renders three 640×480 cameras per step (~0.25 s here), so 50
+# LeRobot rollouts would take ~70 min; the rates are per rollout and per env step.
 # Existing demonstrations and policies in OUT are reused. Writes OUT/eval.json.
 set -euo pipefail
 cd "$(dirname "$0")/.."

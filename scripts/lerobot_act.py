@@ -15,10 +15,6 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.policies.act.configuration_act import ACTConfig
 from lerobot.policies.act.modeling_act import ACTPolicy
 
-# The ImageNet statistics our camera policies normalise with (crates/policy, `resnet`).
-IMAGENET_MEAN = [0.485, 0.456, 0.406]
-IMAGENET_STD = [0.229, 0.224, 0.225]
-
 
 def build_act(run, checkpoint="best", **overrides):
     """-> (ACTPolicy in eval mode, its ACTConfig, our normalization.json as a dict)."""
@@ -57,6 +53,8 @@ def dataset_stats(cfg, norm):
     }
     if norm.get("env_state"):
         stats["observation.environment_state"] = {"mean": t(norm["env_state"]["mean"]), "std": t(norm["env_state"]["scale"])}
-    if "observation.images.top" in cfg.input_features:
-        stats["observation.images.top"] = {"mean": t(IMAGENET_MEAN).view(3, 1, 1), "std": t(IMAGENET_STD).view(3, 1, 1)}
+    if norm.get("images"):
+        # The per-channel statistics the run's images are normalised with (ImageNet's).
+        img = norm["images"]
+        stats["observation.images.top"] = {"mean": t(img["mean"]).view(3, 1, 1), "std": t(img["std"]).view(3, 1, 1)}
     return stats
