@@ -1052,6 +1052,8 @@ fn compare_every_arm_tiny_resumes_and_reports() {
     for (arms, msg) in [
         ("origin,nope", "unknown arm `nope`"),
         ("diffusion", "unknown arm `diffusion`"),
+        ("demospeedup-2-21", "unknown arm `demospeedup-2-21`"),
+        ("constant-0x", "demospeedup-L-H (strides 1–20)"),
     ] {
         let o = bin()
             .args(["compare", "--arms", arms])

@@ -43,6 +43,30 @@ pub const ARMS: [&str; 14] = [
 /// r_low / r_high chosen by `plan --auto` (the paper's comparison has no such row).
 pub const EXTRA_ARMS: [&str; 1] = ["demospeedup-auto"];
 
+/// The rate arms, named in `--arms`: `constant-Nx` (the recorded walk strided by N everywhere)
+/// and `demospeedup-L-H` (DemoSpeedup's labels at r_low L, r_high H). Together they are the grid
+/// `plan --auto` chooses from, so its pick can be placed on the trained policies' front.
+pub const RATE_ARMS: &str = "constant-Nx, demospeedup-L-H (strides 1–20)";
+
+/// The largest stride `plan` takes.
+const MAX_STRIDE: usize = 20;
+
+/// The strides of a rate arm (`constant-3x` → (3, 3), `demospeedup-1-5` → (1, 5)), with whether
+/// it plans from the entropy labels; None for any other name or a stride outside 1–20.
+fn rate_arm(name: &str) -> Option<(usize, usize, bool)> {
+    let stride = |s: &str| {
+        s.parse::<usize>()
+            .ok()
+            .filter(|r| (1..=MAX_STRIDE).contains(r) && !s.starts_with(['+', '0']))
+    };
+    if let Some(n) = name.strip_prefix("constant-").and_then(|s| s.strip_suffix('x')) {
+        let r = stride(n)?;
+        return Some((r, r, false));
+    }
+    let (l, h) = name.strip_prefix("demospeedup-")?.split_once('-')?;
+    Some((stride(l)?, stride(h)?, true))
+}
+
 /// Arms whose GIFs the report shows side by side, when they are compared.
 const FILMED: [&str; 3] = ["origin", "constant-3x", "demospeedup"];
 
@@ -57,7 +81,8 @@ pub struct Args {
     pub task: Task,
     /// Comma-separated arms (default: every built arm): origin, origin-high-gain, test-time-2x,
     /// constant-2x, constant-3x, constant-4x, awe, contact-oracle, phase-oracle, inverse-oracle, demospeedup, no-rbd,
-    /// no-geometric, no-high-gain.
+    /// no-geometric, no-high-gain; opt-in: demospeedup-auto (`plan --auto`'s rates) and the rate
+    /// arms constant-Nx and demospeedup-L-H (DemoSpeedup's labels at r_low L, r_high H).
     #[arg(long, value_delimiter = ',')]
     pub arms: Vec<String>,
     /// Comma-separated training seeds (each records its own demonstrations).
@@ -96,6 +121,8 @@ enum Source {
     EntropyProxyChunk,
     /// DemoSpeedup's labels with r_low / r_high from `plan --auto`.
     EntropyAuto,
+    /// DemoSpeedup's labels at these strides (fast K by geometric consistency).
+    EntropyRates { r_low: usize, r_high: usize },
     /// AWE*'s waypoints, with the proxy's entropy as the error budget, at 2×.
     Awe,
     /// Precision around every change of the object contacts, the window matched to
@@ -133,9 +160,6 @@ fn arm_spec(name: &str, st: &Stages) -> Option<ArmSpec> {
             stride: 2,
             ..arm(Source::Origin, false)
         },
-        "constant-2x" => fast(phases(2, 2, false)),
-        "constant-3x" => fast(phases(3, 3, false)),
-        "constant-4x" => fast(phases(4, 4, false)),
         "awe" => fast(Source::Awe),
         "contact-oracle" => fast(Source::Contacts),
         "phase-oracle" => fast(phases(st.r_low, st.r_high, false)),
@@ -148,7 +172,10 @@ fn arm_spec(name: &str, st: &Stages) -> Option<ArmSpec> {
         },
         "no-high-gain" => arm(Source::Entropy, false),
         "demospeedup-auto" => fast(Source::EntropyAuto),
-        _ => return None,
+        _ => match rate_arm(name)? {
+            (r_low, r_high, true) => fast(Source::EntropyRates { r_low, r_high }),
+            (r_low, r_high, false) => fast(phases(r_low, r_high, false)),
+        },
     })
 }
 
@@ -347,6 +374,11 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                     invert,
                 } => {
                     let req = plan_req(Some(&demos), None, r_low, r_high, invert, fast_k);
+                    Some(add_plan(&mut g, req, 5.0))
+                }
+                Source::EntropyRates { r_low, r_high } => {
+                    let labels = label(&mut g);
+                    let req = plan_req(None, Some(&labels), r_low, r_high, false, fast_k);
                     Some(add_plan(&mut g, req, 5.0))
                 }
                 Source::EntropyProxyChunk => {
@@ -751,9 +783,9 @@ pub fn run(args: Args) -> Result<()> {
         args.arms.clone()
     };
     for a in &arms {
-        if !ARMS.contains(&a.as_str()) && !EXTRA_ARMS.contains(&a.as_str()) {
+        if arm_spec(a, &args.stages).is_none() {
             bail!(
-                "--arms: unknown arm `{a}`, expected some of: {}, {}",
+                "--arms: unknown arm `{a}`, expected some of: {}, {}, {RATE_ARMS}",
                 ARMS.join(", "),
                 EXTRA_ARMS.join(", ")
             );
@@ -993,8 +1025,14 @@ fn mixed_machines(machines: &BTreeMap<u64, BTreeSet<String>>) -> String {
     out
 }
 
-fn arm_rank(arm: &str) -> usize {
-    ARMS.iter().position(|a| *a == arm).unwrap_or(ARMS.len())
+/// The contract order, then the rate arms by their strides (after the constant ones), then
+/// the rest.
+fn arm_rank(arm: &str) -> (usize, bool, usize, usize) {
+    match (ARMS.iter().position(|a| *a == arm), rate_arm(arm)) {
+        (Some(i), _) => (i, false, 0, 0),
+        (None, Some((l, h, entropy))) => (ARMS.len(), entropy, l, h),
+        (None, None) => (ARMS.len() + 1, false, 0, 0),
+    }
 }
 
 fn collect(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
@@ -1135,6 +1173,40 @@ mod tests {
             "{md}"
         );
         assert!(!md.contains("Seed 0:"), "{md}");
+    }
+
+    /// The rate arms' names, and the names that are not one.
+    #[test]
+    fn rate_arms_parse_their_strides() {
+        assert_eq!(rate_arm("constant-5x"), Some((5, 5, false)));
+        assert_eq!(rate_arm("constant-2x"), Some((2, 2, false)));
+        assert_eq!(rate_arm("demospeedup-1-6"), Some((1, 6, true)));
+        assert_eq!(rate_arm("demospeedup-20-3"), Some((20, 3, true)));
+        for bad in [
+            "constant-0x",
+            "constant-21x",
+            "constant-x",
+            "constant-3",
+            "constant-03x",
+            "constant-+3x",
+            "demospeedup",
+            "demospeedup-auto",
+            "demospeedup-2",
+            "demospeedup-2-",
+            "demospeedup-0-4",
+            "demospeedup-2-4-6",
+            "origin-2-4",
+        ] {
+            assert_eq!(rate_arm(bad), None, "{bad}");
+        }
+        // The contract's constant arms keep their place; rate arms follow the contract, constant
+        // ones first, by strides.
+        assert_eq!(arm_rank("constant-3x"), (4, false, 0, 0));
+        assert!(arm_rank("no-high-gain") < arm_rank("constant-5x"));
+        assert!(arm_rank("constant-6x") < arm_rank("demospeedup-1-4"));
+        assert!(arm_rank("demospeedup-1-4") < arm_rank("demospeedup-1-5"));
+        assert!(arm_rank("demospeedup-1-6") < arm_rank("demospeedup-2-5"));
+        assert!(arm_rank("demospeedup-3-6") < arm_rank("demospeedup-auto"));
     }
 
     #[test]
