@@ -1,13 +1,18 @@
 #!/usr/bin/env python3
-"""The `plan --auto` table of BENCHMARKS.md, from results/auto/<setting>/<task>/<by>.json
-(copies of auto.json with the command that made them).
+"""The `plan --auto` tables of BENCHMARKS.md, from results/auto/<setting>/<task>/<by>.json
+(copies of auto.json with the command that made them), and the closed-loop sweep that places
+`--auto`'s pick on the trained policies' success/speed front, from
+results/auto-sweep/<setting>/<task>/: `auto-seed<s>.json` (the `auto` arm's auto.json) and
+`act/<arm>/seed<s>-last.json` (`demospeedup compare` rows of the rate arms).
 
     python3 scripts/auto_rates_table.py [results] [--update BENCHMARKS.md]
 
 With --update, replaces the text between `<!-- auto begin -->` and `<!-- auto end -->`.
 """
 import json
+import math
 import pathlib
+import re
 import sys
 
 
@@ -45,6 +50,94 @@ def table(root: pathlib.Path) -> str:
     return "\n".join(out)
 
 
+def wilson(k: int, n: int) -> tuple:
+    if n == 0:
+        return (0.0, 1.0)
+    z, p = 1.959963984540054, k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return (max(0.0, c - h), min(1.0, c + h))
+
+
+def rates_of(arm: str, config: dict):
+    """(r_low, r_high) of a rate arm, DemoSpeedup's from its label request; None for Origin."""
+    if m := re.fullmatch(r"constant-(\d+)x", arm):
+        return (int(m[1]), int(m[1]))
+    if m := re.fullmatch(r"demospeedup-(\d+)-(\d+)", arm):
+        return (int(m[1]), int(m[2]))
+    if arm == "demospeedup":
+        lab = config["plan"]["request"]["labelling"]
+        return (lab["r_low"], lab["r_high"])
+    return None
+
+
+def sweep(root: pathlib.Path) -> str:
+    out = []
+    for auto_file in sorted(root.glob("auto-sweep/*/*/auto-seed*.json")):
+        setting, task = auto_file.parts[-3], auto_file.parts[-2]
+        seed = int(auto_file.stem.removeprefix("auto-seed"))
+        a = json.loads(auto_file.read_text())
+        cands = {(c["r_low"], c["r_high"]): c for c in a["candidates"]}
+        rows = {}
+        for f in auto_file.parent.glob(f"*/*/seed{seed}-last.json"):
+            r = json.loads(f.read_text())
+            rows[r["row"]["arm"]] = r
+        origin = rows.pop("origin")["row"]
+        auto_row = rows.pop("demospeedup-auto", None)
+        grid = sorted(
+            ((rates_of(arm, r["config"]), arm, r["row"]) for arm, r in rows.items()),
+            key=lambda t: (t[0][0] == t[0][1], t[0]),
+        )
+        trained = [(origin["success_rate"], 1.0)] + [
+            (row["success_rate"], row["speedup_vs_origin"] or 0.0) for _, _, row in grid
+        ]
+
+        def front(sr, sp):
+            return not any(s >= sr and v >= sp and (s, v) != (sr, sp) for s, v in trained)
+
+        def trained_cells(row):
+            lo, hi = wilson(row["n_success"], len(row["lengths"]))
+            length = "–" if row["mean_success_len"] is None else f"{row['mean_success_len']:.1f}"
+            sp = row.get("speedup_vs_origin")
+            return f"{row['success_rate']:.2f} [{lo:.2f}, {hi:.2f}] | {length} | " + (
+                "–" if sp is None else f"{sp:.2f}×"
+            )
+
+        pick = (a["r_low"], a["r_high"])
+        out.append(
+            f"#### {task} · `{setting}` · seed {seed} · closed loop: every candidate trained and "
+            f"evaluated ({len(origin['lengths'])} rollouts each)\n"
+        )
+        out.append(
+            "| r_low / r_high | arm | planned speed-up | replay success (`--auto`'s test) | "
+            "admissible | success [95 % CI] | mean successful length | speed-up vs Origin | on the front |"
+        )
+        out.append("|---|---|---|---|---|---|---|---|---|")
+        out.append(
+            f"| – | origin | 1.00× | {a['reference']['success']:.2f} (unaccelerated) | – | "
+            f"{trained_cells(origin)} | {'yes' if front(origin['success_rate'], 1.0) else 'no'} |"
+        )
+        for rates, arm, row in grid:
+            c = cands.get(rates)
+            replay = "–" if c is None else f"{c['admission']['success']:.2f}"
+            adm = "–" if c is None else ("yes" if c["admissible"] else "no")
+            mark = " **← `--auto`**" if rates == pick else ""
+            on = front(row["success_rate"], row["speedup_vs_origin"] or 0.0)
+            out.append(
+                f"| {rates[0]} / {rates[1]}{mark} | {arm} | {row['plan_speedup']:.2f}× | {replay} | "
+                f"{adm} | {trained_cells(row)} | {'yes' if on else 'no'} |"
+            )
+        if auto_row is not None:
+            row = auto_row["row"]
+            out.append(
+                f"\n`demospeedup-auto` (the arm that ran `plan --auto` itself): picked r_low {pick[0]}, "
+                f"r_high {pick[1]}; trained {trained_cells(row).replace(' | ', ', ', 1).replace(' | ', ' steps, ')}."
+            )
+        out.append("")
+    return "\n".join(out)
+
+
 def main() -> None:
     args = sys.argv[1:]
     update = None
@@ -53,7 +146,7 @@ def main() -> None:
         update = pathlib.Path(args[i + 1])
         del args[i : i + 2]
     root = pathlib.Path(args[0] if args else "results")
-    md = table(root)
+    md = table(root) + "\n" + sweep(root)
     if update is None:
         print(md)
         return

@@ -113,6 +113,9 @@ pub struct Part {
     pub episodes: Vec<EpisodeEntropy>,
     pub sampling_seconds: f64,
     pub entropy_seconds: f64,
+    /// The machine that sampled the shard (absent in parts written before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host: Option<demospeedup_policy::host::Host>,
 }
 
 /// Every part of a sharded labelling, checked: one shard count N among them and all N present,

@@ -56,13 +56,28 @@ pub fn fast_chunk(labels: &[Vec<Phase>], config: &PlanConfig, proxy_chunk: usize
     suggested_chunk(proxy_chunk, overall_speedup(labels, config))
 }
 
+/// −entropy (low entropy scores high) and the recorded precision flags of one episode; None
+/// when their lengths differ.
+fn precision_scores(entropy: &[f64], truth: &[Phase]) -> Option<(Vec<f64>, Vec<bool>)> {
+    (entropy.len() == truth.len()).then(|| {
+        (
+            entropy.iter().map(|h| -h).collect(),
+            truth.iter().map(|&p| p == Phase::Precision).collect(),
+        )
+    })
+}
+
 /// ROC AUC of −entropy for the truly precision frames of one episode (None: one class only).
 pub fn precision_auc(entropy: &[f64], truth: &[Phase]) -> Option<f64> {
-    let neg: Vec<f64> = entropy.iter().map(|h| -h).collect();
-    let pos: Vec<bool> = truth.iter().map(|&p| p == Phase::Precision).collect();
-    (neg.len() == pos.len())
-        .then(|| demospeedup_core::stats::roc_auc(&neg, &pos))
-        .flatten()
+    let (neg, pos) = precision_scores(entropy, truth)?;
+    demospeedup_core::stats::roc_auc(&neg, &pos)
+}
+
+/// The best precision F1 a threshold on the entropy of one episode reaches (low entropy =
+/// precision; None without precision frames).
+pub fn precision_best_threshold_f1(entropy: &[f64], truth: &[Phase]) -> Option<f64> {
+    let (neg, pos) = precision_scores(entropy, truth)?;
+    demospeedup_core::stats::best_threshold_f1(&neg, &pos)
 }
 
 /// Precision-class F1 of predicted labels against ground truth.

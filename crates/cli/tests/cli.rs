@@ -1168,6 +1168,8 @@ fn study_labels_tiny_scores_every_variant() {
         );
         let auc = r["auc"].as_f64().unwrap();
         assert!((0.0..=1.0).contains(&auc), "{r}");
+        let best = r["best_threshold_f1"].as_f64().unwrap();
+        assert!(best > 0.0 && best <= 1.0, "{r}");
         let t = r["true_share"].as_f64().unwrap();
         assert!(t > 0.0 && t < 1.0, "the recorder marks both phases: {r}");
         assert!(r["planned_speedup"].as_f64().unwrap() >= 2.0 - 1e-9, "{r}");
@@ -1528,6 +1530,13 @@ fn label_shards_merge_to_the_unsharded_files_byte_for_byte() {
                 "{f} ({bandwidth})"
             );
         }
+        // Both name the machine that sampled: the merge from its shards' parts.
+        let hosts =
+            |d: &Path| read_json(&d.join("metrics.json"))["label"]["sampling_hosts"].clone();
+        let (a, b) = (hosts(&whole), hosts(&sharded));
+        assert_eq!(a.as_array().map(Vec::len), Some(1), "{a}");
+        assert!(a[0]["cpu"].as_str().is_some_and(|c| !c.is_empty()), "{a}");
+        assert_eq!(a, b, "one machine sampled both");
     }
 }
 

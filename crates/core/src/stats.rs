@@ -71,6 +71,34 @@ pub fn roc_auc(scores: &[f64], positive: &[bool]) -> Option<f64> {
     Some(u / (n_pos * n_neg) as f64)
 }
 
+/// The highest F1 of the `positive` frames over every rule "positive iff score ≥ θ": what any
+/// labeller that thresholds this score could reach, so it tells a weak score from a weak
+/// segmentation of it. Thresholds fall between distinct scores (tied frames share a side). None
+/// without positives.
+pub fn best_threshold_f1(scores: &[f64], positive: &[bool]) -> Option<f64> {
+    assert_eq!(scores.len(), positive.len(), "one flag per score");
+    let n_pos = positive.iter().filter(|&&p| p).count();
+    if n_pos == 0 {
+        return None;
+    }
+    let mut order: Vec<usize> = (0..scores.len()).collect();
+    order.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]));
+    // Predicting the k highest scores positive: F1 = 2·tp / (k + n₊).
+    let (mut k, mut tp, mut best) = (0usize, 0usize, 0.0f64);
+    let mut i = 0;
+    while i < order.len() {
+        let mut j = i;
+        while j + 1 < order.len() && scores[order[j + 1]] == scores[order[i]] {
+            j += 1;
+        }
+        k += j + 1 - i;
+        tp += order[i..=j].iter().filter(|&&f| positive[f]).count();
+        best = best.max(2.0 * tp as f64 / (k + n_pos) as f64);
+        i = j + 1;
+    }
+    Some(best)
+}
+
 fn ln_factorial(n: usize) -> f64 {
     (2..=n).map(|i| (i as f64).ln()).sum()
 }
@@ -107,6 +135,25 @@ mod tests {
         assert_eq!(mcnemar_exact(0, 0), 1.0);
         // 2 · Σ_{i ≤ 10} C(40, i) / 2^40 = 0.0022214337732… (exact integer sum).
         assert!((mcnemar_exact(10, 30) - 0.002_221_433_773_229_364).abs() < 1e-12);
+    }
+
+    #[test]
+    fn best_threshold_f1_by_hand() {
+        // Descending: 0.9 (pos) → k 1, tp 1: 2/3; 0.5 → 2/4; the tied 0.4s (pos, neg) →
+        // k 4, tp 2: 4/6; 0.1 → 4/7. Best 2/3.
+        let s = [0.9, 0.5, 0.4, 0.1, 0.4];
+        let p = [true, false, true, false, false];
+        assert!((best_threshold_f1(&s, &p).unwrap() - 2.0 / 3.0).abs() < 1e-12);
+        // A perfect ranking reaches 1; ties that mix the classes cannot be split.
+        assert_eq!(
+            best_threshold_f1(&[3.0, 2.0, 1.0], &[true, true, false]),
+            Some(1.0)
+        );
+        assert_eq!(
+            best_threshold_f1(&[1.0, 1.0], &[true, false]),
+            Some(2.0 / 3.0)
+        );
+        assert_eq!(best_threshold_f1(&[1.0, 2.0], &[false, false]), None);
     }
 
     #[test]

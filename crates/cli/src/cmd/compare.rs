@@ -59,7 +59,10 @@ fn rate_arm(name: &str) -> Option<(usize, usize, bool)> {
             .ok()
             .filter(|r| (1..=MAX_STRIDE).contains(r) && !s.starts_with(['+', '0']))
     };
-    if let Some(n) = name.strip_prefix("constant-").and_then(|s| s.strip_suffix('x')) {
+    if let Some(n) = name
+        .strip_prefix("constant-")
+        .and_then(|s| s.strip_suffix('x'))
+    {
         let r = stride(n)?;
         return Some((r, r, false));
     }

@@ -6,6 +6,7 @@ use demospeedup_core::entropy::dataset_bandwidth;
 use demospeedup_core::{episode_entropy, Bandwidth, ChunkSamples, Estimator, PrecisionRule};
 use demospeedup_data::npy::write_npy;
 use demospeedup_data::read_any;
+use demospeedup_policy::host::Host;
 use demospeedup_policy::model::Model;
 use demospeedup_policy::run::{load_model, Which};
 use demospeedup_policy::sample::sample_model_episode;
@@ -191,9 +192,18 @@ struct Sampled {
     held: Vec<(usize, ChunkSamples)>,
     sample_s: f64,
     entropy_s: f64,
+    /// The machines that drew the samples (a merge's shards may have run on several): the
+    /// same proxy samples other bits on another CPU, so the labels say where they came from.
+    hosts: Vec<Host>,
 }
 
 impl Sampled {
+    fn add_host(&mut self, host: Host) {
+        if !self.hosts.contains(&host) {
+            self.hosts.push(host);
+        }
+    }
+
     fn score(&mut self, args: &Args, s: &ChunkSamples, h: f64, index: usize) -> Result<()> {
         let t1 = Instant::now();
         let entropy = episode_entropy(s, args.estimator, h)?;
@@ -327,6 +337,7 @@ pub fn run(args: Args) -> Result<()> {
             episodes: sampled.scored,
             sampling_seconds: sampled.sample_s,
             entropy_seconds: sampled.entropy_s,
+            host: Some(Host::current()),
         };
         write_json(&atomic.path().join("part.json"), &part)?;
         let dir = atomic.commit()?;
@@ -340,6 +351,7 @@ pub fn run(args: Args) -> Result<()> {
         );
         return Ok(());
     }
+    sampled.add_host(Host::current());
     let h = sampled.resolve(&args, setup.rule)?;
     finish(&args, &setup, h, sampled)
 }
@@ -357,6 +369,9 @@ fn merge(args: &Args, setup: Setup) -> Result<()> {
     for (dir, part) in parts {
         sampled.sample_s += part.sampling_seconds;
         sampled.entropy_s += part.entropy_seconds;
+        if let Some(h) = part.host {
+            sampled.add_host(h);
+        }
         for id in &part.manifest.episodes {
             if sample_files
                 .insert(*id, dir.join("samples").join(format!("episode_{id}.npy")))
@@ -443,6 +458,7 @@ fn finish(args: &Args, setup: &Setup, h: f64, sampled: Sampled) -> Result<()> {
             "sampling_seconds": sample_s, "entropy_seconds": entropy_s,
             "frames_per_second": frames as f64 / (sample_s + entropy_s).max(1e-9),
             "sample_chunks_per_second": (frames * args.samples) as f64 / sample_s.max(1e-9),
+            "sampling_hosts": sampled.hosts,
         }),
     )?;
     println!(

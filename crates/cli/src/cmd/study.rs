@@ -306,6 +306,11 @@ pub struct Row {
     pub precision_f1: f64,
     /// Mean over episodes of the ROC AUC of −entropy for the recorded precision frames.
     pub auc: Option<f64>,
+    /// Mean over episodes of the best F1 a threshold on the entropy reaches, chosen knowing the
+    /// phases: how well the curve's ranking alone allows, to tell a weak curve from a weak
+    /// segmentation of it (absent in files written before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub best_threshold_f1: Option<f64>,
     /// Share of frames labelled precision (the recorded share is `true_share`).
     pub precision_share: f64,
     pub true_share: f64,
@@ -324,6 +329,8 @@ pub struct Scores {
     pub f1: f64,
     /// Mean over episodes of the ROC AUC of −entropy for precision frames.
     pub auc: Option<f64>,
+    /// Mean over episodes of the best F1 of a threshold on the entropy.
+    pub best_threshold_f1: Option<f64>,
     /// Share of frames labelled precision.
     pub share: f64,
     /// Source frames per executed step of the walk from frame 0.
@@ -344,14 +351,19 @@ pub fn score(
         .map(|(l, t)| crate::stages::precision_f1(l, t))
         .sum::<f64>()
         / n;
-    let aucs: Vec<f64> = curves
-        .iter()
-        .zip(truth)
-        .filter_map(|(c, t)| crate::stages::precision_auc(c, t))
-        .collect();
+    // Means over the episodes where the measure is defined (both classes / any precision).
+    let mean_of = |f: fn(&[f64], &[Phase]) -> Option<f64>| {
+        let v: Vec<f64> = curves
+            .iter()
+            .zip(truth)
+            .filter_map(|(c, t)| f(c, t))
+            .collect();
+        (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+    };
     Scores {
         f1,
-        auc: (!aucs.is_empty()).then(|| aucs.iter().sum::<f64>() / aucs.len() as f64),
+        auc: mean_of(crate::stages::precision_auc),
+        best_threshold_f1: mean_of(crate::stages::precision_best_threshold_f1),
         share: precision_share(labels),
         speedup: crate::stages::overall_speedup(labels, plan),
     }
@@ -596,6 +608,7 @@ fn score_cell(
                 segmentation: sv.name.into(),
                 precision_f1: sc.f1,
                 auc: sc.auc,
+                best_threshold_f1: sc.best_threshold_f1,
                 precision_share: sc.share,
                 true_share,
                 planned_speedup: sc.speedup,
@@ -643,7 +656,7 @@ fn fmt(v: Option<f64>, digits: usize) -> String {
 pub fn markdown(task: &str, benchmark: &str, seeds: &[u64], rows: &[Row]) -> String {
     let seeds: Vec<String> = seeds.iter().map(u64::to_string).collect();
     let mut md = format!(
-        "#### Labels study · {} · `{}` · seeds {} (means over seeds)\n\n| proxy | ckpt | estimator | AUC | F1 | precision share (true) | planned speed-up | proxy KL | sample spread |\n|---|---|---|---|---|---|---|---|---|\n",
+        "#### Labels study · {} · `{}` · seeds {} (means over seeds)\n\n| proxy | ckpt | estimator | AUC | F1 | F1 of the best threshold | precision share (true) | planned speed-up | proxy KL | sample spread |\n|---|---|---|---|---|---|---|---|---|---|\n",
         task,
         benchmark,
         seeds.join(", ")
@@ -662,8 +675,16 @@ pub fn markdown(task: &str, benchmark: &str, seeds: &[u64], rows: &[Row]) -> Str
                 (&r.proxy, &r.checkpoint, &r.estimator) == (p, c, e) && r.segmentation == "paper"
             })
             .collect();
+        // Older files lack it: say over how many seeds it is a mean.
+        let with_best = sel.iter().filter(|r| r.best_threshold_f1.is_some()).count();
+        let best = match mean(&sel, |r| r.best_threshold_f1) {
+            Some(v) if with_best < sel.len() => {
+                format!("{v:.3} ({with_best} of {} seeds)", sel.len())
+            }
+            v => fmt(v, 3),
+        };
         md += &format!(
-            "| {p} | {c} | {e} | {} | {} | {} ({}) | {}× | {} | {} |\n",
+            "| {p} | {c} | {e} | {} | {} | {best} | {} ({}) | {}× | {} | {} |\n",
             fmt(mean(&sel, |r| r.auc), 3),
             fmt(mean(&sel, |r| Some(r.precision_f1)), 3),
             fmt(mean(&sel, |r| Some(r.precision_share)), 2),
