@@ -10,7 +10,6 @@ results/auto-sweep/<setting>/<task>/: `auto-seed<s>.json` (the `auto` arm's auto
 With --update, replaces the text between `<!-- auto begin -->` and `<!-- auto end -->`.
 """
 import json
-import math
 import pathlib
 import re
 import sys
@@ -50,16 +49,6 @@ def table(root: pathlib.Path) -> str:
     return "\n".join(out)
 
 
-def wilson(k: int, n: int) -> tuple:
-    if n == 0:
-        return (0.0, 1.0)
-    z, p = 1.959963984540054, k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return (max(0.0, c - h), min(1.0, c + h))
-
-
 def rates_of(arm: str, config: dict):
     """(r_low, r_high) of a rate arm, DemoSpeedup's from its label request; None for Origin."""
     if m := re.fullmatch(r"constant-(\d+)x", arm):
@@ -97,7 +86,7 @@ def sweep(root: pathlib.Path) -> str:
             return not any(s >= sr and v >= sp and (s, v) != (sr, sp) for s, v in trained)
 
         def trained_cells(row):
-            lo, hi = wilson(row["n_success"], len(row["lengths"]))
+            lo, hi = row["success_ci95"]
             length = "–" if row["mean_success_len"] is None else f"{row['mean_success_len']:.1f}"
             sp = row.get("speedup_vs_origin")
             return f"{row['success_rate']:.2f} [{lo:.2f}, {hi:.2f}] | {length} | " + (
