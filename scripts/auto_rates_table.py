@@ -78,20 +78,19 @@ def sweep(root: pathlib.Path) -> str:
             ((rates_of(arm, r["config"]), arm, r["row"]) for arm, r in rows.items()),
             key=lambda t: (t[0][0] == t[0][1], t[0]),
         )
-        trained = [(origin["success_rate"], 1.0)] + [
-            (row["success_rate"], row["speedup_vs_origin"] or 0.0) for _, _, row in grid
-        ]
+        # (success, speed-up) of every trained policy; a policy that never succeeds has none.
+        point = lambda row: (row["success_rate"], row.get("speedup_vs_origin") or 0.0)
+        trained = [(origin["success_rate"], 1.0)] + [point(row) for _, _, row in grid]
 
-        def front(sr, sp):
-            return not any(s >= sr and v >= sp and (s, v) != (sr, sp) for s, v in trained)
+        def front(p):
+            return "yes" if not any(q[0] >= p[0] and q[1] >= p[1] and q != p for q in trained) else "no"
 
         def trained_cells(row):
+            """(success [CI], mean successful length, speed-up vs Origin), formatted."""
             lo, hi = row["success_ci95"]
             length = "–" if row["mean_success_len"] is None else f"{row['mean_success_len']:.1f}"
             sp = row.get("speedup_vs_origin")
-            return f"{row['success_rate']:.2f} [{lo:.2f}, {hi:.2f}] | {length} | " + (
-                "–" if sp is None else f"{sp:.2f}×"
-            )
+            return (f"{row['success_rate']:.2f} [{lo:.2f}, {hi:.2f}]", length, "–" if sp is None else f"{sp:.2f}×")
 
         pick = (a["r_low"], a["r_high"])
         out.append(
@@ -105,23 +104,22 @@ def sweep(root: pathlib.Path) -> str:
         out.append("|---|---|---|---|---|---|---|---|---|")
         out.append(
             f"| – | origin | 1.00× | {a['reference']['success']:.2f} (unaccelerated) | – | "
-            f"{trained_cells(origin)} | {'yes' if front(origin['success_rate'], 1.0) else 'no'} |"
+            f"{' | '.join(trained_cells(origin))} | {front(trained[0])} |"
         )
         for rates, arm, row in grid:
             c = cands.get(rates)
             replay = "–" if c is None else f"{c['admission']['success']:.2f}"
             adm = "–" if c is None else ("yes" if c["admissible"] else "no")
             mark = " **← `--auto`**" if rates == pick else ""
-            on = front(row["success_rate"], row["speedup_vs_origin"] or 0.0)
             out.append(
                 f"| {rates[0]} / {rates[1]}{mark} | {arm} | {row['plan_speedup']:.2f}× | {replay} | "
-                f"{adm} | {trained_cells(row)} | {'yes' if on else 'no'} |"
+                f"{adm} | {' | '.join(trained_cells(row))} | {front(point(row))} |"
             )
         if auto_row is not None:
-            row = auto_row["row"]
+            success, length, speedup = trained_cells(auto_row["row"])
             out.append(
                 f"\n`demospeedup-auto` (the arm that ran `plan --auto` itself): picked r_low {pick[0]}, "
-                f"r_high {pick[1]}; trained {trained_cells(row).replace(' | ', ', ', 1).replace(' | ', ' steps, ')}."
+                f"r_high {pick[1]}; trained {success}, {length} steps, {speedup}."
             )
         out.append("")
     return "\n".join(out)

@@ -48,16 +48,13 @@ pub const EXTRA_ARMS: [&str; 1] = ["demospeedup-auto"];
 /// `plan --auto` chooses from, so its pick can be placed on the trained policies' front.
 pub const RATE_ARMS: &str = "constant-Nx, demospeedup-L-H (strides 1–20)";
 
-/// The largest stride `plan` takes.
-const MAX_STRIDE: usize = 20;
-
 /// The strides of a rate arm (`constant-3x` → (3, 3), `demospeedup-1-5` → (1, 5)), with whether
 /// it plans from the entropy labels; None for any other name or a stride outside 1–20.
 fn rate_arm(name: &str) -> Option<(usize, usize, bool)> {
     let stride = |s: &str| {
         s.parse::<usize>()
             .ok()
-            .filter(|r| (1..=MAX_STRIDE).contains(r) && !s.starts_with(['+', '0']))
+            .filter(|r| (1..=super::MAX_STRIDE).contains(r) && !s.starts_with(['+', '0']))
     };
     if let Some(n) = name
         .strip_prefix("constant-")

@@ -62,6 +62,9 @@ pub fn parse_vcodec(s: &str) -> Result<demospeedup_data::VideoCodec, String> {
         .ok_or_else(|| format!("expected av1 or h264, found `{s}`"))
 }
 
+/// The largest stride `plan` takes (r_low, r_high and every constant rate).
+pub const MAX_STRIDE: usize = 20;
+
 /// An integer flag in `lo..=hi` (clap names the flag in its message).
 pub fn usize_in(text: &str, lo: usize, hi: usize) -> Result<usize, String> {
     text.parse::<usize>()

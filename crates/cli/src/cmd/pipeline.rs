@@ -98,10 +98,10 @@ pub struct Stages {
     #[arg(long, default_value = "paper", value_parser = |s: &str| super::parse_kebab::<PrecisionRule>(s, &super::RULES))]
     pub rule: PrecisionRule,
     /// Stride in precision phases (1–20).
-    #[arg(long, default_value_t = 2, value_parser = |s: &str| super::usize_in(s, 1, 20))]
+    #[arg(long, default_value_t = 2, value_parser = |s: &str| super::usize_in(s, 1, super::MAX_STRIDE))]
     pub r_low: usize,
     /// Stride in casual phases (1–20).
-    #[arg(long, default_value_t = 4, value_parser = |s: &str| super::usize_in(s, 1, 20))]
+    #[arg(long, default_value_t = 4, value_parser = |s: &str| super::usize_in(s, 1, super::MAX_STRIDE))]
     pub r_high: usize,
     /// Rollouts per policy.
     #[arg(long, default_value_t = 50, value_parser = |s: &str| super::usize_in(s, 1, 100_000))]

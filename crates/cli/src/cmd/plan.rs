@@ -95,10 +95,10 @@ impl Args {
 #[derive(clap::Args, Clone)]
 pub struct Options {
     /// Stride in precision phases (1–20).
-    #[arg(long, default_value_t = 2, value_parser = |s: &str| super::usize_in(s, 1, 20))]
+    #[arg(long, default_value_t = 2, value_parser = |s: &str| super::usize_in(s, 1, super::MAX_STRIDE))]
     pub r_low: usize,
     /// Stride in casual phases (1–20).
-    #[arg(long, default_value_t = 4, value_parser = |s: &str| super::usize_in(s, 1, 20))]
+    #[arg(long, default_value_t = 4, value_parser = |s: &str| super::usize_in(s, 1, super::MAX_STRIDE))]
     pub r_high: usize,
     /// Target chunk K of the fast policy, 1–1000 (default: K_proxy / realised speed-up,
     /// geometric consistency).

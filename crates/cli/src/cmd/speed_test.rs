@@ -116,18 +116,23 @@ pub fn run(args: Args) -> Result<()> {
             r.trim()
                 .parse::<usize>()
                 .ok()
-                .filter(|&r| (2..=20).contains(&r))
+                .filter(|&r| (2..=super::MAX_STRIDE).contains(&r))
         })
         .collect::<Option<_>>()
         .ok_or_else(|| {
             anyhow::anyhow!(
-                "--rates: expected comma-separated strides in 2..=20, found `{}`",
+                "--rates: expected comma-separated strides in 2..={}, found `{}`",
+                super::MAX_STRIDE,
                 args.rates
             )
         })?;
-    if args.r_low == 0 || args.r_high == 0 || args.r_low > 20 || args.r_high > 20 {
+    if [args.r_low, args.r_high]
+        .iter()
+        .any(|r| !(1..=super::MAX_STRIDE).contains(r))
+    {
         bail!(
-            "--r-low/--r-high: expected strides in 1..=20, found {} and {}",
+            "--r-low/--r-high: expected strides in 1..={}, found {} and {}",
+            super::MAX_STRIDE,
             args.r_low,
             args.r_high
         );
