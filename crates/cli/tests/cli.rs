@@ -1123,8 +1123,9 @@ fn compare_diffusion_every_arm_tiny() {
     assert!(md.contains("· Diffusion Policy ·"), "{md}");
 }
 
-/// `study labels` at tiny size: every proxy variant asked for is trained once, sampled once,
-/// and scored under every estimator and segmentation; a re-run keeps every cell.
+/// `study labels` at tiny size: every proxy variant asked for (ACT's and Diffusion Policy's) is
+/// trained once, sampled once, and scored under every estimator and segmentation; a re-run
+/// keeps every cell; a run with fewer proxies keeps the others' rows in the seed's file.
 #[test]
 fn study_labels_tiny_scores_every_variant() {
     let tmp = tempfile::tempdir().unwrap();
@@ -1136,7 +1137,7 @@ fn study_labels_tiny_scores_every_variant() {
         "--seeds",
         "7",
         "--proxies",
-        "default,free-bits",
+        "default,free-bits,dp",
         "--checkpoints",
         "last",
         "--episodes",
@@ -1144,7 +1145,7 @@ fn study_labels_tiny_scores_every_variant() {
         "--style",
         "scripted",
         "--chunk",
-        "6",
+        "8",
         "--proxy-steps",
         "6",
         "--batch-size",
@@ -1157,8 +1158,8 @@ fn study_labels_tiny_scores_every_variant() {
     run_ok(&tiny, &[("--assets", &assets), ("--out", &out)]);
     let study = read_json(&out.join("study.json"));
     let rows = study["rows"].as_array().unwrap();
-    // 2 proxies × 1 checkpoint × 9 estimators (6 at N = 3, 3 at N = 5) × 5 segmentations.
-    assert_eq!(rows.len(), 2 * 9 * 5);
+    // 3 proxies × 1 checkpoint × 9 estimators (6 at N = 3, 3 at N = 5) × 5 segmentations.
+    assert_eq!(rows.len(), 3 * 9 * 5);
     for r in rows {
         let f1 = r["precision_f1"].as_f64().unwrap();
         let share = r["precision_share"].as_f64().unwrap();
@@ -1174,7 +1175,9 @@ fn study_labels_tiny_scores_every_variant() {
         assert!(t > 0.0 && t < 1.0, "the recorder marks both phases: {r}");
         assert!(r["planned_speedup"].as_f64().unwrap() >= 2.0 - 1e-9, "{r}");
         assert!(r["sample_spread"].as_f64().unwrap() > 0.0, "{r}");
-        assert!(r["proxy_kl"].as_f64().is_some(), "{r}");
+        // Diffusion Policy has no latent, so no KL.
+        let dp = r["proxy"] == "dp";
+        assert_eq!(r["proxy_kl"].as_f64().is_some(), !dp, "{r}");
     }
     let names: std::collections::BTreeSet<&str> = rows
         .iter()
@@ -1194,7 +1197,16 @@ fn study_labels_tiny_scores_every_variant() {
                 .starts_with("train-")
         })
         .collect();
-    assert_eq!(trains.len(), 2);
+    assert_eq!(trains.len(), 3);
+    let families: Vec<String> = trains
+        .iter()
+        .map(|t| read_json(&t.join("policy.json"))["policy"].to_string())
+        .collect();
+    assert_eq!(
+        families.iter().filter(|f| *f == "\"diffusion\"").count(),
+        1,
+        "{families:?}"
+    );
     let floors: Vec<f64> = trains
         .iter()
         .map(|t| {
@@ -1207,9 +1219,8 @@ fn study_labels_tiny_scores_every_variant() {
         floors.contains(&0.25) && floors.contains(&0.0),
         "{floors:?}"
     );
-    assert!(out
-        .join("results/servo-lag/transfer_cube/seed7.json")
-        .exists());
+    let seed_file = out.join("results/servo-lag/transfer_cube/seed7.json");
+    assert_eq!(read_json(&seed_file)["rows"], study["rows"]);
     let md = std::fs::read_to_string(out.join("study.md")).unwrap();
     assert!(md.contains("| free-bits | last | chunk-spread |"), "{md}");
     let again = run_ok(&tiny, &[("--assets", &assets), ("--out", &out)]);
@@ -1220,6 +1231,76 @@ fn study_labels_tiny_scores_every_variant() {
         study,
         "a re-run scores the same"
     );
+
+    // Re-scoring one proxy keeps the others' rows in the seed's file, and names the run that
+    // made them.
+    let mut dp_only = tiny.to_vec();
+    dp_only[5] = "dp";
+    run_ok(&dp_only, &[("--assets", &assets), ("--out", &out)]);
+    let merged = read_json(&seed_file);
+    assert_eq!(merged["rows"].as_array().unwrap().len(), 3 * 9 * 5);
+    let proxies: std::collections::BTreeSet<&str> = merged["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["proxy"].as_str().unwrap())
+        .collect();
+    assert_eq!(proxies, ["default", "dp", "free-bits"].into());
+    let earlier = merged["earlier"].as_array().unwrap();
+    assert_eq!(earlier.len(), 1, "{merged}");
+    assert!(earlier[0]["command"]
+        .as_str()
+        .unwrap()
+        .contains("--proxies default,free-bits,dp"));
+    assert!(merged["command"]
+        .as_str()
+        .unwrap()
+        .contains("--proxies dp "));
+    // The report says over how many seeds a proxy's means are.
+    let one_seed = tmp.path().join("report/servo-lag/transfer_cube");
+    std::fs::create_dir_all(&one_seed).unwrap();
+    std::fs::copy(&seed_file, one_seed.join("seed7.json")).unwrap();
+    let mut other = merged.clone();
+    let rows8: Vec<serde_json::Value> = merged["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|r| r["proxy"] != "dp")
+        .map(|r| {
+            let mut r = r.clone();
+            r["seed"] = 8.into();
+            r
+        })
+        .collect();
+    other["rows"] = rows8.into();
+    std::fs::write(one_seed.join("seed8.json"), other.to_string()).unwrap();
+    let o = run_ok(
+        &["study", "labels"],
+        &[("--report", &tmp.path().join("report"))],
+    );
+    let md = String::from_utf8_lossy(&o.stdout);
+    assert!(md.contains("seeds 7, 8"), "{md}");
+    assert!(md.contains("| dp (1 of 2 seeds) | last | pooled |"), "{md}");
+    assert!(md.contains("| free-bits | last | pooled |"), "{md}");
+
+    // Diffusion Policy's horizon is checked before anything runs.
+    let mut bad = tiny.to_vec();
+    bad[13] = "6";
+    let o = bin()
+        .args(&bad)
+        .arg("--assets")
+        .arg(&assets)
+        .arg("--out")
+        .arg(tmp.path().join("bad"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--proxies dp") && err.contains("multiple of 8"),
+        "{err}"
+    );
+    assert!(!tmp.path().join("bad").exists());
 }
 
 /// `plan --auto` on a tiny recorded set: every candidate scored by replaying its accelerated

@@ -20,7 +20,7 @@ use demospeedup_core::{
     IsolationForestConfig, Phase, PlanConfig, PrecisionRule, SegmentConfig, Walk,
 };
 use demospeedup_data::read_any;
-use demospeedup_policy::run::Which;
+use demospeedup_policy::run::{Family, Which};
 use rayon::prelude::*;
 use serde::Serialize;
 use serde_json::Value;
@@ -43,7 +43,7 @@ pub fn run(study: Study) -> Result<()> {
 }
 
 /// The proxy variants (`--proxies`).
-pub const PROXIES: [&str; 7] = [
+pub const PROXIES: [&str; 9] = [
     "default",
     "kl-1",
     "kl-0.1",
@@ -51,6 +51,8 @@ pub const PROXIES: [&str; 7] = [
     "anneal",
     "no-env-state",
     "long",
+    "dp",
+    "dp-long",
 ];
 
 #[derive(clap::Args)]
@@ -67,7 +69,8 @@ pub struct LabelsArgs {
     pub seeds: Vec<u64>,
     /// Comma-separated proxy variants: default (ACT, kl 10), kl-1, kl-0.1, free-bits (λ 0.25
     /// nats per latent dimension), anneal (KL warm-up over the first half), no-env-state, long
-    /// (twice the steps). Default: all but long.
+    /// (twice the steps); dp (Diffusion Policy with its family's defaults, as `run --policy
+    /// diffusion` trains it) and dp-long (four times the steps). Default: the ACT ones but long.
     #[arg(
         long,
         value_delimiter = ',',
@@ -161,8 +164,33 @@ fn report(dir: &Path, update: Option<&Path>) -> Result<()> {
     Ok(())
 }
 
+/// One proxy variant: its family, training options and steps.
+struct ProxyVariant {
+    name: String,
+    family: Family,
+    options: ProxyOptions,
+    steps: usize,
+}
+
 /// One proxy variant's training request.
-fn proxy_options(name: &str, steps: usize) -> Result<(ProxyOptions, usize)> {
+fn proxy_variant(name: &str, steps: usize) -> Result<ProxyVariant> {
+    let d = ProxyOptions::default();
+    let (family, (options, steps)) = match name {
+        // Diffusion Policy's reference recipes train far longer than ACT's.
+        "dp" => (Family::Diffusion, (d, steps)),
+        "dp-long" => (Family::Diffusion, (d, 4 * steps)),
+        other => (Family::Act, act_proxy_options(other, steps)?),
+    };
+    Ok(ProxyVariant {
+        name: name.into(),
+        family,
+        options,
+        steps,
+    })
+}
+
+/// An ACT proxy variant's training options and steps.
+fn act_proxy_options(name: &str, steps: usize) -> Result<(ProxyOptions, usize)> {
     let d = ProxyOptions::default();
     Ok(match name {
         "default" => (d, steps),
@@ -386,8 +414,8 @@ fn labels(args: LabelsArgs) -> Result<()> {
     }
     let st = &args.stages;
     st.check()?;
-    if st.policy != demospeedup_policy::run::Family::Act {
-        bail!("--policy diffusion: `study labels` trains ACT proxy variants (free bits, KL weights) only so far");
+    if st.policy != Family::Act {
+        bail!("--policy diffusion: the study names each proxy's family in `--proxies` (dp, dp-long: Diffusion Policy; the others: ACT)");
     }
     if args.seeds.is_empty() {
         bail!("--seeds: expected at least one seed");
@@ -405,11 +433,21 @@ fn labels(args: LabelsArgs) -> Result<()> {
         .map(|c| super::parse_kebab::<Which>(c, &["best", "last"]))
         .collect::<Result<_, _>>()
         .map_err(|e| anyhow::anyhow!("--checkpoints: {e}"))?;
-    let proxies: Vec<(String, ProxyOptions, usize)> = args
+    let proxies: Vec<ProxyVariant> = args
         .proxies
         .iter()
-        .map(|p| proxy_options(p, st.proxy_steps).map(|(o, s)| (p.clone(), o, s)))
+        .map(|p| proxy_variant(p, st.proxy_steps))
         .collect::<Result<_>>()?;
+    // Every family's settings are checked before anything runs (Diffusion Policy's horizon).
+    let family_stages = |family: Family| Stages {
+        policy: family,
+        ..st.clone()
+    };
+    for p in &proxies {
+        family_stages(p.family)
+            .check()
+            .with_context(|| format!("--proxies {}", p.name))?;
+    }
     crate::outdir::prepare(&args.out, crate::outdir::Kind::Study, &[])?;
     let root = args.out.join("cells");
     let cell = |kind: &str, hash: String| root.join(format!("{kind}-{hash}"));
@@ -441,11 +479,13 @@ fn labels(args: LabelsArgs) -> Result<()> {
             })
             .collect::<Result<_>>()?;
         let mut seed_rows = Vec::new();
-        for (name, options, steps) in &proxies {
+        for p in &proxies {
+            let name = &p.name;
+            let fst = family_stages(p.family);
             let train = cells::Train {
-                proxy: *options,
-                steps: *steps,
-                ..st.origin(&demos, seed)?
+                proxy: p.options,
+                steps: p.steps,
+                ..fst.origin(&demos, seed)?
             };
             let proxy = cell("train", cells::hash(&train));
             println!("study: seed {seed} · proxy {name} → {}", proxy.display());
@@ -469,7 +509,7 @@ fn labels(args: LabelsArgs) -> Result<()> {
                             samples: args.max_samples,
                             estimator: Estimator::Paper,
                             bandwidth: Bandwidth::Fixed(1.0),
-                            ..st.labelling(seed, None)
+                            ..fst.labelling(seed, None)
                         },
                         &st.assets,
                     )
@@ -622,6 +662,9 @@ fn score_cell(
 }
 
 /// `OUT/results/<benchmark>/<task>/seed<s>.json`: the seed's rows with the commit and command.
+/// Rows of proxies (or checkpoints) this run did not ask for are kept from the file already
+/// there, so a proxy can be added to a seed scored earlier; that file's commits and commands go
+/// to `earlier`.
 fn write_seed_results(args: &LabelsArgs, seed: u64, rows: &[Row]) -> Result<()> {
     let dir = args
         .out
@@ -629,16 +672,41 @@ fn write_seed_results(args: &LabelsArgs, seed: u64, rows: &[Row]) -> Result<()> 
         .join(super::kebab_name(args.stages.benchmark))
         .join(args.task.name());
     std::fs::create_dir_all(&dir)?;
-    write_json(
-        &dir.join(format!("seed{seed}.json")),
-        &serde_json::json!({
-            "commit": env!("DEMOSPEEDUP_COMMIT"),
-            "command": format!("demospeedup study labels --task {} --seeds {seed} --proxies {} --checkpoints {} --samples {} --max-samples {}", args.task.name(), args.proxies.join(","), args.checkpoints.join(","), args.stages.samples, args.max_samples),
-            "estimators": estimator_variants(args.stages.samples, args.max_samples),
-            "segmentations": segment_variants(),
-            "rows": rows,
-        }),
-    )
+    let path = dir.join(format!("seed{seed}.json"));
+    let commit = env!("DEMOSPEEDUP_COMMIT");
+    let command = format!("demospeedup study labels --task {} --seeds {seed} --proxies {} --checkpoints {} --samples {} --max-samples {}", args.task.name(), args.proxies.join(","), args.checkpoints.join(","), args.stages.samples, args.max_samples);
+    let mut kept: Vec<Row> = Vec::new();
+    let mut earlier: Vec<Value> = Vec::new();
+    if path.exists() {
+        let old: Value = read_json(&path)?;
+        let old_rows: Vec<Row> = serde_json::from_value(old["rows"].clone())
+            .with_context(|| format!("{}: field `rows`", path.display()))?;
+        kept.extend(old_rows.into_iter().filter(|r| {
+            !(args.proxies.contains(&r.proxy) && args.checkpoints.contains(&r.checkpoint))
+        }));
+        if !kept.is_empty() {
+            let runs = old["earlier"].as_array().cloned().unwrap_or_default();
+            let this = serde_json::json!({"commit": old["commit"], "command": old["command"]});
+            for r in runs.into_iter().chain([this]) {
+                let current = r["commit"] == commit && r["command"] == command.as_str();
+                if !current && !earlier.contains(&r) {
+                    earlier.push(r);
+                }
+            }
+        }
+    }
+    kept.extend(rows.iter().cloned());
+    let mut file = serde_json::json!({
+        "commit": commit,
+        "command": command,
+        "estimators": estimator_variants(args.stages.samples, args.max_samples),
+        "segmentations": segment_variants(),
+        "rows": kept,
+    });
+    if !earlier.is_empty() {
+        file["earlier"] = Value::from(earlier);
+    }
+    write_json(&path, &file)
 }
 
 /// Mean of a field over seeds, for one variant.
@@ -683,8 +751,14 @@ pub fn markdown(task: &str, benchmark: &str, seeds: &[u64], rows: &[Row]) -> Str
             }
             v => fmt(v, 3),
         };
+        // A proxy added to some seeds only: say over how many its means are.
+        let proxy = if sel.len() < seeds.len() {
+            format!("{p} ({} of {} seeds)", sel.len(), seeds.len())
+        } else {
+            p.clone()
+        };
         md += &format!(
-            "| {p} | {c} | {e} | {} | {} | {best} | {} ({}) | {}× | {} | {} |\n",
+            "| {proxy} | {c} | {e} | {} | {} | {best} | {} ({}) | {}× | {} | {} |\n",
             fmt(mean(&sel, |r| r.auc), 3),
             fmt(mean(&sel, |r| Some(r.precision_f1)), 3),
             fmt(mean(&sel, |r| Some(r.precision_share)), 2),
