@@ -334,19 +334,31 @@ fn record_then_replay_succeeds() {
     assert_eq!(report["cameras"][0], "top 32x24");
 }
 
-fn run_ok(args: &[&str], paths: &[(&str, &Path)]) -> std::process::Output {
+/// The binary with `args`, then each flag and its path.
+fn command(args: &[&str], paths: &[(&str, &Path)]) -> Command {
     let mut c = bin();
     c.args(args);
     for (flag, p) in paths {
         c.arg(flag).arg(p);
     }
-    let o = c.output().unwrap();
+    c
+}
+
+fn run_ok(args: &[&str], paths: &[(&str, &Path)]) -> std::process::Output {
+    let o = command(args, paths).output().unwrap();
     assert!(
         o.status.success(),
         "{args:?}: {}",
         String::from_utf8_lossy(&o.stderr)
     );
     o
+}
+
+/// Runs the binary expecting it to fail; returns its standard error.
+fn run_err(args: &[&str], paths: &[(&str, &Path)]) -> String {
+    let o = command(args, paths).output().unwrap();
+    assert!(!o.status.success(), "{args:?} succeeded");
+    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 /// The ACT loop on a tiny recorded dataset: train a proxy, label (N prior samples → entropy →
@@ -1286,16 +1298,8 @@ fn study_labels_tiny_scores_every_variant() {
     // Diffusion Policy's horizon is checked before anything runs.
     let mut bad = tiny.to_vec();
     bad[13] = "6";
-    let o = bin()
-        .args(&bad)
-        .arg("--assets")
-        .arg(&assets)
-        .arg("--out")
-        .arg(tmp.path().join("bad"))
-        .output()
-        .unwrap();
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
+    let bad_out = tmp.path().join("bad");
+    let err = run_err(&bad, &[("--assets", &assets), ("--out", &bad_out)]);
     assert!(
         err.contains("--proxies dp") && err.contains("multiple of 8"),
         "{err}"
@@ -1932,16 +1936,10 @@ fn lerobot_video_record_train_label_export() {
         1
     );
     // A cap below what the frames take is one error naming the size and the way out.
-    let o = bin()
-        .args(["train", "--camera", "top", "--max-image-gib", "0.0001"])
-        .arg("--dataset")
-        .arg(&fast)
-        .arg("--out")
-        .arg(tmp.path().join("capped"))
-        .output()
-        .unwrap();
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
+    let err = run_err(
+        &["train", "--camera", "top", "--max-image-gib", "0.0001"],
+        &[("--dataset", &fast), ("--out", &tmp.path().join("capped"))],
+    );
     assert!(
         err.contains("more than the cap of") && err.contains("--image-size"),
         "{err}"
