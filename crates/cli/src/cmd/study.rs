@@ -674,7 +674,7 @@ fn write_seed_results(args: &LabelsArgs, seed: u64, rows: &[Row]) -> Result<()> 
     std::fs::create_dir_all(&dir)?;
     let path = dir.join(format!("seed{seed}.json"));
     let commit = env!("DEMOSPEEDUP_COMMIT");
-    let command = format!("demospeedup study labels --task {} --seeds {seed} --proxies {} --checkpoints {} --samples {} --max-samples {}", args.task.name(), args.proxies.join(","), args.checkpoints.join(","), args.stages.samples, args.max_samples);
+    let command = format!("demospeedup study labels --task {} --seeds {seed} --proxies {} --checkpoints {} --proxy-steps {} --samples {} --max-samples {}", args.task.name(), args.proxies.join(","), args.checkpoints.join(","), args.stages.proxy_steps, args.stages.samples, args.max_samples);
     let mut kept: Vec<Row> = Vec::new();
     let mut earlier: Vec<Value> = Vec::new();
     if path.exists() {
