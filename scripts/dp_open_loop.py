@@ -27,37 +27,8 @@ import os
 import h5py
 import numpy as np
 import torch
-from safetensors.torch import load_file
 
-from lerobot.configs.types import FeatureType, PolicyFeature
-from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
-from lerobot.policies.diffusion.modeling_diffusion import DiffusionPolicy
-
-
-def load_policy(run):
-    pf = json.load(open(os.path.join(run, "policy.json")))
-    c, spec = pf["config"], pf["spec"]
-    if pf["policy"] != "diffusion" or spec["n_cameras"]:
-        raise SystemExit(f"{run}: expected a state-only Diffusion Policy")
-    inputs = {"observation.state": PolicyFeature(type=FeatureType.STATE, shape=(spec["state_dim"],))}
-    if spec["env_state_dim"]:
-        inputs["observation.environment_state"] = PolicyFeature(
-            type=FeatureType.ENV, shape=(spec["env_state_dim"],))
-    cfg = DiffusionConfig(
-        input_features=inputs,
-        output_features={"action": PolicyFeature(type=FeatureType.ACTION, shape=(spec["action_dim"],))},
-        n_obs_steps=1, horizon=c["horizon"], n_action_steps=c["horizon"], drop_n_last_frames=0,
-        down_dims=tuple(c["down_dims"]), kernel_size=c["kernel_size"], n_groups=c["n_groups"],
-        diffusion_step_embed_dim=c["diffusion_step_embed_dim"],
-        use_film_scale_modulation=c["use_film_scale_modulation"],
-        noise_scheduler_type="DDIM", num_train_timesteps=c["num_train_timesteps"],
-        num_inference_steps=c["sampler"].get("steps", 10), clip_sample=True,
-        clip_sample_range=c["clip_sample_range"] or 1.0,
-    )
-    policy = DiffusionPolicy(cfg)
-    policy.load_state_dict(load_file(os.path.join(run, "checkpoints/last/model.safetensors")))
-    policy.eval()
-    return policy, pf, json.load(open(os.path.join(run, "normalization.json")))
+import lerobot_dp
 
 
 def main():
@@ -70,7 +41,8 @@ def main():
     ap.add_argument("--out")
     a = ap.parse_args()
     torch.manual_seed(0)
-    policy, pf, norm = load_policy(a.proxy)
+    policy, pf = lerobot_dp.load(a.proxy)
+    norm = json.load(open(os.path.join(a.proxy, "normalization.json")))
     horizon, env = pf["config"]["horizon"], pf["spec"]["env_state_dim"] > 0
 
     def scaled(x, k):
