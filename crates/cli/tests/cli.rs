@@ -1248,9 +1248,11 @@ fn study_labels_tiny_scores_every_variant() {
     // made them.
     let mut dp_only = tiny.to_vec();
     dp_only[5] = "dp";
+    dp_only[21] = "3";
     run_ok(&dp_only, &[("--assets", &assets), ("--out", &out)]);
     let merged = read_json(&seed_file);
-    assert_eq!(merged["rows"].as_array().unwrap().len(), 3 * 9 * 5);
+    // The ACT rows kept (9 estimators each), dp's re-scored at N = 3 only (6).
+    assert_eq!(merged["rows"].as_array().unwrap().len(), (2 * 9 + 6) * 5);
     let proxies: std::collections::BTreeSet<&str> = merged["rows"]
         .as_array()
         .unwrap()
@@ -1258,6 +1260,14 @@ fn study_labels_tiny_scores_every_variant() {
         .map(|r| r["proxy"].as_str().unwrap())
         .collect();
     assert_eq!(proxies, ["default", "dp", "free-bits"].into());
+    // The first run drew N = 5 as well: its estimators stay described beside the kept rows.
+    let described: std::collections::BTreeSet<&str> = merged["estimators"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["name"].as_str().unwrap())
+        .collect();
+    assert!(described.contains("centred-scott-n5"), "{described:?}");
     let earlier = merged["earlier"].as_array().unwrap();
     assert_eq!(earlier.len(), 1, "{merged}");
     assert!(earlier[0]["command"]

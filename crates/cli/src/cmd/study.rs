@@ -677,6 +677,10 @@ fn write_seed_results(args: &LabelsArgs, seed: u64, rows: &[Row]) -> Result<()> 
     let command = format!("demospeedup study labels --task {} --seeds {seed} --proxies {} --checkpoints {} --proxy-steps {} --samples {} --max-samples {}", args.task.name(), args.proxies.join(","), args.checkpoints.join(","), args.stages.proxy_steps, args.stages.samples, args.max_samples);
     let mut kept: Vec<Row> = Vec::new();
     let mut earlier: Vec<Value> = Vec::new();
+    let mut estimators: Vec<Value> = estimator_variants(args.stages.samples, args.max_samples)
+        .iter()
+        .map(|v| serde_json::json!(v))
+        .collect();
     if path.exists() {
         let old: Value = read_json(&path)?;
         let old_rows: Vec<Row> = serde_json::from_value(old["rows"].clone())
@@ -685,6 +689,12 @@ fn write_seed_results(args: &LabelsArgs, seed: u64, rows: &[Row]) -> Result<()> 
             !(args.proxies.contains(&r.proxy) && args.checkpoints.contains(&r.checkpoint))
         }));
         if !kept.is_empty() {
+            // The kept rows' estimators stay described (an earlier run may have drawn more N).
+            for e in old["estimators"].as_array().cloned().unwrap_or_default() {
+                if !estimators.iter().any(|x| x["name"] == e["name"]) {
+                    estimators.push(e);
+                }
+            }
             let runs = old["earlier"].as_array().cloned().unwrap_or_default();
             let this = serde_json::json!({"commit": old["commit"], "command": old["command"]});
             for r in runs.into_iter().chain([this]) {
@@ -699,7 +709,7 @@ fn write_seed_results(args: &LabelsArgs, seed: u64, rows: &[Row]) -> Result<()> 
     let mut file = serde_json::json!({
         "commit": commit,
         "command": command,
-        "estimators": estimator_variants(args.stages.samples, args.max_samples),
+        "estimators": estimators,
         "segmentations": segment_variants(),
         "rows": kept,
     });
