@@ -1253,20 +1253,22 @@ fn study_labels_tiny_scores_every_variant() {
     let merged = read_json(&seed_file);
     // The ACT rows kept (9 estimators each), dp's re-scored at N = 3 only (6).
     assert_eq!(merged["rows"].as_array().unwrap().len(), (2 * 9 + 6) * 5);
-    let proxies: std::collections::BTreeSet<&str> = merged["rows"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|r| r["proxy"].as_str().unwrap())
-        .collect();
-    assert_eq!(proxies, ["default", "dp", "free-bits"].into());
+    // The distinct values of `field` over the entries of list `list`.
+    let values = |list: &str, field: &str| -> std::collections::BTreeSet<String> {
+        merged[list]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| r[field].as_str().unwrap().to_string())
+            .collect()
+    };
+    let proxies = values("rows", "proxy");
+    assert_eq!(
+        proxies,
+        ["default", "dp", "free-bits"].map(String::from).into()
+    );
     // The first run drew N = 5 as well: its estimators stay described beside the kept rows.
-    let described: std::collections::BTreeSet<&str> = merged["estimators"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|e| e["name"].as_str().unwrap())
-        .collect();
+    let described = values("estimators", "name");
     assert!(described.contains("centred-scott-n5"), "{described:?}");
     let earlier = merged["earlier"].as_array().unwrap();
     assert_eq!(earlier.len(), 1, "{merged}");
