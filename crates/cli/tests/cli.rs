@@ -175,15 +175,10 @@ fn bad_samples_fail_with_file_and_field() {
     let dir = tmp.path().join("samples");
     std::fs::create_dir(&dir).unwrap();
     demospeedup_data::npy::write_npy(&dir.join("episode_0.npy"), &[4, 2, 3], &[0.0; 24]).unwrap();
-    let o = bin()
-        .args(["entropy", "--samples"])
-        .arg(&dir)
-        .arg("--out")
-        .arg(tmp.path().join("run"))
-        .output()
-        .unwrap();
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
+    let err = run_err(
+        &["entropy"],
+        &[("--samples", &dir), ("--out", &tmp.path().join("run"))],
+    );
     assert!(
         err.contains("episode_0.npy") && err.contains("`shape`") && err.contains("[T, N, K, A]"),
         "{err}"
@@ -409,16 +404,11 @@ fn act_train_label_eval_and_run_are_deterministic() {
         assert!(proxy.join(f).is_file(), "{f}");
     }
     // A second train into the same folder without --resume is refused.
-    let o = bin()
-        .args([&["train"][..], &tiny].concat())
-        .arg("--dataset")
-        .arg(&data)
-        .arg("--out")
-        .arg(&proxy)
-        .output()
-        .unwrap();
-    assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--resume"));
+    let err = run_err(
+        &[&["train"][..], &tiny].concat(),
+        &[("--dataset", &data), ("--out", &proxy)],
+    );
+    assert!(err.contains("--resume"), "{err}");
 
     let label = tmp.path().join("label");
     run_ok(
@@ -568,14 +558,10 @@ fn diffusion_run_end_to_end() {
             .as_bool()
             .unwrap()
     );
-    let o = bin()
-        .args(["run", "--policy", "diffusion", "--chunk", "20"])
-        .arg("--out")
-        .arg(tmp.path().join("bad"))
-        .output()
-        .unwrap();
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
+    let err = run_err(
+        &["run", "--policy", "diffusion", "--chunk", "20"],
+        &[("--out", &tmp.path().join("bad"))],
+    );
     assert!(err.contains("multiple of 8"), "{err}");
     assert!(!tmp.path().join("bad").exists());
 
@@ -1854,17 +1840,10 @@ fn lerobot_video_record_train_label_export() {
     );
     // AV1 refuses frames under 64×64 with a pointer to H.264, and leaves nothing behind.
     let refused = tmp.path().join("refused");
-    let o = bin()
-        .args(["export", "--format", "lerobot", "--run"])
-        .arg(&label)
-        .arg("--dataset")
-        .arg(&data)
-        .arg("--out")
-        .arg(&refused)
-        .output()
-        .unwrap();
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
+    let err = run_err(
+        &["export", "--format", "lerobot"],
+        &[("--run", &label), ("--dataset", &data), ("--out", &refused)],
+    );
     assert!(
         err.contains("at least 64×64") && err.contains("H.264"),
         "{err}"
