@@ -1135,7 +1135,7 @@ fn study_labels_tiny_scores_every_variant() {
         "--seeds",
         "7",
         "--proxies",
-        "default,free-bits,dp",
+        "default,free-bits,camera,dp",
         "--checkpoints",
         "last",
         "--episodes",
@@ -1156,8 +1156,8 @@ fn study_labels_tiny_scores_every_variant() {
     run_ok(&tiny, &[("--assets", &assets), ("--out", &out)]);
     let study = read_json(&out.join("study.json"));
     let rows = study["rows"].as_array().unwrap();
-    // 3 proxies × 1 checkpoint × 9 estimators (6 at N = 3, 3 at N = 5) × 5 segmentations.
-    assert_eq!(rows.len(), 3 * 9 * 5);
+    // 4 proxies × 1 checkpoint × 9 estimators (6 at N = 3, 3 at N = 5) × 5 segmentations.
+    assert_eq!(rows.len(), 4 * 9 * 5);
     for r in rows {
         let f1 = r["precision_f1"].as_f64().unwrap();
         let share = r["precision_share"].as_f64().unwrap();
@@ -1195,7 +1195,7 @@ fn study_labels_tiny_scores_every_variant() {
                 .starts_with("train-")
         })
         .collect();
-    assert_eq!(trains.len(), 3);
+    assert_eq!(trains.len(), 4);
     let families: Vec<String> = trains
         .iter()
         .map(|t| read_json(&t.join("policy.json"))["policy"].to_string())
@@ -1217,6 +1217,23 @@ fn study_labels_tiny_scores_every_variant() {
         floors.contains(&0.25) && floors.contains(&0.0),
         "{floors:?}"
     );
+    // The camera proxy sees qpos and the top camera, no object state, trained on the same
+    // episodes recorded again with the camera.
+    let cams: Vec<serde_json::Value> = trains
+        .iter()
+        .map(|t| read_json(&t.join("policy.json"))["spec"].clone())
+        .filter(|s| s["n_cameras"] == 1)
+        .collect();
+    assert_eq!(cams.len(), 1, "{cams:?}");
+    assert_eq!(cams[0]["env_state_dim"], 0);
+    let demos = std::fs::read_dir(out.join("cells"))
+        .unwrap()
+        .filter(|e| {
+            let name = e.as_ref().unwrap().file_name();
+            name.to_string_lossy().starts_with("demos-")
+        })
+        .count();
+    assert_eq!(demos, 2);
     let seed_file = out.join("results/servo-lag/transfer_cube/seed7.json");
     assert_eq!(read_json(&seed_file)["rows"], study["rows"]);
     let md = std::fs::read_to_string(out.join("study.md")).unwrap();
@@ -1238,7 +1255,7 @@ fn study_labels_tiny_scores_every_variant() {
     run_ok(&dp_only, &[("--assets", &assets), ("--out", &out)]);
     let merged = read_json(&seed_file);
     // The ACT rows kept (9 estimators each), dp's re-scored at N = 3 only (6).
-    assert_eq!(merged["rows"].as_array().unwrap().len(), (2 * 9 + 6) * 5);
+    assert_eq!(merged["rows"].as_array().unwrap().len(), (3 * 9 + 6) * 5);
     // The distinct values of `field` over the entries of list `list`.
     let values = |list: &str, field: &str| -> std::collections::BTreeSet<String> {
         merged[list]
@@ -1251,7 +1268,9 @@ fn study_labels_tiny_scores_every_variant() {
     let proxies = values("rows", "proxy");
     assert_eq!(
         proxies,
-        ["default", "dp", "free-bits"].map(String::from).into()
+        ["camera", "default", "dp", "free-bits"]
+            .map(String::from)
+            .into()
     );
     // The first run drew N = 5 as well: its estimators stay described beside the kept rows.
     let described = values("estimators", "name");
@@ -1261,7 +1280,7 @@ fn study_labels_tiny_scores_every_variant() {
     assert!(earlier[0]["command"]
         .as_str()
         .unwrap()
-        .contains("--proxies default,free-bits,dp"));
+        .contains("--proxies default,free-bits,camera,dp"));
     assert!(merged["command"]
         .as_str()
         .unwrap()

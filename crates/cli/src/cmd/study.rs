@@ -19,7 +19,7 @@ use demospeedup_core::{
     entropy_curve, Bandwidth, ChunkSamples, EntropyConfig, Estimator, HdbscanConfig,
     IsolationForestConfig, Phase, PlanConfig, PrecisionRule, SegmentConfig, Walk,
 };
-use demospeedup_data::read_any;
+use demospeedup_data::{read_any, Dataset};
 use demospeedup_policy::run::{Family, Which};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -43,7 +43,7 @@ pub fn run(study: Study) -> Result<()> {
 }
 
 /// The proxy variants (`--proxies`).
-pub const PROXIES: [&str; 9] = [
+pub const PROXIES: [&str; 10] = [
     "default",
     "kl-1",
     "kl-0.1",
@@ -51,9 +51,14 @@ pub const PROXIES: [&str; 9] = [
     "anneal",
     "no-env-state",
     "long",
+    "camera",
     "dp",
     "dp-long",
 ];
+
+/// The `camera` variant's image when `--image-size` does not name one: the top camera at the
+/// size the issue's study asks for (ResNet18 from scratch costs ~4× ACT's state-only step here).
+const CAMERA_SIZE: &str = "64x48";
 
 #[derive(clap::Args)]
 pub struct LabelsArgs {
@@ -69,8 +74,11 @@ pub struct LabelsArgs {
     pub seeds: Vec<u64>,
     /// Comma-separated proxy variants: default (ACT, kl 10), kl-1, kl-0.1, free-bits (λ 0.25
     /// nats per latent dimension), anneal (KL warm-up over the first half), no-env-state, long
-    /// (twice the steps); dp (Diffusion Policy with its family's defaults, as `run --policy
-    /// diffusion` trains it) and dp-long (four times the steps). Default: the ACT ones but long.
+    /// (twice the steps), camera (qpos and the top camera through ResNet18, no object state:
+    /// `run --image-size`'s proxy, at `--image-size` or 64x48; its demonstrations are recorded
+    /// again with the camera and must match the plain ones); dp (Diffusion Policy with its
+    /// family's defaults, as `run --policy diffusion` trains it) and dp-long (four times the
+    /// steps). Default: the ACT ones but long and camera.
     #[arg(
         long,
         value_delimiter = ',',
@@ -164,12 +172,28 @@ fn report(dir: &Path, update: Option<&Path>) -> Result<()> {
     Ok(())
 }
 
-/// One proxy variant: its family, training options and steps.
+/// One proxy variant: its family, training options, steps and whether it sees the camera.
 struct ProxyVariant {
     name: String,
     family: Family,
     options: ProxyOptions,
     steps: usize,
+    camera: bool,
+}
+
+impl ProxyVariant {
+    /// The stages this variant's proxy is trained and labelled through.
+    fn stages(&self, st: &Stages) -> Stages {
+        let image_size = match self.camera {
+            true => Some(st.image_size.clone().unwrap_or_else(|| CAMERA_SIZE.into())),
+            false => st.image_size.clone(),
+        };
+        Stages {
+            policy: self.family,
+            image_size,
+            ..st.clone()
+        }
+    }
 }
 
 /// One proxy variant's training request.
@@ -186,6 +210,7 @@ fn proxy_variant(name: &str, steps: usize) -> Result<ProxyVariant> {
         family,
         options,
         steps,
+        camera: name == "camera",
     })
 }
 
@@ -230,6 +255,7 @@ fn act_proxy_options(name: &str, steps: usize) -> Result<(ProxyOptions, usize)> 
             steps,
         ),
         "long" => (d, 2 * steps),
+        "camera" => (d, steps),
         other => bail!(
             "--proxies: unknown variant `{other}` (expected one of {})",
             PROXIES.join(", ")
@@ -438,13 +464,10 @@ fn labels(args: LabelsArgs) -> Result<()> {
         .iter()
         .map(|p| proxy_variant(p, st.proxy_steps))
         .collect::<Result<_>>()?;
-    // Every family's settings are checked before anything runs (Diffusion Policy's horizon).
-    let family_stages = |family: Family| Stages {
-        policy: family,
-        ..st.clone()
-    };
+    // Every variant's settings are checked before anything runs (Diffusion Policy's horizon,
+    // the camera's size).
     for p in &proxies {
-        family_stages(p.family)
+        p.stages(st)
             .check()
             .with_context(|| format!("--proxies {}", p.name))?;
     }
@@ -481,7 +504,19 @@ fn labels(args: LabelsArgs) -> Result<()> {
         let mut seed_rows = Vec::new();
         for p in &proxies {
             let name = &p.name;
-            let fst = family_stages(p.family);
+            let fst = p.stages(st);
+            // A camera proxy needs the demonstrations rendered: the same episodes recorded
+            // again, which must carry the same phases for its rows to be comparable.
+            let rec_p = fst.record(args.task, seed)?;
+            let demos = match cells::hash(&rec_p) == cells::hash(&rec) {
+                true => demos.clone(),
+                false => {
+                    let rendered = cell("demos", cells::hash(&rec_p));
+                    rec_p.ensure(&rendered)?;
+                    same_episodes(&read_any(&rendered)?, &ds, &rendered, &demos)?;
+                    rendered
+                }
+            };
             let train = cells::Train {
                 proxy: p.options,
                 steps: p.steps,
@@ -536,6 +571,25 @@ fn labels(args: LabelsArgs) -> Result<()> {
         rows.extend(seed_rows);
     }
     print!("{}", write_tables(&args, &rows)?);
+    Ok(())
+}
+
+/// Refuses rendered demonstrations whose actions or phases differ from the plain recording's.
+fn same_episodes(rendered: &Dataset, plain: &Dataset, dir: &Path, plain_dir: &Path) -> Result<()> {
+    let same = rendered.episodes.len() == plain.episodes.len()
+        && rendered
+            .episodes
+            .iter()
+            .zip(&plain.episodes)
+            .all(|(r, p)| r.action == p.action && r.phases == p.phases);
+    if !same {
+        bail!(
+            "{}: the rendered demonstrations' actions or phases differ from those of {} \
+             (expected the same episodes, recorded with the camera)",
+            dir.display(),
+            plain_dir.display()
+        );
+    }
     Ok(())
 }
 
