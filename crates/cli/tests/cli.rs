@@ -1672,8 +1672,9 @@ fn diffusion_policy_trains_from_the_command_line() {
     assert_eq!(policy["policy"], "diffusion");
     assert_eq!(policy["config"]["horizon"], 16);
     assert_eq!(policy["execution"]["kind"], "chunk");
-    // LeRobot's optimiser and scaling, Chi's EMA (the family's defaults).
-    assert_eq!(policy["train"]["lr"], 1e-4);
+    // LeRobot's optimiser and scaling, Chi's EMA (the family's defaults), at the `cpu`
+    // preset's learning rate.
+    assert_eq!(policy["train"]["lr"], 1e-3);
     assert_eq!(policy["train"]["weight_decay"], 1e-6);
     assert_eq!(policy["train"]["betas"], serde_json::json!([0.95, 0.999]));
     assert_eq!(

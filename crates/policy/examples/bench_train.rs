@@ -96,7 +96,7 @@ fn main() {
         episodes,
     };
     let cams: Vec<String> = image.iter().map(|_| "top".to_string()).collect();
-    let defaults = family.defaults();
+    let defaults = family.defaults(preset);
     let norm = Normalizer::from_dataset(&ds, image.is_none(), defaults.action_norm)
         .and_then(|n| n.with_cameras(&ds, &cams))
         .expect("stats");

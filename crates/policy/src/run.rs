@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use tch::nn::VarStore;
 use tch::Device;
 
-use crate::act::{Act, ActConfig, ActSpec, Execution};
+use crate::act::{Act, ActConfig, ActSpec, Execution, Preset};
 use crate::checkpoint::load_weights;
 use crate::diffusion::DiffusionConfig;
 use crate::error::PolicyError;
@@ -51,8 +51,10 @@ impl Family {
     /// The family's training defaults: ACT's `cpu` preset (3e-4 suits its short schedule; ACT's
     /// paper setting is 1e-5 over ~100× more steps), and LeRobot's Diffusion Policy (AdamW 1e-4,
     /// β 0.95 / 0.999, wd 1e-6, cosine with 500 warm-up steps, min–max scaling) with Chi's EMA
-    /// and the paper's proxy horizon 48.
-    pub fn defaults(self) -> FamilyDefaults {
+    /// and the paper's proxy horizon 48 — except that the `cpu` preset's small U-Net trains at
+    /// 1e-3: over its 4000-step schedule LeRobot's 1e-4 leaves the samples further from the
+    /// recorded chunk than holding still (BENCHMARKS "Diffusion Policy's learning rate").
+    pub fn defaults(self, preset: Preset) -> FamilyDefaults {
         match self {
             Family::Act => FamilyDefaults {
                 lr: 3e-4,
@@ -64,7 +66,10 @@ impl Family {
                 chunk: 50,
             },
             Family::Diffusion => FamilyDefaults {
-                lr: 1e-4,
+                lr: match preset {
+                    Preset::Cpu => 1e-3,
+                    Preset::Paper => 1e-4,
+                },
                 weight_decay: 1e-6,
                 betas: [0.95, 0.999],
                 lr_schedule: LrSchedule::Cosine { warmup_steps: 500 },
@@ -348,5 +353,20 @@ mod device_tests {
         assert_eq!(device_name(Device::Cuda(1)), "cuda:1");
         // CPU-trained files do not carry the field, so they stay byte-identical to older ones.
         assert!(is_cpu(&device_name(Device::Cpu)));
+    }
+}
+
+#[cfg(test)]
+mod defaults_tests {
+    use super::*;
+
+    #[test]
+    fn diffusion_trains_faster_on_the_cpu_preset_only() {
+        // The small U-Net's 4000-step schedule at 1e-3; the paper's network at LeRobot's 1e-4.
+        assert_eq!(Family::Diffusion.defaults(Preset::Cpu).lr, 1e-3);
+        assert_eq!(Family::Diffusion.defaults(Preset::Paper).lr, 1e-4);
+        for p in [Preset::Cpu, Preset::Paper] {
+            assert_eq!(Family::Act.defaults(p).lr, 3e-4);
+        }
     }
 }

@@ -225,7 +225,7 @@ impl Stages {
 
     /// The proxy's K (Diffusion Policy: its horizon).
     pub fn chunk(&self) -> usize {
-        self.chunk.unwrap_or(self.policy.defaults().chunk)
+        self.chunk.unwrap_or(self.policy.defaults(self.preset).chunk)
     }
 
     /// Past observation steps of every policy (Diffusion Policy's To − 1).
@@ -241,13 +241,13 @@ impl Stages {
 
     /// Every training's learning rate.
     pub fn lr(&self) -> f64 {
-        self.lr.unwrap_or(self.policy.defaults().lr)
+        self.lr.unwrap_or(self.policy.defaults(self.preset).lr)
     }
 
     /// Every training's action scaling.
     pub fn action_norm(&self) -> ActionNorm {
         self.action_norm
-            .unwrap_or(self.policy.defaults().action_norm)
+            .unwrap_or(self.policy.defaults(self.preset).action_norm)
     }
 
     /// The fast policy's K (ACT) or horizon (Diffusion Policy) when `--fast-chunk` does not

@@ -77,8 +77,8 @@ pub struct LabelsArgs {
     /// (twice the steps), camera (qpos and the top camera through ResNet18, no object state:
     /// `run --image-size`'s proxy, at `--image-size` or 64x48; its demonstrations are recorded
     /// again with the camera and must match the plain ones); dp (Diffusion Policy with its
-    /// family's defaults, as `run --policy diffusion` trains it) and dp-long (four times the
-    /// steps). Default: the ACT ones but long and camera.
+    /// family's defaults, as `run --policy diffusion` trains it) and dp-long (LeRobot's
+    /// recipe, lr 1e-4, over four times the steps). Default: the ACT ones but long and camera.
     #[arg(
         long,
         value_delimiter = ',',
@@ -172,12 +172,14 @@ fn report(dir: &Path, update: Option<&Path>) -> Result<()> {
     Ok(())
 }
 
-/// One proxy variant: its family, training options, steps and whether it sees the camera.
+/// One proxy variant: its family, training options, steps, learning rate (none: the family's
+/// default, or `--lr`) and whether it sees the camera.
 struct ProxyVariant {
     name: String,
     family: Family,
     options: ProxyOptions,
     steps: usize,
+    lr: Option<f64>,
     camera: bool,
 }
 
@@ -191,6 +193,7 @@ impl ProxyVariant {
         Stages {
             policy: self.family,
             image_size,
+            lr: st.lr.or(self.lr),
             ..st.clone()
         }
     }
@@ -200,16 +203,17 @@ impl ProxyVariant {
 fn proxy_variant(name: &str, steps: usize) -> Result<ProxyVariant> {
     let d = ProxyOptions::default();
     let (family, (options, steps)) = match name {
-        // Diffusion Policy's reference recipes train far longer than ACT's.
-        "dp" => (Family::Diffusion, (d, steps)),
-        "dp-long" => (Family::Diffusion, (d, 4 * steps)),
+        // Diffusion Policy's reference recipe (LeRobot's 1e-4) trains far longer than ACT's.
+        "dp" | "dp-long" => (Family::Diffusion, (d, steps)),
         other => (Family::Act, act_proxy_options(other, steps)?),
     };
+    let long = name == "dp-long";
     Ok(ProxyVariant {
         name: name.into(),
         family,
         options,
-        steps,
+        steps: if long { 4 * steps } else { steps },
+        lr: long.then_some(1e-4),
         camera: name == "camera",
     })
 }

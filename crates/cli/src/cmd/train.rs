@@ -55,7 +55,9 @@ pub struct Args {
     #[arg(long, default_value_t = 32, value_parser = |s: &str| super::usize_in(s, 1, 65536))]
     pub batch_size: usize,
     /// AdamW learning rate (default: ACT 3e-4, which suits the `cpu` preset's short schedule —
-    /// ACT's paper setting is 1e-5 over ~100× more steps; Diffusion Policy 1e-4, LeRobot's).
+    /// ACT's paper setting is 1e-5 over ~100× more steps; Diffusion Policy 1e-3 with the `cpu`
+    /// preset, whose 4000-step schedule LeRobot's 1e-4 is too slow for, and LeRobot's 1e-4 with
+    /// `paper`).
     #[arg(long, allow_hyphen_values = true, value_parser = super::positive)]
     pub lr: Option<f64>,
     /// AdamW weight decay (default: ACT 1e-4, Diffusion Policy 1e-6).
@@ -137,7 +139,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let diffusion = args.policy == Family::Diffusion;
-    let defaults = args.policy.defaults();
+    let defaults = args.policy.defaults(args.preset);
     let action_norm = args.action_norm.unwrap_or(defaults.action_norm);
     if !diffusion && args.no_ema {
         bail!("--no-ema: ACT trains without a moving average; it is a Diffusion Policy setting");
@@ -497,8 +499,8 @@ impl From<&Args> for TrainToml {
             kl_anneal_steps: a.kl_anneal_steps,
             steps: a.steps,
             batch_size: a.batch_size,
-            lr: a.lr.unwrap_or(a.policy.defaults().lr),
-            weight_decay: a.weight_decay.unwrap_or(a.policy.defaults().weight_decay),
+            lr: a.lr.unwrap_or(a.policy.defaults(a.preset).lr),
+            weight_decay: a.weight_decay.unwrap_or(a.policy.defaults(a.preset).weight_decay),
             lr_schedule: a.lr_schedule.clone(),
             warmup_steps: a.warmup_steps,
             no_ema: a.no_ema,
@@ -506,7 +508,7 @@ impl From<&Args> for TrainToml {
             val_every: a.val_every,
             checkpoint_every: a.checkpoint_every,
             action_norm: super::kebab_name(
-                a.action_norm.unwrap_or(a.policy.defaults().action_norm),
+                a.action_norm.unwrap_or(a.policy.defaults(a.preset).action_norm),
             ),
             no_env_state: a.no_env_state,
             cameras: a.cameras.clone(),
