@@ -225,7 +225,8 @@ impl Stages {
 
     /// The proxy's K (Diffusion Policy: its horizon).
     pub fn chunk(&self) -> usize {
-        self.chunk.unwrap_or(self.policy.defaults(self.preset).chunk)
+        self.chunk
+            .unwrap_or(self.policy.defaults(self.preset).chunk)
     }
 
     /// Past observation steps of every policy (Diffusion Policy's To − 1).

@@ -488,6 +488,7 @@ struct TrainToml {
 
 impl From<&Args> for TrainToml {
     fn from(a: &Args) -> Self {
+        let defaults = a.policy.defaults(a.preset);
         Self {
             policy: (a.policy != Family::Act).then(|| super::kebab_name(a.policy)),
             dataset: absolute(&a.dataset),
@@ -499,17 +500,15 @@ impl From<&Args> for TrainToml {
             kl_anneal_steps: a.kl_anneal_steps,
             steps: a.steps,
             batch_size: a.batch_size,
-            lr: a.lr.unwrap_or(a.policy.defaults(a.preset).lr),
-            weight_decay: a.weight_decay.unwrap_or(a.policy.defaults(a.preset).weight_decay),
+            lr: a.lr.unwrap_or(defaults.lr),
+            weight_decay: a.weight_decay.unwrap_or(defaults.weight_decay),
             lr_schedule: a.lr_schedule.clone(),
             warmup_steps: a.warmup_steps,
             no_ema: a.no_ema,
             val_fraction: a.val_fraction,
             val_every: a.val_every,
             checkpoint_every: a.checkpoint_every,
-            action_norm: super::kebab_name(
-                a.action_norm.unwrap_or(a.policy.defaults(a.preset).action_norm),
-            ),
+            action_norm: super::kebab_name(a.action_norm.unwrap_or(defaults.action_norm)),
             no_env_state: a.no_env_state,
             cameras: a.cameras.clone(),
             image_size: a.image_size.clone(),
