@@ -202,18 +202,21 @@ impl ProxyVariant {
 /// One proxy variant's training request.
 fn proxy_variant(name: &str, steps: usize) -> Result<ProxyVariant> {
     let d = ProxyOptions::default();
-    let (family, (options, steps)) = match name {
-        // Diffusion Policy's reference recipe (LeRobot's 1e-4) trains far longer than ACT's.
-        "dp" | "dp-long" => (Family::Diffusion, (d, steps)),
-        other => (Family::Act, act_proxy_options(other, steps)?),
+    let (family, options, steps, lr) = match name {
+        "dp" => (Family::Diffusion, d, steps, None),
+        // LeRobot's recipe (1e-4), which trains far longer than ACT's.
+        "dp-long" => (Family::Diffusion, d, 4 * steps, Some(1e-4)),
+        other => {
+            let (options, steps) = act_proxy_options(other, steps)?;
+            (Family::Act, options, steps, None)
+        }
     };
-    let long = name == "dp-long";
     Ok(ProxyVariant {
         name: name.into(),
         family,
         options,
-        steps: if long { 4 * steps } else { steps },
-        lr: long.then_some(1e-4),
+        steps,
+        lr,
         camera: name == "camera",
     })
 }
@@ -875,4 +878,49 @@ pub fn markdown(task: &str, benchmark: &str, seeds: &[u64], rows: &[Row]) -> Str
         md += "\n";
     }
     md
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    fn stages(argv: &[&str]) -> Stages {
+        #[derive(Parser)]
+        struct Wrap {
+            #[command(flatten)]
+            s: Stages,
+        }
+        Wrap::try_parse_from(std::iter::once("study").chain(argv.iter().copied()))
+            .unwrap()
+            .s
+    }
+
+    #[test]
+    fn variants_name_their_family_steps_rate_and_camera() {
+        let st = stages(&[]);
+        let v = |name: &str| proxy_variant(name, 100).unwrap();
+        // dp is `run --policy diffusion`'s proxy (the cpu preset's 1e-3); dp-long LeRobot's
+        // recipe over four times the steps, unless --lr names a rate.
+        let dp = v("dp");
+        assert_eq!((dp.family, dp.steps), (Family::Diffusion, 100));
+        assert_eq!(dp.stages(&st).lr(), 1e-3);
+        let long = v("dp-long");
+        assert_eq!((long.family, long.steps), (Family::Diffusion, 400));
+        assert_eq!(long.stages(&st).lr(), 1e-4);
+        assert_eq!(long.stages(&stages(&["--lr", "3e-4"])).lr(), 3e-4);
+        assert_eq!(v("long").steps, 200);
+        // camera: ACT on the top camera, at 64x48 unless --image-size says otherwise.
+        let cam = v("camera");
+        assert_eq!(cam.family, Family::Act);
+        assert_eq!(cam.stages(&st).image_size.as_deref(), Some("64x48"));
+        let sized = stages(&["--image-size", "32x24"]);
+        assert_eq!(cam.stages(&sized).image_size.as_deref(), Some("32x24"));
+        assert_eq!(v("default").stages(&st).image_size, None);
+        let e = proxy_variant("cam", 100).err().unwrap().to_string();
+        assert!(
+            e.contains("unknown variant `cam`") && e.contains("camera"),
+            "{e}"
+        );
+    }
 }
