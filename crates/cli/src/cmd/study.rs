@@ -513,7 +513,7 @@ fn labels(args: LabelsArgs) -> Result<()> {
             let name = &p.name;
             let fst = p.stages(st);
             // A camera proxy needs the demonstrations rendered: the same episodes recorded
-            // again, which must carry the same phases for its rows to be comparable.
+            // again, which must hold the same actions and phases for its rows to compare.
             let rec_p = fst.record(args.task, seed)?;
             let demos = match cells::hash(&rec_p) == cells::hash(&rec) {
                 true => demos.clone(),
@@ -922,5 +922,44 @@ mod tests {
             e.contains("unknown variant `cam`") && e.contains("camera"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn rendered_demonstrations_must_be_the_plain_ones() {
+        use demospeedup_data::{Episode, Format, Matrix};
+        let episode = |a: f32, phase: Phase| Episode {
+            index: 0,
+            state: Matrix::new(2, 1, vec![0.0, 0.0]),
+            action: Matrix::new(2, 1, vec![a, a]),
+            extra: vec![],
+            cameras: vec![],
+            phases: Some(vec![phase, Phase::Casual]),
+            source: PathBuf::new(),
+            provenance: None,
+        };
+        let set = |episodes: Vec<Episode>| Dataset {
+            root: PathBuf::new(),
+            format: Format::ActHdf5,
+            fps: 50.0,
+            robot: None,
+            tasks: vec![],
+            episodes,
+        };
+        let plain = set(vec![episode(1.0, Phase::Precision)]);
+        let (dir, plain_dir) = (Path::new("cells/demos-r"), Path::new("cells/demos-p"));
+        assert!(same_episodes(&plain.clone(), &plain, dir, plain_dir).is_ok());
+        for other in [
+            set(vec![episode(2.0, Phase::Precision)]),
+            set(vec![episode(1.0, Phase::Casual)]),
+            set(vec![]),
+        ] {
+            let e = same_episodes(&other, &plain, dir, plain_dir)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.starts_with("cells/demos-r: the rendered") && e.contains("cells/demos-p"),
+                "{e}"
+            );
+        }
     }
 }
