@@ -28,22 +28,7 @@ import os
 import h5py
 import numpy as np
 
-
-def auc(neg, pos):
-    """P(score of a positive > score of a negative), ties counted half."""
-    s = np.concatenate([neg, pos])
-    order = np.argsort(s, kind="mergesort")
-    ranks = np.empty(len(s))
-    sorted_s = s[order]
-    i = 0
-    while i < len(s):
-        j = i
-        while j + 1 < len(s) and sorted_s[j + 1] == sorted_s[i]:
-            j += 1
-        ranks[order[i : j + 1]] = (i + j) / 2 + 1
-        i = j + 1
-    r_pos = ranks[len(neg) :].sum()
-    return (r_pos - len(pos) * (len(pos) + 1) / 2) / (len(pos) * len(neg))
+from sample_spread import auc
 
 
 def best_f1(score, positive):
@@ -103,7 +88,7 @@ def main():
             if p.any() and (~p).any():
                 # Low score = precision, as an entropy: score the negated curve.
                 rows[name].append({
-                    "auc": float(auc(-s[~p], -s[p])),
+                    "auc": auc(-s, p.astype(int)),
                     "best_threshold_f1": best_f1(-s, p),
                     "precision": float(s[p].mean()),
                     "casual": float(s[~p].mean()),
