@@ -76,10 +76,10 @@ def main():
     owner = cat([np.full(len(o), e) for e, o in enumerate(obs)])
     rows = {"delta": [], "absolute": [], "speed": []}
     for e, (o, c, x, p) in enumerate(zip(obs, chunks, act, phase)):
-        others = owner != e
+        others = np.flatnonzero(owner != e)
         d = ((o[:, None, :] - all_obs[None, others, :]) ** 2).sum(-1)  # T × others
-        nn = np.argpartition(d, a.k, axis=1)[:, : a.k]
-        neigh = all_chunks[others][nn]  # T × k × K × A
+        nn = others[np.argpartition(d, a.k, axis=1)[:, : a.k]]
+        neigh = all_chunks[nn]  # T × k × K × A, without copying every other episode's chunks
         spread_abs = neigh.std(axis=1).mean(axis=(1, 2))
         rel = neigh - neigh[:, :, :1, :]
         spread_rel = rel.std(axis=1).mean(axis=(1, 2))

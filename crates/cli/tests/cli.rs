@@ -1184,22 +1184,21 @@ fn study_labels_tiny_scores_every_variant() {
     for n in ["pooled", "centred-scott-n5", "chunk-spread", "official"] {
         assert!(names.contains(n), "{names:?}");
     }
+    // The cells whose folder name starts with `prefix`.
+    let cells = |prefix: &str| -> Vec<PathBuf> {
+        std::fs::read_dir(out.join("cells"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with(prefix))
+            .collect()
+    };
     // The free-bits proxy is its own training cell with the floor in its policy.json.
-    let trains: Vec<_> = std::fs::read_dir(out.join("cells"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| {
-            p.file_name()
-                .unwrap()
-                .to_string_lossy()
-                .starts_with("train-")
-        })
+    let trains: Vec<serde_json::Value> = cells("train-")
+        .iter()
+        .map(|t| read_json(&t.join("policy.json")))
         .collect();
     assert_eq!(trains.len(), 4);
-    let families: Vec<String> = trains
-        .iter()
-        .map(|t| read_json(&t.join("policy.json"))["policy"].to_string())
-        .collect();
+    let families: Vec<String> = trains.iter().map(|p| p["policy"].to_string()).collect();
     assert_eq!(
         families.iter().filter(|f| *f == "\"diffusion\"").count(),
         1,
@@ -1207,11 +1206,7 @@ fn study_labels_tiny_scores_every_variant() {
     );
     let floors: Vec<f64> = trains
         .iter()
-        .map(|t| {
-            read_json(&t.join("policy.json"))["config"]["kl_free_bits"]
-                .as_f64()
-                .unwrap_or(0.0)
-        })
+        .map(|p| p["config"]["kl_free_bits"].as_f64().unwrap_or(0.0))
         .collect();
     assert!(
         floors.contains(&0.25) && floors.contains(&0.0),
@@ -1219,20 +1214,14 @@ fn study_labels_tiny_scores_every_variant() {
     );
     // The camera proxy sees qpos and the top camera, no object state, trained on the same
     // episodes recorded again with the camera.
-    let cams: Vec<serde_json::Value> = trains
+    let cams: Vec<&serde_json::Value> = trains
         .iter()
-        .map(|t| read_json(&t.join("policy.json"))["spec"].clone())
+        .map(|p| &p["spec"])
         .filter(|s| s["n_cameras"] == 1)
         .collect();
     assert_eq!(cams.len(), 1, "{cams:?}");
     assert_eq!(cams[0]["env_state_dim"], 0);
-    let demos = std::fs::read_dir(out.join("cells"))
-        .unwrap()
-        .filter(|e| {
-            let name = e.as_ref().unwrap().file_name();
-            name.to_string_lossy().starts_with("demos-")
-        })
-        .count();
+    let demos = cells("demos-").len();
     assert_eq!(demos, 2);
     let seed_file = out.join("results/servo-lag/transfer_cube/seed7.json");
     assert_eq!(read_json(&seed_file)["rows"], study["rows"]);

@@ -186,13 +186,11 @@ struct ProxyVariant {
 impl ProxyVariant {
     /// The stages this variant's proxy is trained and labelled through.
     fn stages(&self, st: &Stages) -> Stages {
-        let image_size = match self.camera {
-            true => Some(st.image_size.clone().unwrap_or_else(|| CAMERA_SIZE.into())),
-            false => st.image_size.clone(),
-        };
+        // `--image-size` gives every variant the camera; the camera variant has one regardless.
+        let camera = || self.camera.then(|| CAMERA_SIZE.to_string());
         Stages {
             policy: self.family,
-            image_size,
+            image_size: st.image_size.clone().or_else(camera),
             lr: st.lr.or(self.lr),
             ..st.clone()
         }
@@ -947,7 +945,7 @@ mod tests {
         };
         let plain = set(vec![episode(1.0, Phase::Precision)]);
         let (dir, plain_dir) = (Path::new("cells/demos-r"), Path::new("cells/demos-p"));
-        assert!(same_episodes(&plain.clone(), &plain, dir, plain_dir).is_ok());
+        assert!(same_episodes(&plain, &plain, dir, plain_dir).is_ok());
         for other in [
             set(vec![episode(2.0, Phase::Precision)]),
             set(vec![episode(1.0, Phase::Casual)]),
