@@ -14,7 +14,7 @@ use demospeedup_policy::act::Preset;
 use demospeedup_policy::normalize::ActionNorm;
 use demospeedup_policy::run::{Family, Which};
 use demospeedup_sim::render::Quality;
-use demospeedup_sim::{Benchmark, Style, Task};
+use demospeedup_sim::{Benchmark, Heading, Style, Task};
 use serde::{Serialize, Serializer};
 use serde_json::Value;
 
@@ -67,6 +67,11 @@ pub fn hash<T: Serialize>(request: &T) -> String {
     crate::shard::fnv(text.bytes())
 }
 
+/// Serde's test for the heading every cell recorded before it could be chosen.
+fn is_world(h: &Heading) -> bool {
+    *h == Heading::World
+}
+
 /// Serde's test for settings left out of a request or a file at 1.
 pub fn is_one(v: &usize) -> bool {
     *v == 1
@@ -90,6 +95,10 @@ fn plan_done(out: &Path) -> bool {
 pub struct Record {
     pub task: Task,
     pub style: Style,
+    /// The grippers' heading (`world`, what every earlier cell recorded, is no part of the
+    /// request's name, so those cells keep theirs and are never taken for `face` ones).
+    #[serde(skip_serializing_if = "is_world")]
+    pub heading: Heading,
     pub episodes: usize,
     pub seed: u64,
     pub benchmark: Benchmark,
@@ -116,6 +125,8 @@ impl Record {
             self.episodes.to_string(),
             "--style".into(),
             kebab_name(self.style),
+            "--heading".into(),
+            kebab_name(self.heading),
             "--seed".into(),
             self.seed.to_string(),
             "--out".into(),

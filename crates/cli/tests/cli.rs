@@ -243,6 +243,8 @@ fn record_then_replay_succeeds() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let summary = read_json(&data.join("summary.json"));
     assert_eq!(summary["episodes"], 3);
+    // The grippers' heading the demonstrations were recorded with (the default).
+    assert_eq!(summary["heading"], "face");
     let run = tmp.path().join("eval");
     let o = bin()
         .args([

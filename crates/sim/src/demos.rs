@@ -8,7 +8,8 @@
 //! - precision segments (pre-grasp alignment, closing, handover) run `precision_slowdown` times
 //!   slower, the same in every episode, with no pause or detour: careful and consistent.
 //!
-//! Every frame is labelled with the phase of the plan time it aims at.
+//! Every frame is labelled with the phase of the plan time it aims at. Both styles turn the
+//! grippers toward their targets by default ([`Heading`]).
 
 use demospeedup_core::policy::Policy;
 use demospeedup_core::Phase;
@@ -19,16 +20,17 @@ use serde::{Deserialize, Serialize};
 use crate::env::AlohaModel;
 use crate::error::SimError;
 use crate::render::Camera;
-use crate::scripted::{Detour, Plan, ScriptedPolicy};
+use crate::scripted::{Detour, Heading, Plan, ScriptedPolicy};
 use crate::task::sample_object_pose;
 
 /// How demonstrations move.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Style {
     /// Brisk, deterministic given the object pose.
     Scripted,
     /// Slow, varied casual phases; careful, consistent precision phases.
+    #[default]
     Human,
 }
 
@@ -65,6 +67,17 @@ impl Default for HumanStyle {
             speed_jitter: 0.3,
         }
     }
+}
+
+/// Everything that decides how demonstrations move (besides the object poses they draw).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Demonstrator {
+    /// Scripted or human-style timing.
+    pub style: Style,
+    /// The human style's randomness (unused by `Scripted`).
+    pub human: HumanStyle,
+    /// The grippers' heading.
+    pub heading: Heading,
 }
 
 /// The feature holding the true object poses where the observed ones are perturbed.
@@ -258,8 +271,7 @@ pub fn human_warp<R: Rng>(
 /// rollout reaches reward 4 within the task budget, at most `max_attempts` times.
 pub fn record(
     model: &AlohaModel,
-    style: Style,
-    human: &HumanStyle,
+    demonstrator: &Demonstrator,
     rng: &mut impl Rng,
     max_attempts: usize,
 ) -> Result<Demo, SimError> {
@@ -267,12 +279,12 @@ pub fn record(
     let budget = task.episode_len();
     for attempt in 1..=max_attempts {
         let pose = sample_object_pose(task, rng);
-        let plan = Plan::new(model, &pose)
+        let plan = Plan::new(model, &pose, demonstrator.heading)
             .ok_or_else(|| SimError::Input(format!("no scripted plan for {} yet", task.name())))?;
-        let mut policy = match style {
+        let mut policy = match demonstrator.style {
             Style::Scripted => ScriptedPolicy::new(model, plan),
             Style::Human => {
-                let (warp, l, r) = human_warp(&plan, human, rng);
+                let (warp, l, r) = human_warp(&plan, &demonstrator.human, rng);
                 ScriptedPolicy::with_warp(model, plan, warp, l, r)
             }
         }
@@ -295,8 +307,7 @@ pub fn record(
 /// set does not depend on the thread count. `done` is called after each one (progress).
 pub fn record_many(
     model: &AlohaModel,
-    style: Style,
-    human: &HumanStyle,
+    demonstrator: &Demonstrator,
     seed: u64,
     episodes: usize,
     max_attempts: usize,
@@ -308,7 +319,7 @@ pub fn record_many(
         .into_par_iter()
         .map(|i| {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed.wrapping_add(i as u64));
-            let d = record(model, style, human, &mut rng, max_attempts);
+            let d = record(model, demonstrator, &mut rng, max_attempts);
             done();
             d
         })

@@ -206,6 +206,8 @@ pub struct ArmIk<'m> {
     rel_rot: Mat3,
     lower: [f64; 6],
     upper: [f64; 6],
+    /// The arm's base: its (x, y) and the azimuth of its forward (x) axis.
+    base: ([f64; 2], f64),
     data: MjData<&'m MjModel>,
 }
 
@@ -217,9 +219,12 @@ impl<'m> ArmIk<'m> {
             MjtObjBase::mjOBJ_BODY,
             &format!("{}/gripper_link", arm.prefix()),
         )?;
+        let root = m.name_to_id(MjtObjBase::mjOBJ_BODY, arm.prefix())?;
         let mut data = m.make_data();
         data.qpos_mut().fill(0.0);
         data.kinematics();
+        let (xb, rb) = (data.xpos()[root], xmat(&data.xmat()[root]));
+        let base = ([xb[0], xb[1]], rb[1][0].atan2(rb[0][0]));
         let (xg, rg) = (data.xpos()[body], xmat(&data.xmat()[body]));
         let mocap = arm.mocap_at_qpos0();
         let d = [mocap[0] - xg[0], mocap[1] - xg[1], mocap[2] - xg[2]];
@@ -241,8 +246,23 @@ impl<'m> ArmIk<'m> {
             rel_rot,
             lower,
             upper,
+            base,
             data,
         })
+    }
+
+    /// `target` turned about the vertical by the azimuth of its point around the arm's base
+    /// (0 straight ahead): the heading the waist alone gives a gripper reaching out toward it,
+    /// so the wrist only has to tilt it.
+    pub fn facing(&self, target: &EePose) -> EePose {
+        let ([bx, by], forward) = self.base;
+        let az = (target.pos[1] - by).atan2(target.pos[0] - bx) - forward;
+        let az =
+            (az + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+        EePose {
+            pos: target.pos,
+            quat: quat_mul(axis_angle([0.0, 0.0, 1.0], az.to_degrees()), target.quat),
+        }
     }
 
     /// Forward kinematics: the end-effector pose for six joint angles.

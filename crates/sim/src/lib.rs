@@ -19,7 +19,7 @@ pub mod scripted;
 mod task;
 
 pub use benchmark::{Benchmark, Dynamics, BENCHMARKS};
-pub use demos::{record, record_many, render_demo, Demo, HumanStyle, Style};
+pub use demos::{record, record_many, render_demo, Demo, Demonstrator, HumanStyle, Style};
 pub use env::{
     unnormalize_gripper, AlohaEnv, AlohaModel, EnvConfig, Observation, Step, CONTROL_DT,
     START_ACTION, SUBSTEPS,
@@ -28,4 +28,5 @@ pub use error::SimError;
 pub use rollout::{
     contact_changes, evaluate, metrics, object_poses, EpisodeResult, EvalMetrics, ReplayPolicy,
 };
+pub use scripted::Heading;
 pub use task::{sample_object_pose, Task};

@@ -7,6 +7,23 @@ use crate::env::AlohaModel;
 use crate::ik::{axis_angle, mat_to_quat, quat_mul, slerp, Arm, ArmIk, EePose};
 use crate::task::Task;
 use demospeedup_core::Phase;
+use serde::{Deserialize, Serialize};
+
+/// Which way the demonstrator turns its grippers about the vertical.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Heading {
+    /// Toward the target as seen from the arm's base, as a teleoperator grasps: the waist turns
+    /// the gripper and the wrist only tilts it.
+    #[default]
+    Face,
+    /// ACT's world-fixed orientations as they stand. With the waist turned toward an object the
+    /// wrist must cancel the turn, and from the start pose's nearly straight wrist (a
+    /// singularity) that spins forearm roll and wrist rotate by ±π in opposite directions, the
+    /// sign set by which side of the arm the object lies on: the same physical motion is two
+    /// joint-space modes 2π apart. Every result recorded before the heading existed used it.
+    World,
+}
 
 /// ACT's joint start pose of one arm (its six joints).
 const START_JOINTS: [f64; 6] = [0.0, -0.96, 1.16, 0.0, -0.3, 0.0];
@@ -71,11 +88,13 @@ pub struct Plan {
     /// They refine the two phases (e.g. `descend` and `grasp` make up the first precision
     /// interval of transfer cube), for measuring which moments limit speed.
     pub stages: Vec<(f64, &'static str)>,
+    /// How the grippers' orientations are turned about the vertical.
+    pub heading: Heading,
 }
 
 impl Plan {
     /// The plan for a task and initial object pose, from the arms' start poses.
-    pub fn new(model: &AlohaModel, object_pose: &[f64]) -> Option<Self> {
+    pub fn new(model: &AlohaModel, object_pose: &[f64], heading: Heading) -> Option<Self> {
         let start = |arm| {
             let mut ik = ArmIk::new(model, arm)?;
             let (pos, r) = ik.forward(&START_JOINTS);
@@ -85,10 +104,11 @@ impl Plan {
             })
         };
         let (init_left, init_right) = (start(Arm::Left)?, start(Arm::Right)?);
-        match model.config().task {
-            Task::TransferCube => Some(transfer_cube_plan(init_left, init_right, object_pose)),
-            Task::Insertion => Some(insertion_plan(init_left, init_right, object_pose)),
-        }
+        let build = match model.config().task {
+            Task::TransferCube => transfer_cube_plan,
+            Task::Insertion => insertion_plan,
+        };
+        Some(build(init_left, init_right, object_pose, heading))
     }
     /// Plan length (the last waypoint's time).
     pub fn duration(&self) -> f64 {
@@ -222,7 +242,12 @@ fn offset(p: [f64; 3], d: [f64; 3]) -> [f64; 3] {
 /// the model's qpos0; pick tilted 60°, left gripper rolled 90° to close across the right one's
 /// fingers) on a brisker timeline with clear phases. Precision: descend and close on the cube
 /// (40–75), meet and hand over (105–145); casual: approach, carry, retreat.
-fn transfer_cube_plan(init_left: EePose, init_right: EePose, object_pose: &[f64]) -> Plan {
+fn transfer_cube_plan(
+    init_left: EePose,
+    init_right: EePose,
+    object_pose: &[f64],
+    heading: Heading,
+) -> Plan {
     let cube = [object_pose[0], object_pose[1], object_pose[2]];
     let meet = [0.0, 0.5, 0.25];
     let identity = [1.0, 0.0, 0.0, 0.0];
@@ -266,13 +291,19 @@ fn transfer_cube_plan(init_left: EePose, init_right: EePose, object_pose: &[f64]
             (130.0, "handover"),
             (145.0, "retreat"),
         ],
+        heading,
     }
 }
 
 /// The insertion plan: ACT's `InsertionPolicy` poses (right arm picks the peg, left the socket,
 /// both tilted 60°, meet at (0, 0.5, 0.15) and push together) on a brisker timeline. Precision:
 /// descend and close on the objects (60–110), align and insert (150–200); casual: approach, carry.
-fn insertion_plan(init_left: EePose, init_right: EePose, object_pose: &[f64]) -> Plan {
+fn insertion_plan(
+    init_left: EePose,
+    init_right: EePose,
+    object_pose: &[f64],
+    heading: Heading,
+) -> Plan {
     let peg = [object_pose[0], object_pose[1], object_pose[2]];
     let socket = [object_pose[7], object_pose[8], object_pose[9]];
     let meet = [0.0, 0.5, 0.15];
@@ -324,6 +355,7 @@ fn insertion_plan(init_left: EePose, init_right: EePose, object_pose: &[f64]) ->
             (150.0, "align"),
             (185.0, "insert"),
         ],
+        heading,
     }
 }
 
@@ -348,6 +380,9 @@ impl Policy for ScriptedPolicy<'_> {
         for i in 0..3 {
             pl.pos[i] += dl[i];
             pr.pos[i] += dr[i];
+        }
+        if self.plan.heading == Heading::Face {
+            (pl, pr) = (self.ik_left.facing(&pl), self.ik_right.facing(&pr));
         }
         self.q_left = self.ik_left.solve(&pl, self.q_left).0;
         self.q_right = self.ik_right.solve(&pr, self.q_right).0;

@@ -7,8 +7,8 @@ use demospeedup_core::Phase;
 use demospeedup_data::Episode;
 use demospeedup_sim::rollout::{evaluate, metrics, EvalMetrics};
 use demospeedup_sim::{
-    record, record_many, AlohaModel, Benchmark, Demo, EnvConfig, HumanStyle, ReplayPolicy, Style,
-    Task,
+    record, record_many, AlohaModel, Benchmark, Demo, Demonstrator, EnvConfig, Heading,
+    ReplayPolicy, Style, Task,
 };
 use rand::SeedableRng;
 
@@ -37,8 +37,10 @@ fn demos(model: &AlohaModel, style: Style, n: u64) -> Vec<Demo> {
         .map(|i| {
             record(
                 model,
-                style,
-                &HumanStyle::default(),
+                &Demonstrator {
+                    style,
+                    ..Demonstrator::default()
+                },
                 &mut rand_chacha::ChaCha8Rng::seed_from_u64(100 + i),
                 5,
             )
@@ -68,6 +70,58 @@ fn variance(v: &[f64]) -> f64 {
 fn scripted_and_human_demos_succeed_and_differ_as_intended() {
     for task in [Task::TransferCube, Task::Insertion] {
         check_styles(&model_of(task), task);
+    }
+}
+
+/// The largest |forearm roll| and |wrist rotate| (joints 3, 5 of each arm) over demonstrations.
+fn max_wrist_twist(demos: &[Demo]) -> f64 {
+    demos
+        .iter()
+        .flat_map(|d| &d.actions)
+        .flat_map(|a| [a[3], a[5], a[10], a[12]])
+        .fold(0.0, |m: f64, v| m.max(v.abs()))
+}
+
+#[test]
+fn facing_grippers_keep_the_wrists_untwisted() {
+    // World-fixed orientations (ACT's poses as they stand) make the wrist cancel the waist's
+    // turn from a nearly straight start: forearm roll and wrist rotate spin to about ±π on both
+    // tasks. Turned toward its target, each gripper is only tilted by the wrist.
+    for task in [Task::TransferCube, Task::Insertion] {
+        let model = model_of(task);
+        let record_with = |heading| -> Vec<Demo> {
+            (0..4)
+                .map(|i| {
+                    let who = Demonstrator {
+                        style: Style::Scripted,
+                        heading,
+                        ..Demonstrator::default()
+                    };
+                    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(100 + i);
+                    record(&model, &who, &mut rng, 5).unwrap()
+                })
+                .collect()
+        };
+        let (face, world) = (record_with(Heading::Face), record_with(Heading::World));
+        assert!(
+            max_wrist_twist(&world) > 2.5,
+            "{task:?}: {}",
+            max_wrist_twist(&world)
+        );
+        // Transfer's left gripper is rolled 90° by its plan to close across the right one's fingers.
+        let allowed = match task {
+            Task::TransferCube => std::f64::consts::FRAC_PI_2 + 0.05,
+            Task::Insertion => 0.05,
+        };
+        assert!(
+            max_wrist_twist(&face) < allowed,
+            "{task:?}: {}",
+            max_wrist_twist(&face)
+        );
+        assert!(
+            face.iter().all(|d| d.attempts == 1),
+            "{task:?}: every face demonstration succeeds at once"
+        );
     }
 }
 
@@ -199,16 +253,7 @@ fn realistic_demonstrations_replay_at_their_own_speed() {
             },
         )
         .unwrap();
-        let recorded = record_many(
-            &model,
-            Style::Human,
-            &HumanStyle::default(),
-            7,
-            3,
-            20,
-            &|| (),
-        )
-        .unwrap();
+        let recorded = record_many(&model, &Demonstrator::default(), 7, 3, 20, &|| ()).unwrap();
         let (episodes, m) = replay(&model, task, &recorded);
         assert_eq!(m.success_rate, 1.0, "{task:?}: {:?}", m.per_episode);
         for (e, d) in episodes.iter().zip(&recorded) {

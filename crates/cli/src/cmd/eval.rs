@@ -49,6 +49,9 @@ pub struct Args {
     /// Dataset for `--policy replay`.
     #[arg(long)]
     pub dataset: Option<PathBuf>,
+    /// `--policy scripted`: the demonstrator's gripper heading (`record --heading`).
+    #[arg(long, default_value = "face", value_parser = |s: &str| super::parse_kebab::<demospeedup_sim::Heading>(s, &super::HEADINGS))]
+    pub heading: demospeedup_sim::Heading,
     /// Rollouts (replay: at most the dataset's episodes).
     #[arg(long, default_value_t = 50, value_parser = |s: &str| super::usize_in(s, 1, 100000))]
     pub episodes: usize,
@@ -168,7 +171,8 @@ pub fn run(args: Args) -> Result<()> {
         "scripted" => {
             let poses = object_poses(args.task, args.episodes, args.seed);
             let make = |i: usize| -> Result<Box<dyn Policy + '_>, String> {
-                let plan = Plan::new(&model, &poses[i]).ok_or("no plan for this task")?;
+                let plan =
+                    Plan::new(&model, &poses[i], args.heading).ok_or("no plan for this task")?;
                 Ok(Box::new(
                     ScriptedPolicy::new(&model, plan).ok_or("the model lacks the gripper links")?,
                 ))

@@ -179,6 +179,8 @@ pub const ACTION_NORMS: [&str; 3] = ["std", "two-std", "min-max"];
 /// `--policy` values.
 pub const FAMILIES: [&str; 2] = ["act", "diffusion"];
 pub const RULES: [&str; 3] = ["paper", "official-aloha", "official-bigym"];
+/// `--heading` values.
+pub const HEADINGS: [&str; 2] = ["face", "world"];
 /// `--task` values.
 pub const TASKS: [&str; 2] = ["transfer_cube", "insertion"];
 /// `--walk` values.

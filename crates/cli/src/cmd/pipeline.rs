@@ -9,7 +9,7 @@ use demospeedup_core::{Bandwidth, Estimator, PrecisionRule};
 use demospeedup_policy::act::Preset;
 use demospeedup_policy::normalize::ActionNorm;
 use demospeedup_policy::run::{Family, Which};
-use demospeedup_sim::{Style, Task};
+use demospeedup_sim::{Heading, Style, Task};
 use serde::Serialize;
 use serde_json::Value;
 
@@ -54,6 +54,10 @@ pub struct Stages {
     /// Demonstration style: `human` (slow, varied) or `scripted`.
     #[arg(long, default_value = "human", value_parser = |s: &str| super::parse_kebab::<Style>(s, &["human", "scripted"]))]
     pub style: Style,
+    /// Gripper heading of the demonstrations: `face` or `world` (`record --heading`; every
+    /// result recorded before the option existed used `world`).
+    #[arg(long, default_value = "face", value_parser = |s: &str| super::parse_kebab::<Heading>(s, &super::HEADINGS))]
+    pub heading: Heading,
     /// Demonstrations to record (at least 2: one is held out for validation).
     #[arg(long, default_value_t = 50, value_parser = |s: &str| super::usize_in(s, 2, 10_000))]
     pub episodes: usize,
@@ -133,6 +137,7 @@ impl Stages {
         Ok(cells::Record {
             task,
             style: self.style,
+            heading: self.heading,
             episodes: self.episodes,
             seed,
             benchmark: self.benchmark,

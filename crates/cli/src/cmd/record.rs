@@ -4,7 +4,7 @@ use anyhow::Result;
 use demospeedup_core::Phase;
 use demospeedup_data::{act_hdf5, write_atomic, Dataset, Format};
 use demospeedup_sim::render::{Camera, Quality};
-use demospeedup_sim::{record_many, render_demo, HumanStyle, Style, Task};
+use demospeedup_sim::{record_many, render_demo, Demonstrator, Heading, HumanStyle, Style, Task};
 use rayon::prelude::*;
 
 #[derive(clap::Args)]
@@ -18,6 +18,11 @@ pub struct Args {
     /// `human` (slow, varied casual phases) or `scripted` (brisk, deterministic).
     #[arg(long, default_value = "human", value_parser = |s: &str| super::parse_kebab::<Style>(s, &["human", "scripted"]))]
     pub style: Style,
+    /// Gripper heading: `face` (turned toward each target from the arm's base, as a teleoperator
+    /// grasps) or `world` (ACT's world-fixed orientations, which spin the forearm and wrist by
+    /// ±π on the way to the object; every result recorded before this option existed).
+    #[arg(long, default_value = "face", value_parser = |s: &str| super::parse_kebab::<Heading>(s, &super::HEADINGS))]
+    pub heading: Heading,
     /// Seed: episode i draws from seed + i, so results do not depend on the thread count.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -118,10 +123,14 @@ pub fn run(args: Args) -> Result<()> {
     };
     let model = super::load_model(&args.assets, args.task, false, args.benchmark.dynamics())?;
     let pb = crate::progress::bar(args.episodes as u64, "record");
+    let demonstrator = Demonstrator {
+        style: args.style,
+        human,
+        heading: args.heading,
+    };
     let mut demos = record_many(
         &model,
-        args.style,
-        &human,
+        &demonstrator,
         args.seed,
         args.episodes,
         args.max_attempts,
@@ -178,7 +187,7 @@ pub fn run(args: Args) -> Result<()> {
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     let lens_f: Vec<f64> = lengths.iter().map(|&l| l as f64).collect();
     let summary = serde_json::json!({
-        "task": args.task.name(), "style": args.style, "episodes": demos.len(), "seed": args.seed,
+        "task": args.task.name(), "style": args.style, "heading": args.heading, "episodes": demos.len(), "seed": args.seed,
         "length_mean": mean(&lens_f), "length_min": lengths.iter().min(), "length_max": lengths.iter().max(),
         "success_step_mean": mean(&demos.iter().map(|d| d.success_step as f64).collect::<Vec<_>>()),
         "precision_share_mean": mean(&shares), "attempts": demos.iter().map(|d| d.attempts).sum::<usize>(),

@@ -12,7 +12,9 @@ use anyhow::{bail, Result};
 use demospeedup_core::policy::Policy;
 use demospeedup_core::Phase;
 use demospeedup_sim::rollout::{evaluate, metrics};
-use demospeedup_sim::{record_many, Benchmark, Demo, HumanStyle, ReplayPolicy, Style, Task};
+use demospeedup_sim::{
+    record_many, Benchmark, Demo, Demonstrator, Heading, HumanStyle, ReplayPolicy, Style, Task,
+};
 use serde::Serialize;
 
 #[derive(clap::Args)]
@@ -23,6 +25,9 @@ pub struct Args {
     /// Demonstration style (the recorder's defaults).
     #[arg(long, default_value = "human", value_parser = |s: &str| super::parse_kebab::<Style>(s, &["human", "scripted"]))]
     pub style: Style,
+    /// Gripper heading of the demonstrations (`record --heading`).
+    #[arg(long, default_value = "face", value_parser = |s: &str| super::parse_kebab::<Heading>(s, &super::HEADINGS))]
+    pub heading: Heading,
     /// Demonstrations.
     #[arg(long, default_value_t = 20, value_parser = |s: &str| super::usize_in(s, 1, 10000))]
     pub episodes: usize,
@@ -160,8 +165,11 @@ pub fn run(args: Args) -> Result<()> {
     let pb = crate::progress::bar(args.episodes as u64, "record");
     let demos = record_many(
         &normal,
-        args.style,
-        &HumanStyle::default(),
+        &Demonstrator {
+            style: args.style,
+            human: HumanStyle::default(),
+            heading: args.heading,
+        },
         args.seed,
         args.episodes,
         args.max_attempts,
@@ -231,6 +239,7 @@ pub fn run(args: Args) -> Result<()> {
         &Config {
             task: args.task.name(),
             style: super::kebab_name(args.style),
+            heading: super::kebab_name(args.heading),
             episodes: args.episodes,
             seed: args.seed,
             benchmark: super::kebab_name(args.benchmark),
@@ -244,7 +253,7 @@ pub fn run(args: Args) -> Result<()> {
     crate::run::write_json(
         &dir.path().join("speed.json"),
         &serde_json::json!({
-            "task": args.task.name(), "style": args.style, "benchmark": args.benchmark,
+            "task": args.task.name(), "style": args.style, "heading": args.heading, "benchmark": args.benchmark,
             "dynamics": dynamics, "seed": args.seed, "episodes": demos.len(),
             "mean_demo_len": demo_len, "stages": stages, "rows": rows,
         }),
@@ -259,6 +268,7 @@ pub fn run(args: Args) -> Result<()> {
 struct Config {
     task: &'static str,
     style: String,
+    heading: String,
     episodes: usize,
     seed: u64,
     benchmark: String,
