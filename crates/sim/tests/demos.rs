@@ -83,6 +83,45 @@ fn max_wrist_twist(demos: &[Demo]) -> f64 {
 }
 
 #[test]
+fn facing_turns_a_target_by_its_azimuth_around_the_arms_base() {
+    use demospeedup_sim::ik::{axis_angle, Arm, ArmIk, EePose};
+    let model = model();
+    // The assets turn the right arm's base by 3.1416 rad, not π: 1e-4 absorbs it.
+    let close = |a: [f64; 4], b: [f64; 4]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-4);
+    let at = |pos| EePose {
+        pos,
+        quat: [1.0, 0.0, 0.0, 0.0],
+    };
+    // The right arm stands at (0.469, 0.5) facing −x: a target 0.2 m ahead and 0.2 m to +y
+    // lies 45° clockwise seen from above (azimuth 135° against its forward 180°).
+    let right = ArmIk::new(&model, Arm::Right).unwrap();
+    let turned = right.facing(&at([0.269, 0.7, 0.1]));
+    assert_eq!(turned.pos, [0.269, 0.7, 0.1]);
+    assert!(
+        close(turned.quat, axis_angle([0.0, 0.0, 1.0], -45.0)),
+        "{:?}",
+        turned.quat
+    );
+    // Straight ahead of either arm nothing turns; the left arm (at x = −0.469, facing +x) turns
+    // the other way for the same side.
+    assert!(close(
+        right.facing(&at([0.0, 0.5, 0.3])).quat,
+        [1.0, 0.0, 0.0, 0.0]
+    ));
+    let left = ArmIk::new(&model, Arm::Left).unwrap();
+    assert!(close(
+        left.facing(&at([0.1, 0.5, 0.3])).quat,
+        [1.0, 0.0, 0.0, 0.0]
+    ));
+    let turned = left.facing(&at([-0.269, 0.7, 0.1]));
+    assert!(
+        close(turned.quat, axis_angle([0.0, 0.0, 1.0], 45.0)),
+        "{:?}",
+        turned.quat
+    );
+}
+
+#[test]
 fn facing_grippers_keep_the_wrists_untwisted() {
     // World-fixed orientations (ACT's poses as they stand) make the wrist cancel the waist's
     // turn from a nearly straight start: forearm roll and wrist rotate spin to about ±π on both
