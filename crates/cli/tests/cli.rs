@@ -1323,6 +1323,10 @@ fn plan_auto_scores_candidates_and_picks_the_fastest_admissible() {
     let tmp = tempfile::tempdir().unwrap();
     let assets = assets();
     let data = tmp.path().join("demos");
+    // World-heading demonstrations, the ones the replay test's tracking bound was set on: on
+    // face-heading ones no accelerated candidate tracks its precision phases within the
+    // unaccelerated replay's 99th percentile, and `--auto` falls back (README "Choosing the
+    // rates").
     run_ok(
         &[
             "record",
@@ -1334,6 +1338,8 @@ fn plan_auto_scores_candidates_and_picks_the_fastest_admissible() {
             "5",
             "--benchmark",
             "servo-lag",
+            "--heading",
+            "world",
         ],
         &[("--assets", &assets), ("--out", &data)],
     );
