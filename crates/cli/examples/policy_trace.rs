@@ -11,33 +11,17 @@
 use std::path::Path;
 
 use demospeedup_core::policy::{Observation, Policy};
-use demospeedup_policy::act::ActPolicy;
-use demospeedup_policy::diffusion::DiffusionPolicy;
 use demospeedup_policy::execution::Execution;
-use demospeedup_policy::model::Model;
 use demospeedup_policy::normalize::env_state_of;
 use demospeedup_policy::run::{load_model, Which};
 use demospeedup_sim::{AlohaModel, Benchmark, EnvConfig, ReplayPolicy, Task};
 
+/// The policy as `eval` deploys it, with `n` actions per query instead of its own execution.
 fn make(run: &Path, n: Option<usize>) -> Box<dyn Policy> {
     let l = load_model(run, Which::Last, demospeedup_policy::Device::Cpu).unwrap();
-    match l.model {
-        Model::Act(a) => {
-            let ex = n.map_or(l.file.execution, |n| Execution::Chunk { n_action_steps: n });
-            Box::new(ActPolicy::new(a, l.vs, l.norm, ex, "act".into()))
-        }
-        Model::Diffusion(d) => {
-            let ex = n.map_or(l.file.execution, |n| Execution::Chunk { n_action_steps: n });
-            Box::new(DiffusionPolicy::new(
-                d,
-                l.vs,
-                l.norm,
-                (ex, 1),
-                "dp".into(),
-                0,
-            ))
-        }
-    }
+    let ex = n.map_or(l.file.execution, |n| Execution::Chunk { n_action_steps: n });
+    let name = l.file.family.name().to_string();
+    l.into_policy(ex, 1, name, 0)
 }
 
 fn main() {

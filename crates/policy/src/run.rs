@@ -302,6 +302,34 @@ pub struct LoadedModel {
     pub file: PolicyFile,
 }
 
+impl LoadedModel {
+    /// The controller `eval` deploys: the family's policy executing chunks by `execution`
+    /// with test-time `stride` (1: as trained); `seed` seeds Diffusion Policy's sampling noise
+    /// (ACT's deployment draws none).
+    pub fn into_policy(
+        self,
+        execution: Execution,
+        stride: usize,
+        name: String,
+        seed: u64,
+    ) -> Box<dyn demospeedup_core::policy::Policy> {
+        match self.model {
+            Model::Act(act) => Box::new(
+                crate::act::ActPolicy::new(act, self.vs, self.norm, execution, name)
+                    .with_test_time_stride(stride),
+            ),
+            Model::Diffusion(dp) => Box::new(crate::diffusion::DiffusionPolicy::new(
+                dp,
+                self.vs,
+                self.norm,
+                (execution, stride),
+                name,
+                seed,
+            )),
+        }
+    }
+}
+
 /// Rebuilds the policy of `run`, whichever family, with the weights of checkpoint `which` on
 /// `device`.
 pub fn load_model(run: &Path, which: Which, device: Device) -> Result<LoadedModel, PolicyError> {

@@ -33,18 +33,20 @@ fn model() -> AlohaModel {
 }
 
 fn demos(model: &AlohaModel, style: Style, n: u64) -> Vec<Demo> {
+    demos_by(model, style, Heading::default(), n)
+}
+
+/// `n` demonstrations from seeds 100, 101, …
+fn demos_by(model: &AlohaModel, style: Style, heading: Heading, n: u64) -> Vec<Demo> {
     (0..n)
         .map(|i| {
-            record(
-                model,
-                &Demonstrator {
-                    style,
-                    ..Demonstrator::default()
-                },
-                &mut rand_chacha::ChaCha8Rng::seed_from_u64(100 + i),
-                5,
-            )
-            .unwrap()
+            let who = Demonstrator {
+                style,
+                heading,
+                ..Demonstrator::default()
+            };
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(100 + i);
+            record(model, &who, &mut rng, 5).unwrap()
         })
         .collect()
 }
@@ -128,20 +130,10 @@ fn facing_grippers_keep_the_wrists_untwisted() {
     // tasks. Turned toward its target, each gripper is only tilted by the wrist.
     for task in [Task::TransferCube, Task::Insertion] {
         let model = model_of(task);
-        let record_with = |heading| -> Vec<Demo> {
-            (0..4)
-                .map(|i| {
-                    let who = Demonstrator {
-                        style: Style::Scripted,
-                        heading,
-                        ..Demonstrator::default()
-                    };
-                    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(100 + i);
-                    record(&model, &who, &mut rng, 5).unwrap()
-                })
-                .collect()
-        };
-        let (face, world) = (record_with(Heading::Face), record_with(Heading::World));
+        let (face, world) = (
+            demos_by(&model, Style::Scripted, Heading::Face, 4),
+            demos_by(&model, Style::Scripted, Heading::World, 4),
+        );
         assert!(
             max_wrist_twist(&world) > 2.5,
             "{task:?}: {}",

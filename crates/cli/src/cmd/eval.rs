@@ -3,10 +3,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use demospeedup_core::policy::Policy;
 use demospeedup_data::read_any;
-use demospeedup_policy::act::{ActPolicy, Execution};
-use demospeedup_policy::diffusion::DiffusionPolicy;
+use demospeedup_policy::act::Execution;
 use demospeedup_policy::host::Host;
-use demospeedup_policy::model::Model;
 use demospeedup_policy::normalize::env_state_of;
 use demospeedup_policy::run::{load_model, read_policy_file, PolicyFile, Which};
 use demospeedup_sim::render::{Camera, Quality};
@@ -211,20 +209,7 @@ pub fn run(args: Args) -> Result<()> {
             let make = |_: usize| -> Result<Box<dyn Policy>, String> {
                 let l = load_model(Path::new(dir), args.checkpoint, args.device)
                     .map_err(|e| e.to_string())?;
-                Ok(match l.model {
-                    Model::Act(act) => Box::new(
-                        ActPolicy::new(act, l.vs, l.norm, execution, name.clone())
-                            .with_test_time_stride(stride),
-                    ),
-                    Model::Diffusion(dp) => Box::new(DiffusionPolicy::new(
-                        dp,
-                        l.vs,
-                        l.norm,
-                        (execution, stride),
-                        name.clone(),
-                        args.seed,
-                    )),
-                })
+                Ok(l.into_policy(execution, stride, name.clone(), args.seed))
             };
             let spec = file.spec;
             let (height, width) = render_size.unwrap_or((spec.image_height, spec.image_width));
