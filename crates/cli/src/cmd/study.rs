@@ -21,6 +21,7 @@ use demospeedup_core::{
 };
 use demospeedup_data::{read_any, Dataset};
 use demospeedup_policy::run::{Family, Which};
+use demospeedup_sim::Heading;
 use rayon::prelude::*;
 use serde::Serialize;
 use serde_json::Value;
@@ -155,7 +156,7 @@ fn report(dir: &Path, update: Option<&Path>) -> Result<()> {
     }
     let md: String = groups
         .iter()
-        .map(|(setting, task, seeds, rows)| markdown(task, setting, seeds, rows))
+        .map(|(setting, task, seeds, rows)| markdown(task, &setting_label(setting), seeds, rows))
         .collect::<Vec<_>>()
         .join("\n");
     match update {
@@ -602,7 +603,7 @@ fn same_episodes(rendered: &Dataset, plain: &Dataset, dir: &Path, plain_dir: &Pa
 fn write_tables(args: &LabelsArgs, rows: &[Row]) -> Result<String> {
     let md = markdown(
         args.task.name(),
-        &super::kebab_name(args.stages.benchmark),
+        &setting_label(&setting_dir(args.stages.benchmark, args.stages.heading)),
         &args.seeds,
         rows,
     );
@@ -720,7 +721,28 @@ fn score_cell(
     Ok(rows)
 }
 
-/// `OUT/results/<benchmark>/<task>/seed<s>.json`: the seed's rows with the commit and command.
+/// A result tree's setting folder: the benchmark, with `-world` for `--heading world`
+/// demonstrations, so rows of the two recorders never merge into one seed file (every study
+/// before the heading existed recorded `world`; `face` is the default).
+fn setting_dir(benchmark: demospeedup_sim::Benchmark, heading: Heading) -> String {
+    let name = super::kebab_name(benchmark);
+    match heading {
+        Heading::Face => name,
+        Heading::World => format!("{name}{WORLD_SUFFIX}"),
+    }
+}
+
+const WORLD_SUFFIX: &str = "-world";
+
+/// The report's name for a setting folder: `servo-lag-world` reads `servo-lag` · heading world.
+fn setting_label(dir: &str) -> String {
+    match dir.strip_suffix(WORLD_SUFFIX) {
+        Some(b) => format!("`{b}` · heading world"),
+        None => format!("`{dir}` · heading face"),
+    }
+}
+
+/// `OUT/results/<setting>/<task>/seed<s>.json` (`setting_dir`): the seed's rows with the commit and command.
 /// Rows of proxies (or checkpoints) this run did not ask for are kept from the file already
 /// there, so a proxy can be added to a seed scored earlier; that file's commits and commands go
 /// to `earlier`.
@@ -728,12 +750,16 @@ fn write_seed_results(args: &LabelsArgs, seed: u64, rows: &[Row]) -> Result<()> 
     let dir = args
         .out
         .join("results")
-        .join(super::kebab_name(args.stages.benchmark))
+        .join(setting_dir(args.stages.benchmark, args.stages.heading))
         .join(args.task.name());
     std::fs::create_dir_all(&dir)?;
     let path = dir.join(format!("seed{seed}.json"));
     let commit = env!("DEMOSPEEDUP_COMMIT");
-    let command = format!("demospeedup study labels --task {} --seeds {seed} --proxies {} --checkpoints {} --proxy-steps {} --samples {} --max-samples {}", args.task.name(), args.proxies.join(","), args.checkpoints.join(","), args.stages.proxy_steps, args.stages.samples, args.max_samples);
+    let heading = match args.stages.heading {
+        Heading::World => " --heading world",
+        Heading::Face => "",
+    };
+    let command = format!("demospeedup study labels --task {} --seeds {seed} --proxies {} --checkpoints {} --proxy-steps {} --samples {} --max-samples {}{heading}", args.task.name(), args.proxies.join(","), args.checkpoints.join(","), args.stages.proxy_steps, args.stages.samples, args.max_samples);
     let mut kept: Vec<Row> = Vec::new();
     let mut earlier: Vec<Value> = Vec::new();
     let mut estimators: Vec<Value> = estimator_variants(args.stages.samples, args.max_samples)
@@ -790,12 +816,12 @@ fn fmt(v: Option<f64>, digits: usize) -> String {
 
 /// Two tables, means over seeds: every proxy × checkpoint × estimator at the default
 /// segmentation, and every segmentation of the default proxy's best checkpoint.
-pub fn markdown(task: &str, benchmark: &str, seeds: &[u64], rows: &[Row]) -> String {
+pub fn markdown(task: &str, setting: &str, seeds: &[u64], rows: &[Row]) -> String {
     let seeds: Vec<String> = seeds.iter().map(u64::to_string).collect();
     let mut md = format!(
-        "#### Labels study · {} · `{}` · seeds {} (means over seeds)\n\n| proxy | ckpt | estimator | AUC | F1 | F1 of the best threshold | precision share (true) | planned speed-up | proxy KL | sample spread |\n|---|---|---|---|---|---|---|---|---|---|\n",
+        "#### Labels study · {} · {} · seeds {} (means over seeds)\n\n| proxy | ckpt | estimator | AUC | F1 | F1 of the best threshold | precision share (true) | planned speed-up | proxy KL | sample spread |\n|---|---|---|---|---|---|---|---|---|---|\n",
         task,
-        benchmark,
+        setting,
         seeds.join(", ")
     );
     let mut keys: Vec<(String, String, String)> = Vec::new();
