@@ -67,6 +67,12 @@ pub fn hash<T: Serialize>(request: &T) -> String {
     crate::shard::fnv(text.bytes())
 }
 
+/// `plan --auto`'s admission as a cell names it: replay success only (its default since
+/// 2026-12-22; `plan --auto-tracking` is not reachable from a cell).
+fn auto_rule<S: serde::Serializer>(_: &bool, ser: S) -> Result<S::Ok, S::Error> {
+    ser.serialize_str("replay-success")
+}
+
 /// Serde's test for the heading every cell recorded before it could be chosen.
 fn is_world(h: &Heading) -> bool {
     *h == Heading::World
@@ -326,8 +332,12 @@ pub struct Labelling {
     /// K of the fast policy (None: geometric consistency).
     pub chunk: Option<usize>,
     /// r_low / r_high chosen by `plan --auto` (then `r_low`/`r_high` are unused; not part of the
-    /// name when false).
-    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    /// name when false). Named by the replay test's rule, so a cell labelled under the earlier
+    /// tracking-bounded rule (named `true`) is never taken for one of today's.
+    #[serde(
+        skip_serializing_if = "std::ops::Not::not",
+        serialize_with = "auto_rule"
+    )]
     pub auto_rates: bool,
     /// The GPU the proxy is sampled on (None: the CPU, not part of the name).
     #[serde(skip_serializing_if = "Option::is_none")]

@@ -1323,10 +1323,6 @@ fn plan_auto_scores_candidates_and_picks_the_fastest_admissible() {
     let tmp = tempfile::tempdir().unwrap();
     let assets = assets();
     let data = tmp.path().join("demos");
-    // World-heading demonstrations, the ones the replay test's tracking bound was set on: on
-    // face-heading ones no accelerated candidate tracks its precision phases within the
-    // unaccelerated replay's 99th percentile, and `--auto` falls back (README "Choosing the
-    // rates").
     run_ok(
         &[
             "record",
@@ -1338,8 +1334,6 @@ fn plan_auto_scores_candidates_and_picks_the_fastest_admissible() {
             "5",
             "--benchmark",
             "servo-lag",
-            "--heading",
-            "world",
         ],
         &[("--assets", &assets), ("--out", &data)],
     );
@@ -1382,6 +1376,41 @@ fn plan_auto_scores_candidates_and_picks_the_fastest_admissible() {
         .map(|s| s["speedup"].as_f64().unwrap())
         .fold(0.0, f64::max);
     assert_eq!(picked["speedup"].as_f64().unwrap(), fastest);
+    // By default replay success alone admits: within 4 points of the unaccelerated replay.
+    assert!(auto["reference"]["tracking_bound"].is_null());
+    assert!(auto.get("fallback").is_none(), "something replays as well");
+    for s in c {
+        let ok = s["admission"]["success"].as_f64().unwrap() >= 1.0 - 0.04 - 1e-12;
+        assert_eq!(s["admissible"], ok, "{s}");
+    }
+    // The tracking bound at 1× the reference's p99 (the rule as first specified) admits none
+    // of these face-heading candidates under servo lag, and `--auto` falls back to the most
+    // successful (README "Choosing the rates automatically").
+    let strict = tmp.path().join("strict");
+    run_ok(
+        &[
+            "plan",
+            "--proxy-chunk",
+            "50",
+            "--auto",
+            "--auto-tracking",
+            "1",
+        ],
+        &[
+            ("--run", &strict),
+            ("--phases-from", &data),
+            ("--dataset", &data),
+            ("--assets", &assets),
+        ],
+    );
+    let bounded = read_json(&strict.join("auto.json"));
+    assert_eq!(bounded["reference"]["tracking_bound"], 1.0);
+    let reference_p99 = bounded["reference"]["tracking_p99"].as_f64().unwrap();
+    for s in bounded["candidates"].as_array().unwrap() {
+        assert!(s["admission"]["tracking_p99"].as_f64().unwrap() > reference_p99);
+        assert_eq!(s["admissible"], false);
+    }
+    assert_eq!(bounded["fallback"], true);
     // Under servo lag, rushing every frame tracks worse and worse: constant 2× … 6×.
     let tracking: Vec<f64> = (2..=6)
         .map(|k| {
@@ -1415,8 +1444,20 @@ fn plan_auto_scores_candidates_and_picks_the_fastest_admissible() {
         auto["reference"]["max_r_low"].as_u64().unwrap(),
         auto["reference"]["max_r_high"].as_u64().unwrap(),
     );
-    assert!(auto["r_low"].as_u64().unwrap() <= max_lo);
-    assert!(auto["r_high"].as_u64().unwrap() <= max_hi.max(max_lo));
+    let (lo, hi) = (
+        auto["r_low"].as_u64().unwrap(),
+        auto["r_high"].as_u64().unwrap(),
+    );
+    assert!(lo <= max_lo && hi <= max_hi && lo <= hi, "{auto}");
+    // A run folder holding only the marker a failed call left is taken as empty.
+    let retry = tmp.path().join("retry");
+    std::fs::create_dir(&retry).unwrap();
+    std::fs::copy(demos.join(".demospeedup"), retry.join(".demospeedup")).unwrap();
+    run_ok(
+        &["plan", "--proxy-chunk", "50"],
+        &[("--run", &retry), ("--phases-from", &data)],
+    );
+    assert!(retry.join("plan.json").exists());
 }
 
 /// Out-of-range numbers are refused where they are parsed, naming the flag and the range

@@ -63,6 +63,13 @@ pub struct Args {
     /// `demospeedup record`, else `demos`.
     #[arg(long, requires = "auto", value_parser = ["sim", "demos"])]
     pub auto_by: Option<String>,
+    /// With `--auto --auto-by sim`: also hold each candidate's precision tracking p99 to this
+    /// multiple of the unaccelerated replay's (`1` is the rule as first specified). Off by
+    /// default: on `servo-lag` face-heading demonstrations even r_low 1 tracks at 1.3–2× the
+    /// reference (the arm enters precision lagging from a rushed casual phase), so `1` admits
+    /// nothing (README "Choosing the rates automatically").
+    #[arg(long, requires = "auto", value_parser = super::positive)]
+    pub auto_tracking: Option<f64>,
     /// With `--awe`: the speed-up η is bisected to (waypoints = frames / this).
     #[arg(long, default_value_t = 2.0, requires = "awe", value_parser = super::speedup)]
     pub awe_speedup: f64,
@@ -81,6 +88,7 @@ impl Args {
             dataset: None,
             auto: false,
             auto_by: None,
+            auto_tracking: None,
             awe_speedup: 2.0,
             contacts_from: None,
             window: None,
@@ -156,7 +164,11 @@ fn recorded_phases(dataset: &Path, invert: bool) -> Result<LabelsFile> {
 
 /// `--phases-from` and `--awe` write a whole run of their own.
 fn require_empty(run: &Path, flag: &str, sources: &[&Path]) -> Result<()> {
-    if std::fs::read_dir(run).is_ok_and(|mut d| d.next().is_some()) {
+    // Our marker alone is what an earlier failed call left: nothing to overwrite.
+    let other = |e: std::io::Result<std::fs::DirEntry>| {
+        e.map_or(true, |e| e.file_name() != crate::outdir::MARKER)
+    };
+    if std::fs::read_dir(run).is_ok_and(|mut d| d.any(other)) {
         bail!(
             "{}: not empty; {flag} writes its own plan.json into a new run directory",
             run.display()
@@ -324,7 +336,8 @@ fn awe(args: &Args, label_run: &Path, dataset: &Path) -> Result<()> {
 /// `--auto`: every candidate's score, and the pick.
 fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRates> {
     use demospeedup_core::rates::{
-        candidates, pick_or_closest, replay_admissible, velocity_limits, Admission, CandidateScore,
+        candidates, pick_or_closest, replay_admissible, velocity_limits, velocity_pair, Admission,
+        CandidateScore,
     };
     if args.options.walk != Walk::Paper {
         bail!("--auto: the official walks hard-code r_low 2 and r_high 4; use --walk paper");
@@ -442,20 +455,27 @@ fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRa
                     success,
                     tracking_p99,
                 },
-                admissible: replay_admissible(success, tracking_p99, ref_success, ref_p99, 0.04),
+                admissible: replay_admissible(
+                    success,
+                    tracking_p99,
+                    ref_success,
+                    ref_p99,
+                    0.04,
+                    args.auto_tracking,
+                ),
             });
             pb.inc(1);
         }
         pb.finish_and_clear();
         (
             scores,
-            serde_json::json!({"success": ref_success, "tracking_p99": ref_p99, "gripper": "normal", "benchmark": super::kebab_name(benchmark)}),
+            serde_json::json!({"success": ref_success, "tracking_p99": ref_p99, "tracking_bound": args.auto_tracking, "gripper": "normal", "benchmark": super::kebab_name(benchmark)}),
         )
     } else {
         let (max_lo, max_hi) = velocity_limits(&actions, phases, 95.0);
         // The rule's own pair is a candidate too: it passes by construction when no grid
         // point does (a demonstrator whose casual motion has little speed headroom).
-        let own = (max_lo, max_hi.max(max_lo));
+        let own = velocity_pair(max_lo, max_hi);
         let mut grid = candidates();
         if !grid.contains(&own) {
             grid.push(own);
