@@ -23,12 +23,18 @@ def table(root: pathlib.Path) -> str:
         ref = a["reference"]
         cands = a["candidates"]
         pick = next(c for c in cands if (c["r_low"], c["r_high"]) == (a["r_low"], a["r_high"]))
-        out.append(f"#### {task} · `{setting}` · `--auto-by {by}` · {a.get('demos', 'seed-100 demonstrations')}\n")
+        out.append(f"#### {task} · {setting_label(setting)} · `--auto-by {by}` · {a.get('demos', 'seed-100 demonstrations')}\n")
         if by == "sim":
+            # Files from before `--auto-tracking` existed were held to 1× the reference's p99.
+            bound = ref["tracking_bound"] if "tracking_bound" in ref else 1.0
+            rule = "replay success within 4 points of the reference's" + (
+                f" and precision tracking p99 ≤ {bound:g} × the reference's" if bound else " (tracking reported, not tested)"
+            )
+            fallback = " — nothing admissible: the most successful candidate (fallback)" if a.get("fallback") else ""
             out.append(
                 f"Unaccelerated replay (normal gain): success {ref['success']:.2f}, tracking p99 "
-                f"{ref['tracking_p99']:.3f} rad. **Pick: r_low {a['r_low']}, r_high {a['r_high']}** "
-                f"({pick['speedup']:.2f}×).\n"
+                f"{ref['tracking_p99']:.3f} rad. Admitted by {rule}. **Pick: r_low {a['r_low']}, "
+                f"r_high {a['r_high']}** ({pick['speedup']:.2f}×){fallback}.\n"
             )
             out.append("| r_low / r_high | planned speed-up | replay success (kp 400) | precision tracking p99 (rad) | admissible |")
             out.append("|---|---|---|---|---|")
@@ -47,6 +53,13 @@ def table(root: pathlib.Path) -> str:
             )
         out.append("")
     return "\n".join(out)
+
+
+def setting_label(setting: str) -> str:
+    """`servo-lag-world` (a `--heading world` recording) reads `servo-lag` · heading world."""
+    if setting.endswith("-world"):
+        return f"`{setting.removesuffix('-world')}` · heading world"
+    return f"`{setting}` · heading face"
 
 
 def rates_of(arm: str, config: dict):
@@ -94,7 +107,7 @@ def sweep(root: pathlib.Path) -> str:
 
         pick = (a["r_low"], a["r_high"])
         out.append(
-            f"#### {task} · `{setting}` · seed {seed} · closed loop: every candidate trained and "
+            f"#### {task} · {setting_label(setting)} · seed {seed} · closed loop: every candidate trained and "
             f"evaluated ({len(origin['lengths'])} rollouts each)\n"
         )
         out.append(

@@ -909,6 +909,20 @@ mod tests {
     use super::*;
     use clap::Parser;
 
+    #[test]
+    fn world_heading_rows_have_their_own_setting_folder() {
+        use demospeedup_sim::Benchmark;
+        let face = setting_dir(Benchmark::ServoLag, Heading::Face);
+        let world = setting_dir(Benchmark::ServoLag, Heading::World);
+        assert_eq!((face.as_str(), world.as_str()), ("servo-lag", "servo-lag-world"));
+        assert_eq!(setting_label(&face), "`servo-lag` · heading face");
+        assert_eq!(setting_label(&world), "`servo-lag` · heading world");
+        assert_eq!(
+            setting_dir(Benchmark::Standard, Heading::World),
+            "standard-world"
+        );
+    }
+
     fn stages(argv: &[&str]) -> Stages {
         #[derive(Parser)]
         struct Wrap {
