@@ -1,0 +1,60 @@
+#!/usr/bin/env python3
+"""A `demospeedup run` folder → the small file kept under results/run/ (no rollouts, no weights).
+
+    python3 scripts/trim_run.py RUN OUT.json --command "demospeedup run …" --commit SHA [--note "…"]
+
+Keeps the run's metrics.json with each evaluation's per-episode rollouts replaced by their
+maximum reward and steps to success, the label stage's segment / plan / auto scores, and the
+proxy's and fast policy's training metrics.
+"""
+import argparse
+import datetime
+import json
+import pathlib
+
+
+def trim_eval(m: dict) -> dict:
+    out = {k: v for k, v in m.items() if k != "per_episode"}
+    episodes = m.get("per_episode", [])
+    out["max_reward"] = [e.get("max_reward") for e in episodes]
+    out["steps_to_success"] = [e.get("steps_to_success") for e in episodes]
+    return out
+
+
+def read(path: pathlib.Path) -> dict:
+    return json.loads(path.read_text()) if path.is_file() else {}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("run", type=pathlib.Path)
+    p.add_argument("out", type=pathlib.Path)
+    p.add_argument("--command", required=True)
+    p.add_argument("--commit", required=True)
+    p.add_argument("--note", default="")
+    a = p.parse_args()
+    m = read(a.run / "metrics.json")
+    if "origin" not in m or "demospeedup" not in m:
+        raise SystemExit(f"{a.run / 'metrics.json'}: field `origin`/`demospeedup`: expected a finished `demospeedup run`")
+    label = read(a.run / "label" / "metrics.json")
+    out = {
+        "command": a.command,
+        "commit": a.commit,
+        "date": datetime.date.today().isoformat(),
+        "note": a.note,
+        "origin": trim_eval(m["origin"]),
+        "demospeedup": trim_eval(m["demospeedup"]),
+        **{k: m.get(k) for k in ("speedup", "plan_speedup", "fast_chunk", "seconds", "total_seconds")},
+        "label": {k: label[k] for k in ("segment", "plan") if k in label},
+        "proxy_train": read(a.run / "proxy" / "metrics.json"),
+        "fast_train": read(a.run / "fast" / "metrics.json"),
+    }
+    auto = a.run / "label" / "auto.json"
+    if auto.is_file():
+        out["auto"] = json.loads(auto.read_text())
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    a.out.write_text(json.dumps(out, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
