@@ -914,7 +914,10 @@ mod tests {
         use demospeedup_sim::Benchmark;
         let face = setting_dir(Benchmark::ServoLag, Heading::Face);
         let world = setting_dir(Benchmark::ServoLag, Heading::World);
-        assert_eq!((face.as_str(), world.as_str()), ("servo-lag", "servo-lag-world"));
+        assert_eq!(
+            (face.as_str(), world.as_str()),
+            ("servo-lag", "servo-lag-world")
+        );
         assert_eq!(setting_label(&face), "`servo-lag` · heading face");
         assert_eq!(setting_label(&world), "`servo-lag` · heading world");
         assert_eq!(
