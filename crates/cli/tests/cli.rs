@@ -1294,12 +1294,23 @@ fn study_labels_tiny_scores_every_variant() {
         .collect();
     other["rows"] = rows8.into();
     std::fs::write(one_seed.join("seed8.json"), other.to_string()).unwrap();
+    // A world-heading seed file sits in its own setting folder and gets its own table.
+    let world = tmp.path().join("report/servo-lag-world/transfer_cube");
+    std::fs::create_dir_all(&world).unwrap();
+    std::fs::copy(&seed_file, world.join("seed7.json")).unwrap();
     let o = run_ok(
         &["study", "labels"],
         &[("--report", &tmp.path().join("report"))],
     );
     let md = String::from_utf8_lossy(&o.stdout);
-    assert!(md.contains("seeds 7, 8"), "{md}");
+    assert!(
+        md.contains("#### Labels study · transfer_cube · `servo-lag` · heading face · seeds 7, 8"),
+        "{md}"
+    );
+    assert!(
+        md.contains("#### Labels study · transfer_cube · `servo-lag` · heading world · seeds 7 "),
+        "{md}"
+    );
     assert!(md.contains("| dp (1 of 2 seeds) | last | pooled |"), "{md}");
     assert!(md.contains("| free-bits | last | pooled |"), "{md}");
 
