@@ -1396,7 +1396,7 @@ fn plan_auto_scores_candidates_and_picks_the_fastest_admissible() {
     }
     // The tracking bound at 1× the reference's p99 (the rule as first specified) admits none
     // of these face-heading candidates under servo lag, and `--auto` falls back to the most
-    // successful (README "Choosing the rates automatically").
+    // successful (README "How good the labels are, and choosing the rates").
     let strict = tmp.path().join("strict");
     run_ok(
         &[

@@ -67,7 +67,7 @@ pub struct Args {
     /// multiple of the unaccelerated replay's (`1` is the rule as first specified). Off by
     /// default: on `servo-lag` face-heading demonstrations even r_low 1 tracks at 1.3–2× the
     /// reference (the arm enters precision lagging from a rushed casual phase), so `1` admits
-    /// nothing (README "Choosing the rates automatically").
+    /// nothing (README "How good the labels are, and choosing the rates").
     #[arg(long, requires = "auto", value_parser = super::positive)]
     pub auto_tracking: Option<f64>,
     /// With `--awe`: the speed-up η is bisected to (waypoints = frames / this).
