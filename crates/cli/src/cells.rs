@@ -70,7 +70,7 @@ pub fn hash<T: Serialize>(request: &T) -> String {
 /// `plan --auto`'s admission as a cell names it: replay success only (its default since
 /// 2026-12-22; `plan --auto-tracking` is not reachable from a cell).
 fn auto_rule<S: serde::Serializer>(_: &bool, ser: S) -> Result<S::Ok, S::Error> {
-    ser.serialize_str("replay-success")
+    ser.serialize_str("replay-success-lead")
 }
 
 /// Serde's test for the heading every cell recorded before it could be chosen.
@@ -318,11 +318,14 @@ impl Train {
 }
 
 /// How entropy becomes a plan (the `label` stage after sampling).
-#[derive(Serialize, Clone, Copy)]
+#[derive(Serialize, Clone)]
 pub struct Labelling {
     pub samples: usize,
     pub seed: u64,
     pub estimator: Estimator,
+    /// `label --entropy-dims` (not part of the name at `all`, what every cell before it saw).
+    #[serde(skip_serializing_if = "is_all_dims")]
+    pub entropy_dims: crate::cmd::EntropyDims,
     /// A fixed h serialises as the number (as before rules existed), a rule by its name.
     #[serde(serialize_with = "bandwidth_ser")]
     pub bandwidth: Bandwidth,
@@ -377,6 +380,10 @@ fn bandwidth_ser<S: Serializer>(b: &Bandwidth, ser: S) -> Result<S::Ok, S::Error
         Bandwidth::Fixed(h) => ser.serialize_f64(*h),
         other => ser.serialize_str(&bandwidth_arg(*other)),
     }
+}
+
+fn is_all_dims(d: &crate::cmd::EntropyDims) -> bool {
+    *d == crate::cmd::EntropyDims::All
 }
 
 fn is_best(w: &Which) -> bool {
@@ -435,6 +442,8 @@ impl Label {
             kebab_name(l.estimator),
             "--bandwidth".into(),
             bandwidth_arg(l.bandwidth),
+            "--entropy-dims".into(),
+            l.entropy_dims.arg(),
             "--rule".into(),
             kebab_name(l.rule),
             "--r-low".into(),

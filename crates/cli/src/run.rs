@@ -15,6 +15,9 @@ pub struct EntropyFile {
     /// K of the proxy's chunks (for geometric consistency later).
     pub chunk: usize,
     pub samples_per_frame: usize,
+    /// The action dimensions the entropy saw (absent: all of them).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dims: Option<Vec<usize>>,
     pub episodes: Vec<EpisodeEntropy>,
 }
 
@@ -70,11 +73,18 @@ pub struct PlanFile {
     pub proxy_chunk: usize,
     pub suggested_chunk: usize,
     pub walk: String,
+    /// Frames before each precision phase also walked at r_low (`plan --lead`; absent: 0).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub lead: usize,
     /// `plan --auto`'s candidates and pick (absent when the rates were given).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub auto: Option<crate::cmd::plan::AutoRates>,
     pub summary: PlanTotals,
     pub episodes: Vec<EpisodePlanJson>,
+}
+
+fn is_zero(v: &usize) -> bool {
+    *v == 0
 }
 
 #[derive(Debug, Serialize, Deserialize)]

@@ -79,6 +79,7 @@ pub fn dataset(episodes: usize, frames: usize, dims: usize, seed: u64) -> Datase
         fps: 50.0,
         robot: Some("synthetic".into()),
         tasks: Vec::new(),
+        action_names: None,
         episodes: eps,
     }
 }

@@ -436,6 +436,62 @@ fn act_train_label_eval_and_run_are_deterministic() {
         3
     );
     assert!(label.join("plots/episode_0.png").is_file());
+    // The entropy sees the arm joints only: ALOHA's grippers (6 and 13) are left out.
+    let entropy = read_json(&label.join("entropy.json"));
+    let arms: Vec<u64> = (0..6).chain(7..13).collect();
+    assert_eq!(entropy["dims"], serde_json::json!(arms));
+    // `--entropy-dims all` sees all 14 (the paper), and its saved samples keep them all: the
+    // `entropy` command on them with the dims the default resolved to gives its curves.
+    let all = tmp.path().join("label_all");
+    run_ok(
+        &[
+            "label",
+            "--samples",
+            "3",
+            "--entropy-dims",
+            "all",
+            "--save-samples",
+        ],
+        &[("--proxy", &proxy), ("--out", &all)],
+    );
+    let entropy_all = read_json(&all.join("entropy.json"));
+    assert!(entropy_all.get("dims").is_none());
+    assert_ne!(entropy_all["episodes"], entropy["episodes"]);
+    let again = tmp.path().join("entropy_arms");
+    run_ok(
+        &[
+            "entropy",
+            "--estimator",
+            "centred",
+            "--bandwidth",
+            "scott",
+            "--entropy-dims",
+            "0-5,7-12",
+        ],
+        &[("--samples", &all.join("samples")), ("--out", &again)],
+    );
+    let again = read_json(&again.join("entropy.json"));
+    assert_eq!(again["dims"], entropy["dims"]);
+    assert_eq!(again["bandwidth"], entropy["bandwidth"]);
+    for (a, b) in again["episodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(entropy["episodes"].as_array().unwrap())
+    {
+        assert_eq!(a["entropy"], b["entropy"]);
+    }
+    let err = run_err(
+        &["label", "--samples", "3", "--entropy-dims", "0-14"],
+        &[
+            ("--proxy", &proxy),
+            ("--out", &tmp.path().join("label_bad")),
+        ],
+    );
+    assert!(
+        err.contains("dimension 14") && err.contains("have 14"),
+        "{err}"
+    );
 
     let fast = tmp.path().join("fast");
     run_ok(
@@ -1366,20 +1422,31 @@ fn plan_auto_scores_candidates_and_picks_the_fastest_admissible() {
         auto["reference"]["success"], 1.0,
         "the demos replay unaccelerated"
     );
+    // 9 phased pairs at 5 leads each, and the 5 constant pairs.
     let c = auto["candidates"].as_array().unwrap();
-    assert_eq!(c.len(), 14);
-    let (lo, hi) = (
-        auto["r_low"].as_u64().unwrap(),
-        auto["r_high"].as_u64().unwrap(),
-    );
-    assert_eq!(
-        (plan["r_low"].as_u64(), plan["r_high"].as_u64()),
-        (Some(lo), Some(hi))
-    );
-    let picked = c
-        .iter()
-        .find(|s| s["r_low"].as_u64() == Some(lo) && s["r_high"].as_u64() == Some(hi))
-        .unwrap();
+    assert_eq!(c.len(), 9 * 5 + 5);
+    let key = |s: &serde_json::Value| {
+        (
+            s["r_low"].as_u64().unwrap(),
+            s["r_high"].as_u64().unwrap(),
+            s["lead"].as_u64().unwrap_or(0),
+        )
+    };
+    let (lo, hi, lead) = key(&auto);
+    assert_eq!(key(&plan), (lo, hi, lead), "plan.json walks the pick");
+    let picked = c.iter().find(|s| key(s) == (lo, hi, lead)).unwrap();
+    // A longer lead walks more frames at r_low: never faster.
+    for (l, h) in [(1, 4), (2, 4), (2, 6), (3, 5)] {
+        let speed: Vec<f64> = [0, 10, 20, 30, 40]
+            .iter()
+            .map(|&d| {
+                c.iter().find(|s| key(s) == (l, h, d)).unwrap()["speedup"]
+                    .as_f64()
+                    .unwrap()
+            })
+            .collect();
+        assert!(speed.windows(2).all(|w| w[1] <= w[0]), "{l}/{h}: {speed:?}");
+    }
     assert_eq!(picked["admissible"], true);
     let fastest = c
         .iter()
@@ -1418,10 +1485,20 @@ fn plan_auto_scores_candidates_and_picks_the_fastest_admissible() {
     assert_eq!(bounded["reference"]["tracking_bound"], 1.0);
     let reference_p99 = bounded["reference"]["tracking_p99"].as_f64().unwrap();
     for s in bounded["candidates"].as_array().unwrap() {
-        assert!(s["admission"]["tracking_p99"].as_f64().unwrap() > reference_p99);
-        assert_eq!(s["admissible"], false);
+        let tracks = s["admission"]["tracking_p99"].as_f64().unwrap() <= reference_p99;
+        let succeeds = s["admission"]["success"].as_f64().unwrap() >= 1.0 - 0.04 - 1e-12;
+        assert_eq!(s["admissible"], tracks && succeeds, "{s}");
+        // Without a lead, every candidate enters its precision phases lagging.
+        if s["lead"] == 0 {
+            assert!(!tracks, "{s}");
+        }
     }
-    assert_eq!(bounded["fallback"], true);
+    let none = !bounded["candidates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|s| s["admissible"] == true);
+    assert_eq!(bounded.get("fallback").is_some(), none);
     // Under servo lag, rushing every frame tracks worse and worse: constant 2× … 6×.
     let tracking: Vec<f64> = (2..=6)
         .map(|k| {

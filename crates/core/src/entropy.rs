@@ -159,6 +159,29 @@ impl ChunkSamples {
         Self::new(data, self.frames, n, self.chunk, self.action_dim)
     }
 
+    /// Only the action dimensions `dims` (in the order given), e.g. the arm joints without the
+    /// grippers: a gripper's open/close is a step whose timing the proxy is unsure of exactly
+    /// at a grasp, so its spread rises in the precision phases the entropy should find there.
+    pub fn select_dims(&self, dims: &[usize]) -> Result<Self, CoreError> {
+        if dims.is_empty() {
+            return Err(CoreError::Config(
+                "the entropy needs at least one action dimension".into(),
+            ));
+        }
+        if let Some(&d) = dims.iter().find(|&&d| d >= self.action_dim) {
+            return Err(CoreError::Config(format!(
+                "action dimension {d} does not exist (the samples have A = {})",
+                self.action_dim
+            )));
+        }
+        let data = self
+            .data
+            .chunks_exact(self.action_dim)
+            .flat_map(|row| dims.iter().map(move |&d| row[d]))
+            .collect();
+        Self::new(data, self.frames, self.samples, self.chunk, dims.len())
+    }
+
     /// Each chunk's samples minus their mean over the N samples (per chunk element and dim).
     pub fn centred(&self) -> Self {
         let (n, per) = (self.samples, self.chunk * self.action_dim);
@@ -898,6 +921,25 @@ mod tests {
         assert_eq!(one.as_slice(), &[0.0, 0.0, 1.0, 1.0]);
         assert!(entropy_curve(&one, &EntropyConfig::new(Estimator::ChunkSpread, 1.0)).is_err());
         assert!(cs.first_samples(3).is_err());
+    }
+
+    #[test]
+    fn select_dims_keeps_the_named_dims_in_order() {
+        // T=1, N=2, K=1, A=3: rows (1, 2, 3) and (4, 5, 6).
+        let cs = ChunkSamples::new(vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0], 1, 2, 1, 3).unwrap();
+        let two = cs.select_dims(&[2, 0]).unwrap();
+        assert_eq!(two.action_dim(), 2);
+        assert_eq!(two.as_slice(), &[3.0, 1.0, 6.0, 4.0]);
+        // The KDE then sees only those dims: (3, 1) and (6, 4) are 3√2 apart.
+        let h = episode_entropy(&two, Estimator::Paper, 1.0).unwrap();
+        let want = pool_entropy(&[3.0, 6.0, 1.0, 4.0], 2, Estimator::Paper, 1.0).unwrap();
+        assert!((h[0] - want).abs() < 1e-9);
+        let err = cs.select_dims(&[3]).unwrap_err().to_string();
+        assert!(
+            err.contains("dimension 3") && err.contains("A = 3"),
+            "{err}"
+        );
+        assert!(cs.select_dims(&[]).is_err());
     }
 
     #[test]

@@ -43,6 +43,16 @@ pub struct PlanConfig {
     pub chunk: usize,
     /// The index walk.
     pub walk: Walk,
+    /// Frames before each precision phase that are also walked at r_low (paper walk only): the
+    /// walk takes an r_high stride only when the next r_high + `lead` frames are all casual.
+    /// Labels from the proxy's entropy start a precision phase late (~25 frames at 50 Hz on our
+    /// demonstrations), and an arm that lags its commands must slow down before it arrives.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub lead: usize,
+}
+
+fn is_zero(v: &usize) -> bool {
+    *v == 0
 }
 
 impl PlanConfig {
@@ -60,6 +70,12 @@ impl PlanConfig {
             return Err(CoreError::Config(format!(
                 "the official walks hard-code r_low 2 and r_high 4, found {} and {}; use the paper walk for other rates",
                 self.r_low, self.r_high
+            )));
+        }
+        if self.walk != Walk::Paper && self.lead != 0 {
+            return Err(CoreError::Config(format!(
+                "a precision lead ({} frames) needs the paper walk",
+                self.lead
             )));
         }
         if self.walk == Walk::OfficialBigym && self.chunk < 3 {
@@ -151,7 +167,7 @@ pub fn plan_episode(labels: &[Phase], config: &PlanConfig) -> Result<EpisodePlan
 /// is padding (the official ALOHA walk runs into its padded label array).
 pub fn walk_from(labels: &[Phase], s: usize, config: &PlanConfig, max_len: usize) -> Vec<usize> {
     match config.walk {
-        Walk::Paper => paper_walk(labels, s, config.r_low, config.r_high, max_len),
+        Walk::Paper => paper_walk(labels, s, config, max_len),
         Walk::OfficialAloha => aloha_walk(labels, s, max_len),
         // BiGym's walk is defined by its chunk length (its last two targets are the stride-1
         // tail); the whole-episode walk (`usize::MAX`) is the chunk that reaches the end.
@@ -159,19 +175,14 @@ pub fn walk_from(labels: &[Phase], s: usize, config: &PlanConfig, max_len: usize
     }
 }
 
-fn paper_walk(
-    labels: &[Phase],
-    s: usize,
-    r_low: usize,
-    r_high: usize,
-    max_len: usize,
-) -> Vec<usize> {
+fn paper_walk(labels: &[Phase], s: usize, config: &PlanConfig, max_len: usize) -> Vec<usize> {
+    let (r_low, r_high) = (config.r_low, config.r_high);
     let last = labels.len() - 1;
     let mut out = Vec::with_capacity(max_len.min(labels.len()));
     // `pos` is the virtual position + 1 (s − 1 + 1), to stay unsigned.
     let mut pos = s;
     while out.len() < max_len && pos <= last {
-        let window = &labels[pos..(pos + r_high).min(labels.len())];
+        let window = &labels[pos..(pos + r_high + config.lead).min(labels.len())];
         let stride = if window.iter().all(|&p| p == Phase::Casual) {
             r_high
         } else {
@@ -437,6 +448,7 @@ mod tests {
                     r_high: hi,
                     chunk: 1,
                     walk: Walk::Paper,
+                    lead: 0,
                 };
                 let rates: Vec<usize> = labels
                     .iter()
@@ -478,7 +490,51 @@ mod tests {
             r_high: 4,
             chunk,
             walk,
+            lead: 0,
         }
+    }
+
+    #[test]
+    fn a_lead_slows_the_walk_before_each_precision_phase() {
+        // 8 casual, 2 precision, 2 casual; r_low 1, r_high 4.
+        let mut l = vec![C; 8];
+        l.extend([P, P, C, C]);
+        let mut c = PlanConfig {
+            r_low: 1,
+            r_high: 4,
+            ..cfg(Walk::Paper, 4)
+        };
+        assert_eq!(walk_from(&l, 0, &c, usize::MAX), vec![3, 7, 8, 9, 11]);
+        // Lead 2: from 4 the next 4 + 2 frames reach the precision frame 8, so frames 4–7
+        // are walked at r_low; after the phase the walk speeds up at once.
+        c.lead = 2;
+        assert_eq!(
+            walk_from(&l, 0, &c, usize::MAX),
+            vec![3, 4, 5, 6, 7, 8, 9, 11]
+        );
+        assert_eq!(walk_steps(&l, &c), 8);
+        // The same as walking labels whose precision phases start `lead` frames earlier.
+        let mut led = l.clone();
+        led[6] = P;
+        led[7] = P;
+        let plain = PlanConfig { lead: 0, ..c };
+        assert_eq!(
+            plan_episode(&l, &c).unwrap(),
+            plan_episode(&led, &plain).unwrap()
+        );
+        let err = plan_episode(
+            &l,
+            &PlanConfig {
+                lead: 2,
+                ..cfg(Walk::OfficialAloha, 4)
+            },
+        );
+        assert!(err.unwrap_err().to_string().contains("paper walk"));
+        // A zero lead is not written, so every earlier plan.json reads and writes as before.
+        let json = serde_json::to_string(&plain).unwrap();
+        assert!(!json.contains("lead"), "{json}");
+        let back: PlanConfig = serde_json::from_str(&json).unwrap();
+        assert_eq!(back, plain);
     }
 
     #[test]
@@ -599,7 +655,8 @@ mod tests {
                 r_low: 3,
                 r_high: 2,
                 chunk: 4,
-                walk: Walk::Paper
+                walk: Walk::Paper,
+                lead: 0,
             }
         )
         .is_err());
@@ -609,7 +666,8 @@ mod tests {
                 r_low: 1,
                 r_high: 3,
                 chunk: 4,
-                walk: Walk::OfficialAloha
+                walk: Walk::OfficialAloha,
+                lead: 0,
             }
         )
         .is_err());
@@ -639,6 +697,7 @@ mod tests {
                 r_high,
                 chunk: rng.gen_range(1..30),
                 walk: Walk::Paper,
+                lead: 0,
             };
             let plan = plan_episode(&labels, &c).unwrap();
             let episodes = replicate_before_downsample(&labels, &c).unwrap();

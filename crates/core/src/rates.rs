@@ -21,6 +21,22 @@ pub fn candidates() -> Vec<(usize, usize)> {
     out
 }
 
+/// The precision leads (frames, [`crate::PlanConfig::lead`]) the replay test tries with each
+/// pair r_low < r_high: 0 to 0.8 s at 50 Hz. A constant pair has no phases to lead.
+pub const LEADS: [usize; 5] = [0, 10, 20, 30, 40];
+
+/// The candidates with a simulator: every pair of [`candidates`] at every lead of [`LEADS`]
+/// (constant pairs at lead 0), as (r_low, r_high, lead).
+pub fn candidates_with_leads() -> Vec<(usize, usize, usize)> {
+    candidates()
+        .into_iter()
+        .flat_map(|(lo, hi)| {
+            let leads: &[usize] = if lo < hi { &LEADS } else { &[0] };
+            leads.iter().map(move |&l| (lo, hi, l))
+        })
+        .collect()
+}
+
 /// How a candidate was judged.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case", tag = "by")]
@@ -49,6 +65,9 @@ pub struct CandidateScore {
     pub r_low: usize,
     /// Stride in casual phases.
     pub r_high: usize,
+    /// Frames before each precision phase also walked at r_low.
+    #[serde(default)]
+    pub lead: usize,
     /// Source frames per executed step of the walk from frame 0 over every episode.
     pub speedup: f64,
     /// What the candidate was judged by.
@@ -76,7 +95,7 @@ pub fn replay_admissible(
 }
 
 /// The fastest admissible candidate; ties (speed-ups within 1e-9) go to the smaller r_high,
-/// then the smaller r_low. None when nothing is admissible.
+/// then the smaller r_low, then the shorter lead. None when nothing is admissible.
 pub fn pick(scores: &[CandidateScore]) -> Option<usize> {
     let mut best: Option<usize> = None;
     for (i, s) in scores.iter().enumerate().filter(|(_, s)| s.admissible) {
@@ -86,7 +105,7 @@ pub fn pick(scores: &[CandidateScore]) -> Option<usize> {
                 let o = &scores[b];
                 let faster = s.speedup > o.speedup + 1e-9;
                 let tie = (s.speedup - o.speedup).abs() <= 1e-9;
-                if faster || (tie && (s.r_high, s.r_low) < (o.r_high, o.r_low)) {
+                if faster || (tie && (s.r_high, s.r_low, s.lead) < (o.r_high, o.r_low, o.lead)) {
                     Some(i)
                 } else {
                     Some(b)
@@ -167,6 +186,7 @@ mod tests {
         CandidateScore {
             r_low,
             r_high,
+            lead: 0,
             speedup,
             admission: Admission::Velocity {
                 max_r_low: 0,
@@ -182,6 +202,20 @@ mod tests {
         assert_eq!(c.len(), 9 + 5);
         assert!(c.contains(&(1, 4)) && c.contains(&(3, 6)) && c.contains(&(4, 4)));
         assert!(c.iter().all(|&(lo, hi)| lo == hi || (lo <= 3 && hi > 3)));
+    }
+
+    #[test]
+    fn leads_go_with_the_phased_pairs_only() {
+        let c = candidates_with_leads();
+        assert_eq!(c.len(), 9 * LEADS.len() + 5);
+        assert!(c.contains(&(2, 4, 30)) && c.contains(&(4, 4, 0)));
+        assert!(!c.iter().any(|&(lo, hi, l)| lo == hi && l > 0));
+        // Equal speed-ups: the shorter lead wins.
+        let led = |lead| CandidateScore {
+            lead,
+            ..score(2, 4, 2.5, true)
+        };
+        assert_eq!(pick(&[led(20), led(10)]), Some(1));
     }
 
     #[test]

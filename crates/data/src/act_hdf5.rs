@@ -80,6 +80,7 @@ pub fn read(dir: &Path) -> Result<Dataset, DataError> {
         fps: fps.unwrap_or(DEFAULT_FPS),
         robot: sim.then(|| "aloha-sim".to_string()),
         tasks: Vec::new(),
+        action_names: None,
         episodes,
     };
     ds.validate(1)?;

@@ -262,7 +262,12 @@ fn features(info: &Value, path: &Path) -> Result<Vec<FeatureInfo>, DataError> {
                         &f["shape"],
                     )
                 })?;
-            let names = f["names"].as_array().map(|a| {
+            // A list, or (LeRobot v2.0's ALOHA sets) an object holding one list: {"motors": […]}.
+            let list = f["names"].as_array().or_else(|| {
+                let o = f["names"].as_object()?;
+                (o.len() == 1).then(|| o.values().next()?.as_array())?
+            });
+            let names = list.map(|a| {
                 a.iter()
                     .filter_map(|v| v.as_str().map(str::to_string))
                     .collect()
@@ -476,6 +481,10 @@ pub fn read(root: &Path) -> Result<Dataset, DataError> {
         fps,
         robot: info["robot_type"].as_str().map(str::to_string),
         tasks,
+        action_names: feats
+            .iter()
+            .find(|f| f.name == "action")
+            .and_then(|f| f.names.clone()),
         episodes: episodes.into_iter().flatten().collect(),
     };
     ds.validate(1)?;
@@ -1089,7 +1098,7 @@ pub fn write_v30(ds: &Dataset, out: &Path, cameras: Cameras) -> Result<PathBuf, 
     );
     feats.insert(
         "action".into(),
-        feature_json(ds.action_dim(), "float32", None),
+        feature_json(ds.action_dim(), "float32", ds.action_names.clone()),
     );
     for f in first.map(|e| e.extra.as_slice()).unwrap_or(&[]) {
         feats.insert(f.name.clone(), feature_json(f.values.cols, "float32", None));

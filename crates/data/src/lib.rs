@@ -153,6 +153,8 @@ pub struct Dataset {
     pub robot: Option<String>,
     /// Task descriptions (LeRobot), if any.
     pub tasks: Vec<String>,
+    /// One name per action dimension, where the format records them (LeRobot's `names`).
+    pub action_names: Option<Vec<String>>,
     /// The episodes in index order.
     pub episodes: Vec<Episode>,
 }
@@ -165,6 +167,24 @@ impl Dataset {
     /// Action dimension.
     pub fn action_dim(&self) -> usize {
         self.episodes.first().map_or(0, |e| e.action.cols)
+    }
+    /// The action dimensions that command a gripper, where the dataset says: those whose
+    /// name contains `gripper` (LeRobot), else ALOHA's layout (each arm 6 joints then its
+    /// gripper: 6 and 13 of 14) for ACT HDF5 and 14-dim robomimic, else robomimic's last
+    /// dimension (its controllers' gripper command). None when the dataset does not say.
+    pub fn gripper_dims(&self) -> Option<Vec<usize>> {
+        let a = self.action_dim();
+        if let Some(names) = self.action_names.as_ref().filter(|n| n.len() == a) {
+            let dims: Vec<usize> = (0..a)
+                .filter(|&d| names[d].to_lowercase().contains("gripper"))
+                .collect();
+            return (!dims.is_empty()).then_some(dims);
+        }
+        match (self.format, a) {
+            (Format::ActHdf5 | Format::Robomimic, 14) => Some(vec![6, 13]),
+            (Format::Robomimic, a) if a > 1 => Some(vec![a - 1]),
+            _ => None,
+        }
     }
     /// Total frames over all episodes.
     pub fn total_frames(&self) -> usize {

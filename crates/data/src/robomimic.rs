@@ -144,6 +144,7 @@ pub fn read(path: &Path) -> Result<Dataset, DataError> {
         fps,
         robot,
         tasks: Vec::new(),
+        action_names: None,
         episodes,
     };
     ds.validate(1)?;

@@ -400,6 +400,7 @@ fn accelerated_export_reproduces_each_frames_plan() {
         r_high: 4,
         chunk: 3,
         walk: Walk::Paper,
+        lead: 0,
     };
     let (fast, summary) = export::accelerate(&src, &labels, &cfg).unwrap();
     assert_eq!(summary.source_frames, 27);

@@ -93,6 +93,7 @@ fn main() {
         fps: 50.0,
         robot: None,
         tasks: vec![],
+        action_names: None,
         episodes,
     };
     let cams: Vec<String> = image.iter().map(|_| "top".to_string()).collect();

@@ -71,10 +71,12 @@ pub fn run(args: Args) -> Result<()> {
                 r_high: 4,
                 chunk: 3,
                 walk: Walk::Paper,
+                lead: 0,
             },
             args.chunk,
         ),
         walk: Walk::Paper,
+        lead: 0,
     };
     let plans = crate::stages::plan_all(&labels, &cfg)?;
     let t_plan = t0.elapsed().as_secs_f64();

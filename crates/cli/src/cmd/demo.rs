@@ -68,6 +68,8 @@ pub fn run(args: Args) -> Result<()> {
         out: args.out.clone(),
         estimator: demospeedup_core::Estimator::Paper,
         bandwidth: "1.0".into(),
+        pool_chunks: None,
+        entropy_dims: super::EntropyDims::All,
     })?;
     super::segment::run(super::segment::Args {
         run: args.out.clone(),
@@ -88,6 +90,7 @@ pub fn run(args: Args) -> Result<()> {
             chunk: None,
             proxy_chunk: None,
             walk: demospeedup_core::Walk::Paper,
+            lead: 0,
         },
     ))?;
     let fast = args.out.join("accelerated");

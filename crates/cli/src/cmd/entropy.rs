@@ -1,8 +1,8 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use demospeedup_core::entropy::dataset_bandwidth;
-use demospeedup_core::{episode_entropy, Bandwidth, ChunkSamples, Estimator};
+use demospeedup_core::entropy::{dataset_bandwidth, entropy_curve, EntropyConfig};
+use demospeedup_core::{Bandwidth, ChunkSamples, Estimator};
 use demospeedup_data::npy::read_npy;
 use serde::Serialize;
 
@@ -25,6 +25,13 @@ pub struct Args {
     /// Kernel bandwidth h: a number, or `scott` / `silverman` (computed once for the dataset).
     #[arg(long, default_value = "1.0", allow_hyphen_values = true, value_parser = super::bandwidth_text)]
     pub bandwidth: String,
+    /// Action dimensions the entropy sees: `all` (the default) or a list such as `0-5,7-12`
+    /// (what `label --entropy-dims auto` resolved to is in its entropy.json, `dims`).
+    #[arg(long, default_value = "all", value_parser = super::entropy_dims)]
+    pub entropy_dims: super::EntropyDims,
+    /// Pool only the chunks predicted at the last W frames (default: all K that cover t).
+    #[arg(long, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
+    pub pool_chunks: Option<usize>,
 }
 
 /// `episode_<i>.npy` files by ascending i.
@@ -92,21 +99,28 @@ pub fn run(args: Args) -> Result<()> {
     let rule = super::parse_bandwidth(&args.bandwidth)?;
     let first = load_samples(&files[0].1, None)?;
     let shape = (first.samples(), first.chunk(), first.action_dim());
+    let dims = args.entropy_dims.resolve(None, shape.2)?;
+    let view = |s: ChunkSamples| -> Result<ChunkSamples> {
+        Ok(match &dims {
+            Some(d) => s.select_dims(d)?,
+            None => s,
+        })
+    };
+    let load = |p: &Path| load_samples(p, Some(shape)).and_then(view);
+    let first = view(first)?;
     let h = match rule {
         Bandwidth::Fixed(h) => h,
         _ => {
             // A data-adaptive bandwidth is computed once over every episode: a first pass that
             // streams the files one at a time.
             let mut failure = None;
-            let stream = files
-                .iter()
-                .map_while(|(_, p)| match load_samples(p, Some(shape)) {
-                    Ok(s) => Some(s),
-                    Err(e) => {
-                        failure = Some(e);
-                        None
-                    }
-                });
+            let stream = files.iter().map_while(|(_, p)| match load(p) {
+                Ok(s) => Some(s),
+                Err(e) => {
+                    failure = Some(e);
+                    None
+                }
+            });
             let h = dataset_bandwidth(rule, args.estimator, stream);
             if let Some(e) = failure {
                 return Err(e);
@@ -120,10 +134,13 @@ pub fn run(args: Args) -> Result<()> {
     for (i, p) in &files {
         let s = match cached.take() {
             Some(s) => s,
-            None => load_samples(p, Some(shape))?,
+            None => load(p)?,
         };
-        let entropy =
-            episode_entropy(&s, args.estimator, h).with_context(|| p.display().to_string())?;
+        let config = EntropyConfig {
+            pool_chunks: args.pool_chunks,
+            ..EntropyConfig::new(args.estimator, h)
+        };
+        let entropy = entropy_curve(&s, &config).with_context(|| p.display().to_string())?;
         episodes.push(EpisodeEntropy {
             episode: *i,
             entropy,
@@ -138,6 +155,7 @@ pub fn run(args: Args) -> Result<()> {
         bandwidth: h,
         chunk: shape.1,
         samples_per_frame: shape.0,
+        dims: dims.clone(),
         episodes,
     };
     crate::run::clear_after(&args.out, crate::run::Stage::Entropy)?;
@@ -148,6 +166,10 @@ pub fn run(args: Args) -> Result<()> {
         estimator: &'a str,
         bandwidth: &'a str,
         resolved_bandwidth: f64,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        pool_chunks: Option<usize>,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        dims: Option<&'a [usize]>,
     }
     write_config(
         &args.out,
@@ -157,6 +179,8 @@ pub fn run(args: Args) -> Result<()> {
             estimator: &name,
             bandwidth: &args.bandwidth,
             resolved_bandwidth: h,
+            pool_chunks: args.pool_chunks,
+            dims: dims.as_deref(),
         },
     )?;
     let frames: usize = file.episodes.iter().map(|e| e.entropy.len()).sum();

@@ -53,6 +53,7 @@ pub fn run(args: Args) -> Result<()> {
         r_high: plan.r_high,
         chunk: plan.chunk,
         walk,
+        lead: 0,
     };
     let ds = read_any(&args.dataset)?;
     ds.validate(1)?;

@@ -48,6 +48,12 @@ pub struct Args {
     /// which are then held in memory (~T·N·K·A·4 bytes).
     #[arg(long, default_value = "scott", allow_hyphen_values = true, value_parser = super::bandwidth_text)]
     pub bandwidth: String,
+    /// Action dimensions the entropy sees: `auto` (the default: all but the grippers the
+    /// dataset declares, `Dataset::gripper_dims`; chosen by `study labels`, since a gripper's
+    /// open/close timing spreads the samples exactly at a grasp), `all` (the paper), or a list
+    /// such as `0-5,7-12`. Saved samples keep every dimension.
+    #[arg(long, default_value = "auto", value_parser = super::entropy_dims)]
+    pub entropy_dims: super::EntropyDims,
     /// Also keep the samples as `samples/episode_<i>.npy` ([T, N, K, A]) for `demospeedup entropy`.
     #[arg(long)]
     pub save_samples: bool,
@@ -67,8 +73,9 @@ pub struct Args {
     /// rounded to ~3 significant digits — BENCHMARKS.md measures what that does to the labels).
     #[arg(long, default_value = "f32", value_parser = ["f32", "bf16"])]
     pub precision: String,
-    /// Choose r_low / r_high with `plan --auto` on the labelled demonstrations (replayed in the
-    /// simulator when they were recorded by `demospeedup record`) instead of `--r-low/--r-high`.
+    /// Choose r_low / r_high (and the precision lead, with a simulator) with `plan --auto` on
+    /// the labelled demonstrations (replayed in the simulator when they were recorded by
+    /// `demospeedup record`) instead of `--r-low/--r-high`.
     #[arg(long)]
     pub auto_rates: bool,
     /// With `--auto-rates`: the task assets of the simulator.
@@ -100,6 +107,8 @@ struct Setup {
     ds: demospeedup_data::Dataset,
     rule: Bandwidth,
     k: usize,
+    /// The action dimensions the entropy sees (None: all).
+    dims: Option<Vec<usize>>,
 }
 
 impl Setup {
@@ -140,12 +149,22 @@ impl Setup {
         }
         let rule = super::parse_bandwidth(&args.bandwidth)?;
         let k = proxy.file.family.chunk_size();
+        let dims = args.entropy_dims.resolve(Some(&ds), ds.action_dim())?;
         Ok(Self {
             proxy,
             dataset,
             ds,
             rule,
             k,
+            dims,
+        })
+    }
+
+    /// The samples as the entropy sees them: only `--entropy-dims`' dimensions.
+    fn entropy_view(&self, s: ChunkSamples) -> Result<ChunkSamples> {
+        Ok(match &self.dims {
+            Some(d) => s.select_dims(d)?,
+            None => s,
         })
     }
 
@@ -170,7 +189,7 @@ impl Setup {
             "samples": args.samples, "checkpoint": super::kebab_name(args.checkpoint),
             "frames_per_batch": args.frames_per_batch, "precision": args.precision,
             "seed": args.seed, "estimator": super::kebab_name(args.estimator),
-            "bandwidth": args.bandwidth,
+            "bandwidth": args.bandwidth, "dims": self.dims,
         })
         .to_string();
         Ok(Manifest {
@@ -318,6 +337,7 @@ pub fn run(args: Args) -> Result<()> {
                 s.as_slice(),
             )?;
         }
+        let s = setup.entropy_view(s)?;
         match (setup.rule, &atomic) {
             (Bandwidth::Fixed(h), _) => sampled.score(&args, &s, h, ep.index)?,
             // A shard cannot know a dataset-wide h: the merge scores its saved samples.
@@ -408,9 +428,10 @@ fn merge(args: &Args, setup: Setup) -> Result<()> {
                 })?;
                 sampled.scored.push(got);
             }
-            _ => sampled
-                .held
-                .push((e.index, super::entropy::load_samples(file, None)?)),
+            _ => sampled.held.push((
+                e.index,
+                setup.entropy_view(super::entropy::load_samples(file, None)?)?,
+            )),
         }
     }
     if sample_files.len() != setup.ds.episodes.len() {
@@ -437,13 +458,14 @@ fn finish(args: &Args, setup: &Setup, h: f64, sampled: Sampled) -> Result<()> {
             bandwidth: h,
             chunk: k,
             samples_per_frame: args.samples,
+            dims: setup.dims.clone(),
             episodes: sampled.scored,
         },
     )?;
     write_config(
         &args.out,
         "label",
-        &LabelToml::new(args, dataset, &estimator, h, rule),
+        &LabelToml::new(args, dataset, &estimator, h, rule, setup.dims.as_deref()),
     )?;
     let frames = ds.total_frames();
     super::record_metrics(
@@ -502,10 +524,21 @@ struct LabelToml<'a> {
     /// `scott` / `silverman` when h was computed from the samples.
     #[serde(skip_serializing_if = "Option::is_none")]
     bandwidth_rule: Option<&'a str>,
+    /// `--entropy-dims` as given, and the dimensions it resolved to (absent: all).
+    entropy_dims: &'a super::EntropyDims,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    dims: Option<&'a [usize]>,
 }
 
 impl<'a> LabelToml<'a> {
-    fn new(a: &'a Args, dataset: &'a Path, estimator: &'a str, h: f64, rule: Bandwidth) -> Self {
+    fn new(
+        a: &'a Args,
+        dataset: &'a Path,
+        estimator: &'a str,
+        h: f64,
+        rule: Bandwidth,
+        dims: Option<&'a [usize]>,
+    ) -> Self {
         Self {
             proxy: &a.proxy,
             dataset,
@@ -517,6 +550,8 @@ impl<'a> LabelToml<'a> {
             estimator,
             bandwidth: h,
             bandwidth_rule: (!matches!(rule, Bandwidth::Fixed(_))).then_some(a.bandwidth.as_str()),
+            entropy_dims: &a.entropy_dims,
+            dims,
         }
     }
 }

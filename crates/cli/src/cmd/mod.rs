@@ -113,6 +113,86 @@ pub fn bandwidth_text(s: &str) -> Result<String, String> {
         .map_err(|e| e.to_string())
 }
 
+/// Which action dimensions the entropy sees (`--entropy-dims`).
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EntropyDims {
+    /// All but the gripper dimensions the dataset declares ([`demospeedup_data::Dataset::gripper_dims`]);
+    /// all of them where it declares none.
+    Auto,
+    /// Every action dimension (the paper).
+    All,
+    /// These dimensions, ascending.
+    List(Vec<usize>),
+}
+
+impl EntropyDims {
+    /// The flag's text for these dimensions (`entropy_dims` parses it back).
+    pub fn arg(&self) -> String {
+        match self {
+            Self::Auto => "auto".into(),
+            Self::All => "all".into(),
+            Self::List(d) => d.iter().map(usize::to_string).collect::<Vec<_>>().join(","),
+        }
+    }
+
+    /// The dimensions to keep, or None for all `a` of them; `ds` answers `auto`.
+    pub fn resolve(
+        &self,
+        ds: Option<&demospeedup_data::Dataset>,
+        a: usize,
+    ) -> anyhow::Result<Option<Vec<usize>>> {
+        let keep = match self {
+            Self::All => return Ok(None),
+            Self::List(d) => d.clone(),
+            Self::Auto => {
+                let Some(ds) = ds else {
+                    anyhow::bail!("--entropy-dims auto needs the dataset; name the dimensions (e.g. 0-5,7-12) or `all`")
+                };
+                match ds.gripper_dims() {
+                    Some(g) => (0..a).filter(|d| !g.contains(d)).collect(),
+                    None => return Ok(None),
+                }
+            }
+        };
+        if let Some(&d) = keep.iter().find(|&&d| d >= a) {
+            anyhow::bail!("--entropy-dims: dimension {d} does not exist (the actions have {a})");
+        }
+        Ok(if keep.is_empty() || keep.len() == a {
+            None
+        } else {
+            Some(keep)
+        })
+    }
+}
+
+/// `--entropy-dims`: `auto`, `all`, or dimensions and ranges such as `0-5,7-12`.
+pub fn entropy_dims(text: &str) -> Result<EntropyDims, String> {
+    match text {
+        "auto" => return Ok(EntropyDims::Auto),
+        "all" => return Ok(EntropyDims::All),
+        _ => {}
+    }
+    let bad = || format!("expected `auto`, `all` or dimensions such as `0-5,7-12`, found `{text}`");
+    let mut dims = Vec::new();
+    for part in text.split(',') {
+        let (lo, hi) = match part.split_once('-') {
+            Some((a, b)) => (a.trim().parse::<usize>(), b.trim().parse::<usize>()),
+            None => (part.trim().parse(), part.trim().parse()),
+        };
+        let (Ok(lo), Ok(hi)) = (lo, hi) else {
+            return Err(bad());
+        };
+        if lo > hi || hi > 100_000 {
+            return Err(bad());
+        }
+        dims.extend(lo..=hi);
+    }
+    dims.sort_unstable();
+    dims.dedup();
+    Ok(EntropyDims::List(dims))
+}
+
 /// A thread count, 1..=1024 (libtorch panics on 0).
 pub fn threads(text: &str) -> Result<i32, String> {
     usize_in(text, 1, 1024).map(|v| v as i32)
@@ -260,6 +340,58 @@ pub fn print(text: &str) -> Result<()> {
 
 #[cfg(test)]
 mod tests {
+    use super::{entropy_dims, EntropyDims};
+
+    #[test]
+    fn entropy_dims_parse_and_resolve() {
+        assert_eq!(entropy_dims("auto"), Ok(EntropyDims::Auto));
+        assert_eq!(entropy_dims("all"), Ok(EntropyDims::All));
+        assert_eq!(
+            entropy_dims("7-9,0,2-2"),
+            Ok(EntropyDims::List(vec![0, 2, 7, 8, 9]))
+        );
+        for bad in ["", "3-1", "a", "1,,2", "-2"] {
+            assert!(entropy_dims(bad).unwrap_err().contains(bad), "{bad}");
+        }
+        // An ALOHA-layout ACT HDF5 set: the grippers are 6 and 13.
+        let mut ds = crate::synthetic::dataset(1, 4, 14, 0);
+        let arms: Vec<usize> = (0..6).chain(7..13).collect();
+        assert_eq!(
+            EntropyDims::Auto.resolve(Some(&ds), 14).unwrap(),
+            Some(arms)
+        );
+        assert_eq!(EntropyDims::All.resolve(Some(&ds), 14).unwrap(), None);
+        // LeRobot-style names say which dimension is a gripper, whatever the layout.
+        ds.action_names = Some(
+            (0..14)
+                .map(|d| {
+                    if d == 3 {
+                        "right_Gripper".into()
+                    } else {
+                        format!("j{d}")
+                    }
+                })
+                .collect(),
+        );
+        let want: Vec<usize> = (0..14).filter(|&d| d != 3).collect();
+        assert_eq!(
+            EntropyDims::Auto.resolve(Some(&ds), 14).unwrap(),
+            Some(want)
+        );
+        // A dataset that names no gripper keeps every dimension.
+        let plain = crate::synthetic::dataset(1, 4, 3, 0);
+        assert_eq!(EntropyDims::Auto.resolve(Some(&plain), 3).unwrap(), None);
+        let err = EntropyDims::List(vec![0, 3])
+            .resolve(None, 3)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("dimension 3") && err.contains("have 3"),
+            "{err}"
+        );
+        assert!(EntropyDims::Auto.resolve(None, 3).is_err());
+    }
+
     #[test]
     fn sizes_parse_as_width_by_height() {
         assert_eq!(

@@ -33,8 +33,9 @@ pub struct Args {
     /// Seed of everything else (demonstrations, initialisation, batches, samples).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Choose DemoSpeedup's r_low / r_high automatically (`plan --auto`: every candidate's
-    /// accelerated demonstrations replayed in the simulator) instead of `--r-low/--r-high`.
+    /// Choose DemoSpeedup's r_low / r_high and precision lead automatically (`plan --auto`:
+    /// every candidate's accelerated demonstrations replayed in the simulator) instead of
+    /// `--r-low/--r-high`.
     #[arg(long)]
     pub auto_rates: bool,
     #[command(flatten)]
@@ -98,6 +99,10 @@ pub struct Stages {
     /// `silverman` (once for the dataset; the default, with `centred`).
     #[arg(long, default_value = "scott", allow_hyphen_values = true, value_parser = |s: &str| super::parse_bandwidth(s))]
     pub bandwidth: Bandwidth,
+    /// Action dimensions the entropy sees: `auto` (all but the dataset's grippers, the
+    /// default), `all` (the paper) or a list such as `0-5,7-12` (`label --entropy-dims`).
+    #[arg(long, default_value = "auto", value_parser = super::entropy_dims)]
+    pub entropy_dims: super::EntropyDims,
     /// Precision rule.
     #[arg(long, default_value = "paper", value_parser = |s: &str| super::parse_kebab::<PrecisionRule>(s, &super::RULES))]
     pub rule: PrecisionRule,
@@ -194,6 +199,7 @@ impl Stages {
             samples: self.samples,
             seed,
             estimator: self.estimator,
+            entropy_dims: self.entropy_dims.clone(),
             bandwidth: self.bandwidth,
             rule: self.rule,
             r_low: self.r_low,
@@ -440,9 +446,14 @@ pub fn table(
     t.push_str(&row("Origin", origin, Some(1.0)));
     t.push_str(&row("DemoSpeedup", ours, speedup));
     t.push_str(&format!(
-        "plan: r_low {} r_high {}, K {} → {}, planned speed-up {:.2}×, precision share {:.0} %\n",
+        "plan: r_low {} r_high {}{}, K {} → {}, planned speed-up {:.2}×, precision share {:.0} %\n",
         plan.r_low,
         plan.r_high,
+        if plan.lead > 0 {
+            format!(" lead {}", plan.lead)
+        } else {
+            String::new()
+        },
         plan.proxy_chunk,
         plan.chunk,
         plan.summary.speedup,
@@ -470,6 +481,7 @@ struct RunToml {
     samples: usize,
     estimator: String,
     bandwidth: String,
+    entropy_dims: String,
     rule: String,
     r_low: usize,
     r_high: usize,
@@ -503,6 +515,7 @@ impl From<&Args> for RunToml {
             samples: a.samples,
             estimator: super::kebab_name(a.estimator),
             bandwidth: crate::cells::bandwidth_arg(a.bandwidth),
+            entropy_dims: a.entropy_dims.arg(),
             rule: super::kebab_name(a.rule),
             r_low: a.r_low,
             r_high: a.r_high,

@@ -51,9 +51,11 @@ pub struct Args {
     /// With `--awe` or `--auto`: the demonstrations the labels belong to.
     #[arg(long)]
     pub dataset: Option<PathBuf>,
-    /// Choose r_low / r_high instead of taking them (README "Automatic rates"): every candidate
-    /// (1 ≤ r_low ≤ 3 < r_high ≤ 6, and constant 2–6) scored on `--dataset`, the fastest
-    /// admissible one picked; the scores and the pick go into plan.json and auto.json.
+    /// Choose r_low / r_high (and, with a simulator, the precision lead) instead of taking them
+    /// (README "How good the labels are, and choosing the rates"): every candidate (1 ≤ r_low
+    /// ≤ 3 < r_high ≤ 6 at leads 0, 10, 20, 30, 40 frames, and constant 2–6) scored on
+    /// `--dataset`, the fastest admissible one picked; the scores and the pick go into
+    /// plan.json and auto.json.
     #[arg(long, requires = "dataset", conflicts_with = "awe")]
     pub auto: bool,
     /// With `--auto`: `sim` (replay each accelerated demonstration open loop in the simulator,
@@ -118,6 +120,12 @@ pub struct Options {
     /// `paper` (Algorithm 1), `official-aloha` or `official-bigym` index walks.
     #[arg(long, default_value = "paper", value_parser = |s: &str| super::parse_kebab::<Walk>(s, &super::WALKS))]
     pub walk: Walk,
+    /// Frames before each precision phase that are also walked at r_low (paper walk; 0–1000):
+    /// the walk takes an r_high stride only when the next r_high + lead frames are all casual.
+    /// `--auto` with a simulator chooses it (README "How good the labels are, and choosing the
+    /// rates").
+    #[arg(long, default_value_t = 0, value_parser = |s: &str| super::usize_in(s, 0, 1000))]
+    pub lead: usize,
 }
 
 /// labels.json from a dataset's recorded phases (swapped with `invert`).
@@ -287,6 +295,7 @@ fn awe(args: &Args, label_run: &Path, dataset: &Path) -> Result<()> {
         proxy_chunk,
         suggested_chunk: suggested,
         walk: "awe".into(),
+        lead: 0,
         auto: None,
         summary: PlanTotals {
             frames,
@@ -336,8 +345,8 @@ fn awe(args: &Args, label_run: &Path, dataset: &Path) -> Result<()> {
 /// `--auto`: every candidate's score, and the pick.
 fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRates> {
     use demospeedup_core::rates::{
-        candidates, pick_or_closest, replay_admissible, velocity_limits, velocity_pair, Admission,
-        CandidateScore,
+        candidates, candidates_with_leads, pick_or_closest, replay_admissible, velocity_limits,
+        velocity_pair, Admission, CandidateScore,
     };
     if args.options.walk != Walk::Paper {
         bail!("--auto: the official walks hard-code r_low 2 and r_high 4; use --walk paper");
@@ -370,13 +379,14 @@ fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRa
         None if recorded.is_ok() => "sim".into(),
         None => "demos".into(),
     };
-    let config = |r_low, r_high| PlanConfig {
+    let config = |r_low, r_high, lead| PlanConfig {
         r_low,
         r_high,
         chunk: 3,
         walk: Walk::Paper,
+        lead,
     };
-    let speedup = |lo, hi| crate::stages::overall_speedup(phases, &config(lo, hi));
+    let speedup = |lo, hi, lead| crate::stages::overall_speedup(phases, &config(lo, hi, lead));
     let (scores, reference) = if by == "sim" {
         let (task, benchmark) = recorded?;
         let dynamics = benchmark.dynamics();
@@ -433,10 +443,11 @@ fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRa
         };
         let identity: Vec<Vec<usize>> = actions.iter().map(|a| (0..a.len()).collect()).collect();
         let (ref_success, ref_p99) = replay(&normal, &identity, false)?;
-        let pb = crate::progress::bar(candidates().len() as u64, "auto rates");
+        let grid = candidates_with_leads();
+        let pb = crate::progress::bar(grid.len() as u64, "auto rates");
         let mut scores = Vec::new();
-        for (lo, hi) in candidates() {
-            let cfg = config(lo, hi);
+        for (lo, hi, lead) in grid {
+            let cfg = config(lo, hi, lead);
             let walks: Vec<Vec<usize>> = phases
                 .iter()
                 .map(|p| {
@@ -450,7 +461,8 @@ fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRa
             scores.push(CandidateScore {
                 r_low: lo,
                 r_high: hi,
-                speedup: speedup(lo, hi),
+                lead,
+                speedup: speedup(lo, hi, lead),
                 admission: Admission::Replay {
                     success,
                     tracking_p99,
@@ -485,7 +497,8 @@ fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRa
             .map(|(lo, hi)| CandidateScore {
                 r_low: lo,
                 r_high: hi,
-                speedup: speedup(lo, hi),
+                lead: 0,
+                speedup: speedup(lo, hi, 0),
                 admission: Admission::Velocity {
                     max_r_low: max_lo,
                     max_r_high: max_hi,
@@ -513,6 +526,7 @@ fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRa
         by,
         r_low: scores[i].r_low,
         r_high: scores[i].r_high,
+        lead: scores[i].lead,
         fallback,
         reference,
         candidates: scores,
@@ -526,6 +540,9 @@ pub struct AutoRates {
     pub by: String,
     pub r_low: usize,
     pub r_high: usize,
+    /// The precision lead of the pick (frames).
+    #[serde(default)]
+    pub lead: usize,
     /// Nothing was admissible: the most successful replay was taken instead.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub fallback: bool,
@@ -570,16 +587,16 @@ pub fn run(args: Args) -> Result<()> {
         (Some(d), true) => Some(auto_rates(&args, &labels, d)?),
         _ => None,
     };
-    let (r_low, r_high) = auto
-        .as_ref()
-        .map_or((args.options.r_low, args.options.r_high), |a| {
-            (a.r_low, a.r_high)
-        });
+    let (r_low, r_high, lead) = auto.as_ref().map_or(
+        (args.options.r_low, args.options.r_high, args.options.lead),
+        |a| (a.r_low, a.r_high, a.lead),
+    );
     let probe = PlanConfig {
         r_low,
         r_high,
         chunk: 3,
         walk: args.options.walk,
+        lead,
     };
     let suggested = crate::stages::fast_chunk(&phases, &probe, proxy_chunk);
     let config = PlanConfig {
@@ -623,6 +640,7 @@ pub fn run(args: Args) -> Result<()> {
         proxy_chunk,
         suggested_chunk: suggested,
         walk: walk.clone(),
+        lead,
         auto: auto.clone(),
         episodes: labels
             .episodes
@@ -644,6 +662,7 @@ pub fn run(args: Args) -> Result<()> {
         chunk: usize,
         proxy_chunk: usize,
         walk: &'a str,
+        lead: usize,
         #[serde(skip_serializing_if = "Option::is_none")]
         auto: Option<&'a str>,
     }
@@ -663,6 +682,7 @@ pub fn run(args: Args) -> Result<()> {
             chunk: config.chunk,
             proxy_chunk,
             walk: &walk,
+            lead,
             auto: auto.as_ref().map(|a| a.by.as_str()),
         },
     )?;
@@ -670,15 +690,20 @@ pub fn run(args: Args) -> Result<()> {
     super::record_metrics(
         &args.run,
         "plan",
-        serde_json::json!({"r_low": r_low, "r_high": r_high, "speedup": t.speedup, "mean_stride": t.mean_stride, "precision_share": t.precision_share, "chunk": config.chunk, "suggested_chunk": suggested, "proxy_chunk": proxy_chunk, "frames": t.frames, "steps": t.steps}),
+        serde_json::json!({"r_low": r_low, "r_high": r_high, "lead": lead, "speedup": t.speedup, "mean_stride": t.mean_stride, "precision_share": t.precision_share, "chunk": config.chunk, "suggested_chunk": suggested, "proxy_chunk": proxy_chunk, "frames": t.frames, "steps": t.steps}),
     )?;
     println!(
-        "plan: speed-up {:.2}× ({} source frames in {} steps), mean stride {:.2}, precision {:.1} %, K = {} (suggested {suggested} from K_proxy {proxy_chunk}) → {}",
+        "plan: speed-up {:.2}× ({} source frames in {} steps), mean stride {:.2}, precision {:.1} %{}, K = {} (suggested {suggested} from K_proxy {proxy_chunk}) → {}",
         t.speedup,
         t.frames,
         t.steps,
         t.mean_stride,
         100.0 * t.precision_share,
+        if lead > 0 {
+            format!(", lead {lead} frames")
+        } else {
+            String::new()
+        },
         config.chunk,
         args.run.join("plan.json").display()
     );

@@ -143,6 +143,7 @@ pub fn run(args: Args) -> Result<()> {
         fps: 50.0,
         robot: Some("aloha-sim".into()),
         tasks: vec![args.task.name().to_string()],
+        action_names: None,
         episodes: Vec::new(),
     };
     // LeRobot output streams through ACT/ALOHA HDF5 (the rendered frames never all sit in

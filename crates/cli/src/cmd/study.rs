@@ -277,17 +277,26 @@ pub struct EstimatorVariant {
     pub bandwidth: Bandwidth,
     pub samples: usize,
     pub pool_chunks: Option<usize>,
+    /// Only these action dimensions (None: all).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dims: Option<Vec<usize>>,
 }
 
 /// The estimators the study scores at N = `samples` and, if more were drawn, at N = `max`
-/// (named `…-n<max>`). `pooled` is `label`'s default today.
-pub fn estimator_variants(samples: usize, max_samples: usize) -> Vec<EstimatorVariant> {
+/// (named `…-n<max>`); with `arms` (the action dimensions without the grippers) also the
+/// `…-arms` variants that see only those. `centred-scott-arms` is `label`'s default today.
+pub fn estimator_variants(
+    samples: usize,
+    max_samples: usize,
+    arms: Option<&[usize]>,
+) -> Vec<EstimatorVariant> {
     let v = |name: &str, estimator, bandwidth, samples, pool_chunks| EstimatorVariant {
         name: name.into(),
         estimator,
         bandwidth,
         samples,
         pool_chunks,
+        dims: None,
     };
     let fixed = Bandwidth::Fixed(1.0);
     let n = samples.min(max_samples);
@@ -324,6 +333,38 @@ pub fn estimator_variants(samples: usize, max_samples: usize) -> Vec<EstimatorVa
                 None,
             ),
         ]);
+    }
+    if let Some(arms) = arms {
+        let with_arms = |x: EstimatorVariant| EstimatorVariant {
+            dims: Some(arms.to_vec()),
+            ..x
+        };
+        out.extend([
+            with_arms(v("pooled-arms", Estimator::Paper, fixed, n, None)),
+            with_arms(v(
+                "centred-scott-arms",
+                Estimator::Centred,
+                Bandwidth::Scott,
+                n,
+                None,
+            )),
+            with_arms(v(
+                "centred-scott-arms-window10",
+                Estimator::Centred,
+                Bandwidth::Scott,
+                n,
+                Some(10),
+            )),
+        ]);
+        if max_samples > n {
+            out.push(with_arms(v(
+                &format!("centred-scott-arms-n{max_samples}"),
+                Estimator::Centred,
+                Bandwidth::Scott,
+                max_samples,
+                None,
+            )));
+        }
     }
     out
 }
@@ -485,6 +526,7 @@ fn labels(args: LabelsArgs) -> Result<()> {
         r_high: st.r_high,
         chunk: st.chunk(),
         walk: Walk::Paper,
+        lead: 0,
     };
     let total = args.seeds.len() * proxies.len() * checkpoints.len();
     let mut done = 0;
@@ -507,6 +549,7 @@ fn labels(args: LabelsArgs) -> Result<()> {
                 })
             })
             .collect::<Result<_>>()?;
+        let arms = super::EntropyDims::Auto.resolve(Some(&ds), ds.action_dim())?;
         let mut seed_rows = Vec::new();
         for p in &proxies {
             let name = &p.name;
@@ -550,6 +593,7 @@ fn labels(args: LabelsArgs) -> Result<()> {
                             samples: args.max_samples,
                             estimator: Estimator::Paper,
                             bandwidth: Bandwidth::Fixed(1.0),
+                            entropy_dims: super::EntropyDims::All,
                             ..fst.labelling(seed, None)
                         },
                         &st.assets,
@@ -563,6 +607,7 @@ fn labels(args: LabelsArgs) -> Result<()> {
                     &truth,
                     &plan,
                     (st.samples, args.max_samples),
+                    arms.as_deref(),
                     seed,
                     name,
                     which,
@@ -570,7 +615,7 @@ fn labels(args: LabelsArgs) -> Result<()> {
                 )?);
             }
             // Written after every proxy, so a long study shows (and keeps) what it has.
-            write_seed_results(&args, seed, &seed_rows)?;
+            write_seed_results(&args, seed, &seed_rows, arms.as_deref())?;
             let so_far: Vec<Row> = rows.iter().chain(&seed_rows).cloned().collect();
             write_tables(&args, &so_far)?;
         }
@@ -634,6 +679,7 @@ fn score_cell(
     truth: &[Vec<Phase>],
     plan: &PlanConfig,
     (samples, max_samples): (usize, usize),
+    arms: Option<&[usize]>,
     seed: u64,
     proxy: &str,
     which: Which,
@@ -657,7 +703,7 @@ fn score_cell(
     let true_share = precision_share(truth);
     // The N-sample subsets and their spread, once per distinct N (the variants share them).
     let mut subsets: Vec<(usize, Vec<ChunkSamples>, f64)> = Vec::new();
-    for v in estimator_variants(samples, max_samples) {
+    for v in estimator_variants(samples, max_samples, arms) {
         if !subsets.iter().any(|(n, _, _)| *n == v.samples) {
             let subset: Vec<ChunkSamples> = all
                 .iter()
@@ -673,6 +719,17 @@ fn score_cell(
             .find(|(n, _, _)| *n == v.samples)
             .expect("inserted just above");
         let spread = *spread;
+        let selected: Vec<ChunkSamples>;
+        let subset = match &v.dims {
+            Some(d) => {
+                selected = subset
+                    .iter()
+                    .map(|s| s.select_dims(d))
+                    .collect::<Result<_, _>>()?;
+                &selected
+            }
+            None => subset,
+        };
         let h = dataset_bandwidth(v.bandwidth, v.estimator, subset)?;
         let config = EntropyConfig {
             estimator: v.estimator,
@@ -746,7 +803,12 @@ fn setting_label(dir: &str) -> String {
 /// Rows of proxies (or checkpoints) this run did not ask for are kept from the file already
 /// there, so a proxy can be added to a seed scored earlier; that file's commits and commands go
 /// to `earlier`.
-fn write_seed_results(args: &LabelsArgs, seed: u64, rows: &[Row]) -> Result<()> {
+fn write_seed_results(
+    args: &LabelsArgs,
+    seed: u64,
+    rows: &[Row],
+    arms: Option<&[usize]>,
+) -> Result<()> {
     let dir = args
         .out
         .join("results")
@@ -762,10 +824,11 @@ fn write_seed_results(args: &LabelsArgs, seed: u64, rows: &[Row]) -> Result<()> 
     let command = format!("demospeedup study labels --task {} --seeds {seed} --proxies {} --checkpoints {} --proxy-steps {} --samples {} --max-samples {}{heading}", args.task.name(), args.proxies.join(","), args.checkpoints.join(","), args.stages.proxy_steps, args.stages.samples, args.max_samples);
     let mut kept: Vec<Row> = Vec::new();
     let mut earlier: Vec<Value> = Vec::new();
-    let mut estimators: Vec<Value> = estimator_variants(args.stages.samples, args.max_samples)
-        .iter()
-        .map(|v| serde_json::json!(v))
-        .collect();
+    let mut estimators: Vec<Value> =
+        estimator_variants(args.stages.samples, args.max_samples, arms)
+            .iter()
+            .map(|v| serde_json::json!(v))
+            .collect();
     if path.exists() {
         let old: Value = read_json(&path)?;
         let old_rows: Vec<Row> = serde_json::from_value(old["rows"].clone())
@@ -984,6 +1047,7 @@ mod tests {
             fps: 50.0,
             robot: None,
             tasks: vec![],
+            action_names: None,
             episodes,
         };
         let plain = set(vec![episode(1.0, Phase::Precision)]);

@@ -116,6 +116,7 @@ pub fn dataset(episodes: Vec<Episode>) -> Dataset {
         fps: 50.0,
         robot: None,
         tasks: vec![],
+        action_names: None,
         episodes,
     }
 }
