@@ -254,7 +254,7 @@ pub fn is_zero(v: &f64) -> bool {
     *v == 0.0
 }
 
-/// serde `skip_serializing_if`: a step count that is off at 0.
+/// serde `skip_serializing_if`: a count (steps, frames) that is off at 0.
 pub fn is_zero_steps(v: &usize) -> bool {
     *v == 0
 }
@@ -332,6 +332,9 @@ pub struct Labelling {
     pub rule: PrecisionRule,
     pub r_low: usize,
     pub r_high: usize,
+    /// The plan's precision lead (not part of the name at 0, Algorithm 1's).
+    #[serde(skip_serializing_if = "is_zero_steps")]
+    pub lead: usize,
     /// K of the fast policy (None: geometric consistency).
     pub chunk: Option<usize>,
     /// r_low / r_high chosen by `plan --auto` (then `r_low`/`r_high` are unused; not part of the
@@ -450,6 +453,8 @@ impl Label {
             l.r_low.to_string(),
             "--r-high".into(),
             l.r_high.to_string(),
+            "--lead".into(),
+            l.lead.to_string(),
         ];
         if let Some(k) = l.chunk {
             v.extend(["--chunk".into(), k.to_string()]);

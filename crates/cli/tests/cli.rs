@@ -1214,8 +1214,9 @@ fn study_labels_tiny_scores_every_variant() {
     run_ok(&tiny, &[("--assets", &assets), ("--out", &out)]);
     let study = read_json(&out.join("study.json"));
     let rows = study["rows"].as_array().unwrap();
-    // 4 proxies × 1 checkpoint × 9 estimators (6 at N = 3, 3 at N = 5) × 5 segmentations.
-    assert_eq!(rows.len(), 4 * 9 * 5);
+    // 4 proxies × 1 checkpoint × 13 estimators (6 + 3 without the grippers at N = 3, 3 + 1
+    // at N = 5) × 5 segmentations.
+    assert_eq!(rows.len(), 4 * 13 * 5);
     for r in rows {
         let f1 = r["precision_f1"].as_f64().unwrap();
         let share = r["precision_share"].as_f64().unwrap();
@@ -1239,9 +1240,37 @@ fn study_labels_tiny_scores_every_variant() {
         .iter()
         .map(|r| r["estimator"].as_str().unwrap())
         .collect();
-    for n in ["pooled", "centred-scott-n5", "chunk-spread", "official"] {
+    for n in [
+        "pooled",
+        "centred-scott-n5",
+        "chunk-spread",
+        "official",
+        "centred-scott-arms",
+        "centred-scott-arms-n5",
+    ] {
         assert!(names.contains(n), "{names:?}");
     }
+    // Without the grippers the KDE sees 12 dims: another curve, another Scott bandwidth.
+    let row = |est: &str| {
+        rows.iter()
+            .find(|r| {
+                r["proxy"] == "default" && r["estimator"] == est && r["segmentation"] == "paper"
+            })
+            .unwrap()
+    };
+    assert_ne!(
+        row("centred-scott")["bandwidth"],
+        row("centred-scott-arms")["bandwidth"]
+    );
+    let seed_json = read_json(&out.join("results/servo-lag/transfer_cube/seed7.json"));
+    let arms = seed_json["estimators"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["name"] == "centred-scott-arms")
+        .unwrap();
+    let want: Vec<u64> = (0..6).chain(7..13).collect();
+    assert_eq!(arms["dims"], serde_json::json!(want));
     // The cells whose folder name starts with `prefix`.
     let cells = |prefix: &str| -> Vec<PathBuf> {
         std::fs::read_dir(out.join("cells"))
@@ -1301,8 +1330,8 @@ fn study_labels_tiny_scores_every_variant() {
     dp_only[21] = "3";
     run_ok(&dp_only, &[("--assets", &assets), ("--out", &out)]);
     let merged = read_json(&seed_file);
-    // The ACT rows kept (9 estimators each), dp's re-scored at N = 3 only (6).
-    assert_eq!(merged["rows"].as_array().unwrap().len(), (3 * 9 + 6) * 5);
+    // The ACT rows kept (13 estimators each), dp's re-scored at N = 3 only (9).
+    assert_eq!(merged["rows"].as_array().unwrap().len(), (3 * 13 + 9) * 5);
     // The distinct values of `field` over the entries of list `list`.
     let values = |list: &str, field: &str| -> std::collections::BTreeSet<String> {
         merged[list]

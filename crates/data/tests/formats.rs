@@ -51,6 +51,8 @@ fn reads_act_hdf5_written_by_h5py() {
         vec![12, 15]
     );
     assert_eq!((ds.state_dim(), ds.action_dim()), (14, 14));
+    // ALOHA's layout: each arm's 6 joints, then its gripper.
+    assert_eq!(ds.gripper_dims(), Some(vec![6, 13]));
     let exp = expected("act_hdf5_expected.json");
     for (i, ep) in ds.episodes.iter().enumerate() {
         let e = &exp[format!("episode_{i}")];
@@ -121,6 +123,8 @@ fn reads_robomimic() {
     assert!((sum(&ep.action) - exp["demo_0"]["action_sum"].as_f64().unwrap()).abs() < 1e-4);
     assert_eq!(ep.cameras[0].name, "agentview_image");
     assert_eq!(ep.extra[0].name, "states");
+    // robomimic's controllers put the gripper command last.
+    assert_eq!(ds.gripper_dims(), Some(vec![ds.action_dim() - 1]));
 }
 
 #[test]
@@ -230,6 +234,17 @@ fn lerobot_v30_round_trip() {
     let back = lerobot::read(&out).unwrap();
     assert_eq!(back.fps, src.fps);
     assert_eq!(back.tasks, src.tasks);
+    // The action names survive the round trip; none of the fixture's names a gripper.
+    let names: Vec<String> = (0..14).map(|d| format!("a{d}")).collect();
+    assert_eq!(src.action_names.as_ref(), Some(&names));
+    assert_eq!(back.action_names, src.action_names);
+    assert_eq!(back.gripper_dims(), None);
+    let mut named = src.clone();
+    let mut grippers = names.clone();
+    grippers[6] = "left_gripper".into();
+    grippers[13] = "right_gripper".into();
+    named.action_names = Some(grippers);
+    assert_eq!(named.gripper_dims(), Some(vec![6, 13]));
     for (a, b) in src.episodes.iter().zip(&back.episodes) {
         assert_eq!(a.state, b.state);
         assert_eq!(a.action, b.action);

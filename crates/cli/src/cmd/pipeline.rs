@@ -112,6 +112,10 @@ pub struct Stages {
     /// Stride in casual phases (1–20).
     #[arg(long, default_value_t = 4, value_parser = |s: &str| super::usize_in(s, 1, super::MAX_STRIDE))]
     pub r_high: usize,
+    /// Frames before each precision phase also walked at r_low (`plan --lead`; `--auto-rates`
+    /// chooses its own).
+    #[arg(long, default_value_t = 0, value_parser = |s: &str| super::usize_in(s, 0, 1000))]
+    pub lead: usize,
     /// Rollouts per policy.
     #[arg(long, default_value_t = 50, value_parser = |s: &str| super::usize_in(s, 1, 100_000))]
     pub eval_episodes: usize,
@@ -204,6 +208,7 @@ impl Stages {
             rule: self.rule,
             r_low: self.r_low,
             r_high: self.r_high,
+            lead: self.lead,
             chunk,
             auto_rates: false,
             cuda: self.cuda(),
@@ -485,6 +490,8 @@ struct RunToml {
     rule: String,
     r_low: usize,
     r_high: usize,
+    #[serde(skip_serializing_if = "crate::cells::is_zero_steps")]
+    lead: usize,
     eval_episodes: usize,
     eval_seed: u64,
     high_gain_gripper: bool,
@@ -519,6 +526,7 @@ impl From<&Args> for RunToml {
             rule: super::kebab_name(a.rule),
             r_low: a.r_low,
             r_high: a.r_high,
+            lead: a.lead,
             eval_episodes: a.eval_episodes,
             eval_seed: a.eval_seed,
             high_gain_gripper: args.high_gain_gripper,
