@@ -1,7 +1,8 @@
 //! Choosing r_low / r_high automatically — the paper's stated limitation ("needs to be manually
 //! determined").
 //!
-//! The candidates are 1 ≤ r_low ≤ 3 < r_high ≤ 6 and the constant pairs k = 2…6. Each is scored
+//! The candidates are 1 ≤ r_low ≤ 3 < r_high ≤ 6 and the constant pairs k = 2…6 (with a
+//! simulator, each pair r_low < r_high also at the precision leads of [`LEADS`]). Each is scored
 //! by whoever can: with a simulator, by replaying every demonstration accelerated by the
 //! candidate's walk open loop ([`Admission::Replay`]); without one, by the demonstrator's own
 //! speeds ([`velocity_limits`]). The pick is the fastest admissible candidate, ties to the smaller

@@ -100,12 +100,7 @@ pub fn run(args: Args) -> Result<()> {
     let first = load_samples(&files[0].1, None)?;
     let shape = (first.samples(), first.chunk(), first.action_dim());
     let dims = args.entropy_dims.resolve(None, shape.2)?;
-    let view = |s: ChunkSamples| -> Result<ChunkSamples> {
-        Ok(match &dims {
-            Some(d) => s.select_dims(d)?,
-            None => s,
-        })
-    };
+    let view = |s| super::entropy_view(s, dims.as_deref());
     let load = |p: &Path| load_samples(p, Some(shape)).and_then(view);
     let first = view(first)?;
     let h = match rule {

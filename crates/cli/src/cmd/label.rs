@@ -162,10 +162,7 @@ impl Setup {
 
     /// The samples as the entropy sees them: only `--entropy-dims`' dimensions.
     fn entropy_view(&self, s: ChunkSamples) -> Result<ChunkSamples> {
-        Ok(match &self.dims {
-            Some(d) => s.select_dims(d)?,
-            None => s,
-        })
+        super::entropy_view(s, self.dims.as_deref())
     }
 
     /// What shards of this labelling must share (`shard` / `episodes` filled per part).

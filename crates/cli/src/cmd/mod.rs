@@ -166,6 +166,17 @@ impl EntropyDims {
     }
 }
 
+/// The samples as the entropy sees them: only `dims` (None: all, unchanged).
+pub fn entropy_view(
+    s: demospeedup_core::ChunkSamples,
+    dims: Option<&[usize]>,
+) -> anyhow::Result<demospeedup_core::ChunkSamples> {
+    Ok(match dims {
+        Some(d) => s.select_dims(d)?,
+        None => s,
+    })
+}
+
 /// `--entropy-dims`: `auto`, `all`, or dimensions and ranges such as `0-5,7-12`.
 pub fn entropy_dims(text: &str) -> Result<EntropyDims, String> {
     match text {

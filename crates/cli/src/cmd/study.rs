@@ -526,7 +526,7 @@ fn labels(args: LabelsArgs) -> Result<()> {
         r_high: st.r_high,
         chunk: st.chunk(),
         walk: Walk::Paper,
-        lead: 0,
+        lead: st.lead,
     };
     let total = args.seeds.len() * proxies.len() * checkpoints.len();
     let mut done = 0;
