@@ -18,11 +18,14 @@ import sys
 def table(root: pathlib.Path) -> str:
     out = []
     for f in sorted(root.glob("auto/*/*/*.json")):
-        setting, task, by = f.parts[-3], f.parts[-2], f.stem
+        setting, task = f.parts[-3], f.parts[-2]
         a = json.loads(f.read_text())
+        by = a.get("by", f.stem)
         ref = a["reference"]
         cands = a["candidates"]
-        pick = next(c for c in cands if (c["r_low"], c["r_high"]) == (a["r_low"], a["r_high"]))
+        key = lambda c: (c["r_low"], c["r_high"], c.get("lead", 0))
+        pick = next(c for c in cands if key(c) == key(a))
+        leads = sorted({c.get("lead", 0) for c in cands})
         out.append(f"#### {task} · {setting_label(setting)} · `--auto-by {by}` · {a.get('demos', 'seed-100 demonstrations')}\n")
         if by == "sim":
             # Files from before `--auto-tracking` existed were held to 1× the reference's p99.
@@ -31,11 +34,29 @@ def table(root: pathlib.Path) -> str:
                 f" and precision tracking p99 ≤ {bound:g} × the reference's" if bound else " (tracking reported, not tested)"
             )
             fallback = " — nothing admissible: the most successful candidate (fallback)" if a.get("fallback") else ""
+            lead = f", lead {a['lead']}" if a.get("lead") else ""
             out.append(
                 f"Unaccelerated replay (normal gain): success {ref['success']:.2f}, tracking p99 "
                 f"{ref['tracking_p99']:.3f} rad. Admitted by {rule}. **Pick: r_low {a['r_low']}, "
-                f"r_high {a['r_high']}** ({pick['speedup']:.2f}×){fallback}.\n"
+                f"r_high {a['r_high']}{lead}** ({pick['speedup']:.2f}×){fallback}.\n"
             )
+            if len(leads) > 1:
+                # Scored at several precision leads: one row per pair, one column per lead.
+                out.append("| r_low / r_high | " + " | ".join(f"lead {l}: replay success (planned speed-up)" if l == 0 else f"lead {l}" for l in leads) + " |")
+                out.append("|---|" + "---|" * len(leads))
+                pairs = list(dict.fromkeys((c["r_low"], c["r_high"]) for c in cands))
+                for lo, hi in pairs:
+                    cells = []
+                    for l in leads:
+                        c = next((c for c in cands if key(c) == (lo, hi, l)), None)
+                        if c is None:
+                            cells.append("–")
+                            continue
+                        text = f"{c['admission']['success']:.2f} ({c['speedup']:.2f}×)"
+                        cells.append(f"**{text} ←**" if c is pick else text if c["admissible"] else f"{text} ✗")
+                    out.append(f"| {lo} / {hi} | " + " | ".join(cells) + " |")
+                out.append("")
+                continue
             out.append("| r_low / r_high | planned speed-up | replay success (kp 400) | precision tracking p99 (rad) | admissible |")
             out.append("|---|---|---|---|---|")
             for c in cands:
