@@ -330,6 +330,9 @@ pub struct Labelling {
     #[serde(serialize_with = "bandwidth_ser")]
     pub bandwidth: Bandwidth,
     pub rule: PrecisionRule,
+    /// `label --anticipate` (not part of the name at 0, the paper's labels).
+    #[serde(skip_serializing_if = "is_zero_steps")]
+    pub anticipation: usize,
     pub r_low: usize,
     pub r_high: usize,
     /// The plan's precision lead (not part of the name at 0, Algorithm 1's).
@@ -449,6 +452,8 @@ impl Label {
             l.entropy_dims.arg(),
             "--rule".into(),
             kebab_name(l.rule),
+            "--anticipate".into(),
+            l.anticipation.to_string(),
             "--r-low".into(),
             l.r_low.to_string(),
             "--r-high".into(),

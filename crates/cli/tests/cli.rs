@@ -1215,8 +1215,8 @@ fn study_labels_tiny_scores_every_variant() {
     let study = read_json(&out.join("study.json"));
     let rows = study["rows"].as_array().unwrap();
     // 4 proxies × 1 checkpoint × 13 estimators (6 + 3 without the grippers at N = 3, 3 + 1
-    // at N = 5) × 5 segmentations.
-    assert_eq!(rows.len(), 4 * 13 * 5);
+    // at N = 5) × 8 segmentations.
+    assert_eq!(rows.len(), 4 * 13 * 8);
     for r in rows {
         let f1 = r["precision_f1"].as_f64().unwrap();
         let share = r["precision_share"].as_f64().unwrap();
@@ -1262,6 +1262,29 @@ fn study_labels_tiny_scores_every_variant() {
         row("centred-scott")["bandwidth"],
         row("centred-scott-arms")["bandwidth"]
     );
+    // Starting each precision phase earlier only adds precision frames: the share grows with
+    // the anticipation, for every proxy and estimator.
+    let share = |r: &serde_json::Value, seg: &str| {
+        rows.iter()
+            .find(|o| {
+                o["proxy"] == r["proxy"]
+                    && o["estimator"] == r["estimator"]
+                    && o["segmentation"] == seg
+            })
+            .unwrap()["precision_share"]
+            .as_f64()
+            .unwrap()
+    };
+    let mut grew = false;
+    for r in rows.iter().filter(|r| r["segmentation"] == "paper") {
+        let s: Vec<f64> = ["paper", "paper-ahead10", "paper-ahead20", "paper-ahead30"]
+            .iter()
+            .map(|seg| share(r, seg))
+            .collect();
+        assert!(s.windows(2).all(|w| w[0] <= w[1] + 1e-12), "{s:?}: {r}");
+        grew |= s[3] > s[0];
+    }
+    assert!(grew, "some labels have a precision phase after frame 0");
     let seed_json = read_json(&out.join("results/servo-lag/transfer_cube/seed7.json"));
     let arms = seed_json["estimators"]
         .as_array()

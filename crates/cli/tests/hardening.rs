@@ -249,6 +249,46 @@ fn rerunning_a_stage_removes_what_was_made_from_the_old_one() {
     assert!(run_dir.join("plan.json").exists());
     ok(&run(&["segment", "--run", &r, "--min-cluster-size", "7"]));
     assert!(!run_dir.join("plan.json").exists());
+    // `--anticipate A`: a frame is precision when it or any of the A frames after it was.
+    let labels = |run_dir: &Path| -> Vec<Vec<u64>> {
+        let v: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(run_dir.join("labels.json")).unwrap()).unwrap();
+        v["episodes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| {
+                e["labels"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|p| p.as_u64().unwrap())
+                    .collect()
+            })
+            .collect()
+    };
+    let before = labels(&run_dir);
+    ok(&run(&[
+        "segment",
+        "--run",
+        &r,
+        "--min-cluster-size",
+        "7",
+        "--anticipate",
+        "3",
+    ]));
+    let want: Vec<Vec<u64>> = before
+        .iter()
+        .map(|l| {
+            (0..l.len())
+                .map(|t| u64::from(!l[t..(t + 4).min(l.len())].contains(&0)))
+                .collect()
+        })
+        .collect();
+    assert_eq!(labels(&run_dir), want);
+    assert_ne!(want, before, "the demo's labels have a precision phase after frame 0");
+    let config = std::fs::read_to_string(run_dir.join("config.toml")).unwrap();
+    assert!(config.contains("anticipate = 3"), "{config}");
 }
 
 #[test]

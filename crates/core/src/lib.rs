@@ -45,4 +45,4 @@ pub use plan::{
     plan_episode, replicate_before_downsample, AcceleratedEpisode, EpisodePlan, PlanConfig,
     PlanSummary, Walk,
 };
-pub use segment::{segment, Phase, PrecisionRule, SegmentConfig, Segmentation};
+pub use segment::{anticipate, segment, Phase, PrecisionRule, SegmentConfig, Segmentation};

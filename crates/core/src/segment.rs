@@ -68,6 +68,15 @@ pub struct SegmentConfig {
     pub hdbscan: HdbscanConfig,
     /// How clusters become precision.
     pub rule: PrecisionRule,
+    /// Frames before each precision phase also labelled precision (0: the paper). The proxy's
+    /// spread falls only once the gripper is near its target, so its precision phases start
+    /// later than the slow-down that precedes a grasp; see [`anticipate`].
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub anticipation: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 impl Default for SegmentConfig {
@@ -76,6 +85,25 @@ impl Default for SegmentConfig {
             outliers: Some(IsolationForestConfig::default()),
             hdbscan: HdbscanConfig::default(),
             rule: PrecisionRule::Paper,
+            anticipation: 0,
+        }
+    }
+}
+
+/// Labels precision every frame within `frames` before a precision frame: each precision phase
+/// starts `frames` earlier (clipped at frame 0); ends and casual phases further away stay.
+pub fn anticipate(labels: &mut [Phase], frames: usize) {
+    if frames == 0 {
+        return;
+    }
+    // Walking backwards, `left` counts the frames still to mark before the last precision seen.
+    let mut left = 0usize;
+    for p in labels.iter_mut().rev() {
+        if *p == Phase::Precision {
+            left = frames;
+        } else if left > 0 {
+            *p = Phase::Precision;
+            left -= 1;
         }
     }
 }
@@ -118,7 +146,8 @@ pub fn segment(entropy: &[f64], config: &SegmentConfig) -> Result<Segmentation, 
         .flat_map(|(&a, &b)| [a, b])
         .collect();
     let mut clusters = hdbscan(&points, 2, &config.hdbscan)?;
-    let labels = apply_rule(&mut clusters, &z_entropy, config.rule);
+    let mut labels = apply_rule(&mut clusters, &z_entropy, config.rule);
+    anticipate(&mut labels, config.anticipation);
     Ok(Segmentation {
         outliers,
         z_entropy,
@@ -236,6 +265,26 @@ pub fn window_for_share(events: &[Vec<bool>], share: f64) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn anticipation_starts_each_precision_phase_earlier() {
+        use Phase::{Casual as C, Precision as P};
+        let mut l = vec![C, C, C, C, P, P, C, C, C, P, C];
+        anticipate(&mut l, 2);
+        // Frames 2–3 before the phase at 4–5, 7–8 before frame 9; the ends (6, 10) stay casual.
+        assert_eq!(l, vec![C, C, P, P, P, P, C, P, P, P, C]);
+        let mut l = vec![C, C, P, C];
+        anticipate(&mut l, 5);
+        assert_eq!(l, vec![P, P, P, C], "clipped at frame 0");
+        let before = vec![C, P, C];
+        let mut l = before.clone();
+        anticipate(&mut l, 0);
+        assert_eq!(l, before);
+        // A gap shorter than the anticipation is filled: the two phases merge.
+        let mut l = vec![P, C, C, P];
+        anticipate(&mut l, 3);
+        assert_eq!(l, vec![P, P, P, P]);
+    }
 
     #[test]
     fn window_labels_by_hand() {

@@ -80,6 +80,7 @@ pub fn run(args: Args) -> Result<()> {
         min_cluster_size: 5,
         min_samples: 5,
         seed: args.seed,
+        anticipate: 0,
         truth: Some(data_dir.clone()),
     })?;
     super::plan::run(super::plan::Args::for_run(

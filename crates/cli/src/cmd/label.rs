@@ -66,6 +66,10 @@ pub struct Args {
     /// HDBSCAN min_samples.
     #[arg(long, default_value_t = 5, value_parser = |s: &str| super::usize_in(s, 1, 100000))]
     pub min_samples: usize,
+    /// Frames before each precision phase also labelled precision (`segment --anticipate`; 0:
+    /// the paper's labels).
+    #[arg(long, default_value_t = 0, value_parser = |s: &str| super::usize_in(s, 0, 100000))]
+    pub anticipate: usize,
     #[command(flatten)]
     pub plan: super::plan::Options,
     /// Arithmetic of the proxy's forward passes: `f32` (exact, the default) or `bf16` (weights and
@@ -497,6 +501,7 @@ fn finish(args: &Args, setup: &Setup, h: f64, sampled: Sampled) -> Result<()> {
         min_cluster_size: args.min_cluster_size,
         min_samples: args.min_samples,
         seed: args.seed,
+        anticipate: args.anticipate,
         truth: has_truth.then(|| dataset.clone()),
     })?;
     super::plan::run(super::plan::Args {

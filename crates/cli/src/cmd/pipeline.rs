@@ -106,6 +106,10 @@ pub struct Stages {
     /// Precision rule.
     #[arg(long, default_value = "paper", value_parser = |s: &str| super::parse_kebab::<PrecisionRule>(s, &super::RULES))]
     pub rule: PrecisionRule,
+    /// Frames before each precision phase also labelled precision (`label --anticipate`; 0:
+    /// the paper's labels).
+    #[arg(long, default_value_t = 0, value_parser = |s: &str| super::usize_in(s, 0, 1000))]
+    pub anticipate: usize,
     /// Stride in precision phases (1–20).
     #[arg(long, default_value_t = 2, value_parser = |s: &str| super::usize_in(s, 1, super::MAX_STRIDE))]
     pub r_low: usize,
@@ -206,6 +210,7 @@ impl Stages {
             entropy_dims: self.entropy_dims.clone(),
             bandwidth: self.bandwidth,
             rule: self.rule,
+            anticipation: self.anticipate,
             r_low: self.r_low,
             r_high: self.r_high,
             lead: self.lead,
@@ -488,6 +493,8 @@ struct RunToml {
     bandwidth: String,
     entropy_dims: String,
     rule: String,
+    #[serde(skip_serializing_if = "crate::cells::is_zero_steps")]
+    anticipate: usize,
     r_low: usize,
     r_high: usize,
     #[serde(skip_serializing_if = "crate::cells::is_zero_steps")]
@@ -524,6 +531,7 @@ impl From<&Args> for RunToml {
             bandwidth: crate::cells::bandwidth_arg(a.bandwidth),
             entropy_dims: a.entropy_dims.arg(),
             rule: super::kebab_name(a.rule),
+            anticipate: a.anticipate,
             r_low: a.r_low,
             r_high: a.r_high,
             lead: a.lead,

@@ -37,6 +37,9 @@ pub struct Args {
     /// Seed of the Isolation Forest (episode i uses seed + i).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Frames before each precision phase also labelled precision (0: the paper's labels).
+    #[arg(long, default_value_t = 0, value_parser = |s: &str| super::usize_in(s, 0, 100000))]
+    pub anticipate: usize,
     /// A dataset with ground-truth phases, to score the labels and draw the truth in the plots.
     #[arg(long)]
     pub truth: Option<PathBuf>,
@@ -62,6 +65,7 @@ pub fn run(args: Args) -> Result<()> {
             min_samples: args.min_samples,
         },
         rule: args.rule,
+        anticipation: args.anticipate,
     };
     let truth = match &args.truth {
         Some(p) => {
@@ -163,6 +167,8 @@ pub fn run(args: Args) -> Result<()> {
         min_cluster_size: usize,
         min_samples: usize,
         seed: u64,
+        #[serde(skip_serializing_if = "crate::cells::is_zero_steps")]
+        anticipate: usize,
     }
     write_config(
         &args.run,
@@ -175,6 +181,7 @@ pub fn run(args: Args) -> Result<()> {
             min_cluster_size: args.min_cluster_size,
             min_samples: args.min_samples,
             seed: args.seed,
+            anticipate: args.anticipate,
         },
     )?;
     let frames: usize = segs.iter().map(|s| s.labels.len()).sum();
@@ -192,13 +199,18 @@ pub fn run(args: Args) -> Result<()> {
     super::record_metrics(
         &args.run,
         "segment",
-        serde_json::json!({"rule": rule, "frames": frames, "precision_share": precision as f64 / frames.max(1) as f64, "precision_f1_vs_truth": mean_f1, "per_episode_f1": f1s, "entropy_auc_vs_truth": mean_auc}),
+        serde_json::json!({"rule": rule, "anticipate": args.anticipate, "frames": frames, "precision_share": precision as f64 / frames.max(1) as f64, "precision_f1_vs_truth": mean_f1, "per_episode_f1": f1s, "entropy_auc_vs_truth": mean_auc}),
     )?;
     print!(
-        "segment: {} episodes, precision share {:.1} % ({rule}{})",
+        "segment: {} episodes, precision share {:.1} % ({rule}{}{})",
         segs.len(),
         100.0 * precision as f64 / frames.max(1) as f64,
-        if use_if { ", isolation forest" } else { "" }
+        if use_if { ", isolation forest" } else { "" },
+        if args.anticipate > 0 {
+            format!(", {} frames ahead", args.anticipate)
+        } else {
+            String::new()
+        }
     );
     if let Some(f) = mean_f1 {
         print!(", precision F1 vs truth {f:.3}");

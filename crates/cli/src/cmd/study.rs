@@ -376,22 +376,30 @@ pub struct SegmentVariant {
     pub rule: PrecisionRule,
     pub min_cluster_size: usize,
     pub isolation_forest: bool,
+    /// `label --anticipate`: frames before each precision phase also labelled precision.
+    pub anticipation: usize,
 }
 
 /// The segmentations the study scores (`paper` is `label`'s default).
 pub fn segment_variants() -> Vec<SegmentVariant> {
-    let v = |name, rule, min_cluster_size, isolation_forest| SegmentVariant {
+    let v = |name, rule, min_cluster_size, isolation_forest, anticipation| SegmentVariant {
         name,
         rule,
         min_cluster_size,
         isolation_forest,
+        anticipation,
     };
     vec![
-        v("paper", PrecisionRule::Paper, 5, true),
-        v("paper-mcs10", PrecisionRule::Paper, 10, true),
-        v("paper-mcs20", PrecisionRule::Paper, 20, true),
-        v("paper-no-outliers", PrecisionRule::Paper, 5, false),
-        v("official-aloha", PrecisionRule::OfficialAloha, 5, false),
+        v("paper", PrecisionRule::Paper, 5, true, 0),
+        v("paper-mcs10", PrecisionRule::Paper, 10, true, 0),
+        v("paper-mcs20", PrecisionRule::Paper, 20, true, 0),
+        v("paper-no-outliers", PrecisionRule::Paper, 5, false, 0),
+        v("official-aloha", PrecisionRule::OfficialAloha, 5, false, 0),
+        // The labelled precision onsets lag the recorded ones (BENCHMARKS.md "Labels on the arm
+        // joints"): the same labels with each precision phase started earlier.
+        v("paper-ahead10", PrecisionRule::Paper, 5, true, 10),
+        v("paper-ahead20", PrecisionRule::Paper, 5, true, 20),
+        v("paper-ahead30", PrecisionRule::Paper, 5, true, 30),
     ]
 }
 
@@ -594,6 +602,7 @@ fn labels(args: LabelsArgs) -> Result<()> {
                             estimator: Estimator::Paper,
                             bandwidth: Bandwidth::Fixed(1.0),
                             entropy_dims: super::EntropyDims::All,
+                            anticipation: 0,
                             ..fst.labelling(seed, None)
                         },
                         &st.assets,
@@ -751,6 +760,7 @@ fn score_cell(
                     min_samples: 5,
                 },
                 rule: sv.rule,
+                anticipation: sv.anticipation,
             };
             let labels: Vec<Vec<Phase>> = crate::stages::segment_all(&curves, &sc)?
                 .into_iter()
