@@ -481,6 +481,32 @@ fn act_train_label_eval_and_run_are_deterministic() {
     {
         assert_eq!(a["entropy"], b["entropy"]);
     }
+    // `--anticipate 5`: the same entropy, each precision phase started 5 frames earlier.
+    let ahead = tmp.path().join("label_ahead");
+    run_ok(
+        &["label", "--samples", "3", "--anticipate", "5"],
+        &[("--proxy", &proxy), ("--out", &ahead)],
+    );
+    assert_eq!(
+        read_json(&ahead.join("entropy.json"))["episodes"],
+        entropy["episodes"]
+    );
+    let ahead_labels = read_json(&ahead.join("labels.json"));
+    for (a, b) in ahead_labels["episodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(labels["episodes"].as_array().unwrap())
+    {
+        let (a, b) = (
+            a["labels"].as_array().unwrap(),
+            b["labels"].as_array().unwrap(),
+        );
+        for t in 0..b.len() {
+            let soon = b[t..(t + 6).min(b.len())].iter().any(|p| p == 0);
+            assert_eq!(a[t] == 0, soon, "frame {t}");
+        }
+    }
     let err = run_err(
         &["label", "--samples", "3", "--entropy-dims", "0-14"],
         &[

@@ -286,7 +286,10 @@ fn rerunning_a_stage_removes_what_was_made_from_the_old_one() {
         })
         .collect();
     assert_eq!(labels(&run_dir), want);
-    assert_ne!(want, before, "the demo's labels have a precision phase after frame 0");
+    assert_ne!(
+        want, before,
+        "the demo's labels have a precision phase after frame 0"
+    );
     let config = std::fs::read_to_string(run_dir.join("config.toml")).unwrap();
     assert!(config.contains("anticipate = 3"), "{config}");
 }

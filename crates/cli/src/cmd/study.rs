@@ -940,13 +940,17 @@ pub fn markdown(task: &str, setting: &str, seeds: &[u64], rows: &[Row]) -> Strin
         .first()
         .map(|r| (r.proxy.clone(), r.checkpoint.clone()))
         .unwrap_or_default();
+    // The segmentations these rows were scored with (files older than a variant lack it).
+    let segs: Vec<SegmentVariant> = segment_variants()
+        .into_iter()
+        .filter(|s| rows.iter().any(|r| r.segmentation == s.name))
+        .collect();
     md += &format!(
         "\nSegmentations, proxy `{p0}` · `{c0}`: precision F1 (share)\n\n| estimator |{}\n|---|{}\n",
-        segment_variants()
-            .iter()
+        segs.iter()
             .map(|s| format!(" {} |", s.name))
             .collect::<String>(),
-        "---|".repeat(segment_variants().len())
+        "---|".repeat(segs.len())
     );
     let mut estimators: Vec<&str> = Vec::new();
     for r in rows.iter().filter(|r| r.proxy == p0 && r.checkpoint == c0) {
@@ -956,7 +960,7 @@ pub fn markdown(task: &str, setting: &str, seeds: &[u64], rows: &[Row]) -> Strin
     }
     for e in estimators {
         md += &format!("| {e} |");
-        for s in segment_variants() {
+        for s in &segs {
             let sel: Vec<&Row> = rows
                 .iter()
                 .filter(|r| {
