@@ -330,6 +330,9 @@ pub struct Labelling {
     #[serde(serialize_with = "bandwidth_ser")]
     pub bandwidth: Bandwidth,
     pub rule: PrecisionRule,
+    /// `label --pool-chunks` (not part of the name when absent: all K chunks, the paper's pool).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pool_chunks: Option<usize>,
     /// `label --anticipate` (not part of the name at 0, the paper's labels).
     #[serde(skip_serializing_if = "is_zero_steps")]
     pub anticipation: usize,
@@ -463,6 +466,9 @@ impl Label {
         ];
         if let Some(k) = l.chunk {
             v.extend(["--chunk".into(), k.to_string()]);
+        }
+        if let Some(w) = l.pool_chunks {
+            v.extend(["--pool-chunks".into(), w.to_string()]);
         }
         v.extend(["--checkpoint".into(), kebab_name(self.checkpoint)]);
         v.extend(["--device".into(), device_arg(l.cuda)]);

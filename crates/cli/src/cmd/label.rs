@@ -2,8 +2,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use demospeedup_core::entropy::dataset_bandwidth;
-use demospeedup_core::{episode_entropy, Bandwidth, ChunkSamples, Estimator, PrecisionRule};
+use demospeedup_core::entropy::{dataset_bandwidth, entropy_curve, EntropyConfig};
+use demospeedup_core::{Bandwidth, ChunkSamples, Estimator, PrecisionRule};
 use demospeedup_data::npy::write_npy;
 use demospeedup_data::read_any;
 use demospeedup_policy::host::Host;
@@ -54,6 +54,10 @@ pub struct Args {
     /// such as `0-5,7-12`. Saved samples keep every dimension.
     #[arg(long, default_value = "auto", value_parser = super::entropy_dims)]
     pub entropy_dims: super::EntropyDims,
+    /// Pool only the chunks predicted at the last W frames (`entropy --pool-chunks`; default:
+    /// all K that cover t, the paper's pool).
+    #[arg(long, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
+    pub pool_chunks: Option<usize>,
     /// Also keep the samples as `samples/episode_<i>.npy` ([T, N, K, A]) for `demospeedup entropy`.
     #[arg(long)]
     pub save_samples: bool,
@@ -186,13 +190,17 @@ impl Setup {
                 .chain(e.state.data.iter().flat_map(|v| v.to_le_bytes()))
                 .chain(e.action.data.iter().flat_map(|v| v.to_le_bytes()))
         });
-        let settings = serde_json::json!({
+        let mut settings = serde_json::json!({
             "samples": args.samples, "checkpoint": super::kebab_name(args.checkpoint),
             "frames_per_batch": args.frames_per_batch, "precision": args.precision,
             "seed": args.seed, "estimator": super::kebab_name(args.estimator),
             "bandwidth": args.bandwidth, "dims": self.dims,
-        })
-        .to_string();
+        });
+        // Only when set, so shards written before the option still merge.
+        if let Some(w) = args.pool_chunks {
+            settings["pool_chunks"] = w.into();
+        }
+        let settings = settings.to_string();
         Ok(Manifest {
             shard: shard.index,
             shards: shard.count,
@@ -226,7 +234,11 @@ impl Sampled {
 
     fn score(&mut self, args: &Args, s: &ChunkSamples, h: f64, index: usize) -> Result<()> {
         let t1 = Instant::now();
-        let entropy = episode_entropy(s, args.estimator, h)?;
+        let config = EntropyConfig {
+            pool_chunks: args.pool_chunks,
+            ..EntropyConfig::new(args.estimator, h)
+        };
+        let entropy = entropy_curve(s, &config)?;
         self.entropy_s += t1.elapsed().as_secs_f64();
         self.scored.push(EpisodeEntropy {
             episode: index,
@@ -530,6 +542,8 @@ struct LabelToml<'a> {
     entropy_dims: &'a super::EntropyDims,
     #[serde(skip_serializing_if = "Option::is_none")]
     dims: Option<&'a [usize]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pool_chunks: Option<usize>,
 }
 
 impl<'a> LabelToml<'a> {
@@ -554,6 +568,7 @@ impl<'a> LabelToml<'a> {
             bandwidth_rule: (!matches!(rule, Bandwidth::Fixed(_))).then_some(a.bandwidth.as_str()),
             entropy_dims: &a.entropy_dims,
             dims,
+            pool_chunks: a.pool_chunks,
         }
     }
 }

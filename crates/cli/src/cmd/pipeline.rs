@@ -103,6 +103,10 @@ pub struct Stages {
     /// default), `all` (the paper) or a list such as `0-5,7-12` (`label --entropy-dims`).
     #[arg(long, default_value = "auto", value_parser = super::entropy_dims)]
     pub entropy_dims: super::EntropyDims,
+    /// Pool only the chunks predicted at the last W frames (`label --pool-chunks`; default:
+    /// all K, the paper's pool).
+    #[arg(long, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
+    pub pool_chunks: Option<usize>,
     /// Precision rule.
     #[arg(long, default_value = "paper", value_parser = |s: &str| super::parse_kebab::<PrecisionRule>(s, &super::RULES))]
     pub rule: PrecisionRule,
@@ -209,6 +213,7 @@ impl Stages {
             estimator: self.estimator,
             entropy_dims: self.entropy_dims.clone(),
             bandwidth: self.bandwidth,
+            pool_chunks: self.pool_chunks,
             rule: self.rule,
             anticipation: self.anticipate,
             r_low: self.r_low,
@@ -492,6 +497,8 @@ struct RunToml {
     estimator: String,
     bandwidth: String,
     entropy_dims: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pool_chunks: Option<usize>,
     rule: String,
     #[serde(skip_serializing_if = "crate::cells::is_zero_steps")]
     anticipate: usize,
@@ -530,6 +537,7 @@ impl From<&Args> for RunToml {
             estimator: super::kebab_name(a.estimator),
             bandwidth: crate::cells::bandwidth_arg(a.bandwidth),
             entropy_dims: a.entropy_dims.arg(),
+            pool_chunks: a.pool_chunks,
             rule: super::kebab_name(a.rule),
             anticipate: a.anticipate,
             r_low: a.r_low,

@@ -602,6 +602,7 @@ fn labels(args: LabelsArgs) -> Result<()> {
                             estimator: Estimator::Paper,
                             bandwidth: Bandwidth::Fixed(1.0),
                             entropy_dims: super::EntropyDims::All,
+                            pool_chunks: None,
                             anticipation: 0,
                             ..fst.labelling(seed, None)
                         },
