@@ -481,6 +481,42 @@ fn act_train_label_eval_and_run_are_deterministic() {
     {
         assert_eq!(a["entropy"], b["entropy"]);
     }
+    // `--pool-chunks 3`: the entropy pools only the chunks predicted at the last 3 frames,
+    // exactly what `entropy --pool-chunks 3` makes of the same samples with the same h.
+    let window = tmp.path().join("label_window");
+    run_ok(
+        &["label", "--samples", "3", "--pool-chunks", "3"],
+        &[("--proxy", &proxy), ("--out", &window)],
+    );
+    let window_entropy = read_json(&window.join("entropy.json"));
+    assert_eq!(window_entropy["bandwidth"], entropy["bandwidth"]);
+    assert_ne!(window_entropy["episodes"], entropy["episodes"]);
+    let label_config = std::fs::read_to_string(window.join("config/label.toml")).unwrap();
+    assert!(label_config.contains("pool_chunks = 3"), "{label_config}");
+    let again = tmp.path().join("entropy_window");
+    run_ok(
+        &[
+            "entropy",
+            "--estimator",
+            "centred",
+            "--bandwidth",
+            "scott",
+            "--entropy-dims",
+            "0-5,7-12",
+            "--pool-chunks",
+            "3",
+        ],
+        &[("--samples", &all.join("samples")), ("--out", &again)],
+    );
+    let again = read_json(&again.join("entropy.json"));
+    for (a, b) in again["episodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(window_entropy["episodes"].as_array().unwrap())
+    {
+        assert_eq!(a["entropy"], b["entropy"]);
+    }
     // `--anticipate 5`: the same entropy, each precision phase started 5 frames earlier.
     let ahead = tmp.path().join("label_ahead");
     run_ok(
