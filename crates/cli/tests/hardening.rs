@@ -267,7 +267,7 @@ fn rerunning_a_stage_removes_what_was_made_from_the_old_one() {
             })
             .collect()
     };
-    let before = labels(&run_dir);
+    let before = labels(run_dir);
     ok(&run(&[
         "segment",
         "--run",
@@ -285,7 +285,7 @@ fn rerunning_a_stage_removes_what_was_made_from_the_old_one() {
                 .collect()
         })
         .collect();
-    assert_eq!(labels(&run_dir), want);
+    assert_eq!(labels(run_dir), want);
     assert_ne!(
         want, before,
         "the demo's labels have a precision phase after frame 0"
