@@ -457,9 +457,10 @@ fn act_train_label_eval_and_run_are_deterministic() {
     let entropy_all = read_json(&all.join("entropy.json"));
     assert!(entropy_all.get("dims").is_none());
     assert_ne!(entropy_all["episodes"], entropy["episodes"]);
-    let again = tmp.path().join("entropy_arms");
-    run_ok(
-        &[
+    // `entropy` on the saved samples with the dims the default resolved to (and `extra`).
+    let entropy_on_saved = |name: &str, extra: &[&str]| {
+        let out = tmp.path().join(name);
+        let mut args = vec![
             "entropy",
             "--estimator",
             "centred",
@@ -467,20 +468,28 @@ fn act_train_label_eval_and_run_are_deterministic() {
             "scott",
             "--entropy-dims",
             "0-5,7-12",
-        ],
-        &[("--samples", &all.join("samples")), ("--out", &again)],
-    );
-    let again = read_json(&again.join("entropy.json"));
+        ];
+        args.extend_from_slice(extra);
+        run_ok(
+            &args,
+            &[("--samples", &all.join("samples")), ("--out", &out)],
+        );
+        read_json(&out.join("entropy.json"))
+    };
+    let same_curves = |a: &serde_json::Value, b: &serde_json::Value| {
+        let (a, b) = (
+            a["episodes"].as_array().unwrap(),
+            b["episodes"].as_array().unwrap(),
+        );
+        assert_eq!(a.len(), b.len());
+        for (a, b) in a.iter().zip(b) {
+            assert_eq!(a["entropy"], b["entropy"]);
+        }
+    };
+    let again = entropy_on_saved("entropy_arms", &[]);
     assert_eq!(again["dims"], entropy["dims"]);
     assert_eq!(again["bandwidth"], entropy["bandwidth"]);
-    for (a, b) in again["episodes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .zip(entropy["episodes"].as_array().unwrap())
-    {
-        assert_eq!(a["entropy"], b["entropy"]);
-    }
+    same_curves(&again, &entropy);
     // `--pool-chunks 3`: the entropy pools only the chunks predicted at the last 3 frames,
     // exactly what `entropy --pool-chunks 3` makes of the same samples with the same h.
     let window = tmp.path().join("label_window");
@@ -493,30 +502,10 @@ fn act_train_label_eval_and_run_are_deterministic() {
     assert_ne!(window_entropy["episodes"], entropy["episodes"]);
     let label_config = std::fs::read_to_string(window.join("config/label.toml")).unwrap();
     assert!(label_config.contains("pool_chunks = 3"), "{label_config}");
-    let again = tmp.path().join("entropy_window");
-    run_ok(
-        &[
-            "entropy",
-            "--estimator",
-            "centred",
-            "--bandwidth",
-            "scott",
-            "--entropy-dims",
-            "0-5,7-12",
-            "--pool-chunks",
-            "3",
-        ],
-        &[("--samples", &all.join("samples")), ("--out", &again)],
+    same_curves(
+        &entropy_on_saved("entropy_window", &["--pool-chunks", "3"]),
+        &window_entropy,
     );
-    let again = read_json(&again.join("entropy.json"));
-    for (a, b) in again["episodes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .zip(window_entropy["episodes"].as_array().unwrap())
-    {
-        assert_eq!(a["entropy"], b["entropy"]);
-    }
     // `--anticipate 5`: the same entropy, each precision phase started 5 frames earlier.
     let ahead = tmp.path().join("label_ahead");
     run_ok(
