@@ -51,7 +51,9 @@ pub struct PlanConfig {
     pub lead: usize,
 }
 
-fn is_zero(v: &usize) -> bool {
+/// Serde's skip for zero-valued options (`lead`, `SegmentConfig::anticipation`), so files
+/// written before an option existed read and write as before.
+pub(crate) fn is_zero(v: &usize) -> bool {
     *v == 0
 }
 

@@ -71,12 +71,8 @@ pub struct SegmentConfig {
     /// Frames before each precision phase also labelled precision (0: the paper). The proxy's
     /// spread falls only once the gripper is near its target, so its precision phases start
     /// later than the slow-down that precedes a grasp; see [`anticipate`].
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "crate::plan::is_zero")]
     pub anticipation: usize,
-}
-
-fn is_zero(n: &usize) -> bool {
-    *n == 0
 }
 
 impl Default for SegmentConfig {
