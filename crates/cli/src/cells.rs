@@ -330,9 +330,14 @@ pub struct Labelling {
     #[serde(serialize_with = "bandwidth_ser")]
     pub bandwidth: Bandwidth,
     pub rule: PrecisionRule,
-    /// `label --pool-chunks` (not part of the name when absent: all K chunks, the paper's pool).
+    /// `label --pool-chunks` resolved for the estimator (not part of the name when absent: all
+    /// K chunks, the paper's pool and what every cell before the option saw).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub pool_chunks: Option<usize>,
+    /// `label --precision-cut` resolved for the rule (not part of the name when absent: the
+    /// rule's own cut, what every cell before the option used).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cut: Option<f64>,
     /// `label --anticipate` (not part of the name at 0, the paper's labels).
     #[serde(skip_serializing_if = "is_zero_steps")]
     pub anticipation: usize,
@@ -455,6 +460,8 @@ impl Label {
             l.entropy_dims.arg(),
             "--rule".into(),
             kebab_name(l.rule),
+            "--precision-cut".into(),
+            crate::cmd::PrecisionCut::arg(l.cut, l.rule),
             "--anticipate".into(),
             l.anticipation.to_string(),
             "--r-low".into(),
@@ -467,9 +474,11 @@ impl Label {
         if let Some(k) = l.chunk {
             v.extend(["--chunk".into(), k.to_string()]);
         }
-        if let Some(w) = l.pool_chunks {
-            v.extend(["--pool-chunks".into(), w.to_string()]);
-        }
+        // Always named: `label`'s own default (`auto`) may not be what this cell asked for.
+        v.extend([
+            "--pool-chunks".into(),
+            crate::cmd::PoolChunks::arg(l.pool_chunks),
+        ]);
         v.extend(["--checkpoint".into(), kebab_name(self.checkpoint)]);
         v.extend(["--device".into(), device_arg(l.cuda)]);
         if l.auto_rates {

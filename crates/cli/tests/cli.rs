@@ -490,6 +490,38 @@ fn act_train_label_eval_and_run_are_deterministic() {
     assert_eq!(again["dims"], entropy["dims"]);
     assert_eq!(again["bandwidth"], entropy["bandwidth"]);
     same_curves(&again, &entropy);
+    // The default pools the chunks of the last 10 frames (`--pool-chunks auto` with
+    // `centred`), recorded as such; with this proxy's K = 10 that is all of them, as above.
+    let default_config = std::fs::read_to_string(label.join("config/label.toml")).unwrap();
+    assert!(
+        default_config.contains("pool_chunks = 10"),
+        "{default_config}"
+    );
+    // The default precision cut (`--precision-cut auto`: 0.2 with the paper rule) is recorded.
+    let segment_config = std::fs::read_to_string(label.join("config/segment.toml")).unwrap();
+    assert!(
+        segment_config.contains("precision_cut = 0.2"),
+        "{segment_config}"
+    );
+    // `--estimator paper` keeps the paper's pool of all K: nothing recorded.
+    let paper = tmp.path().join("label_paper");
+    run_ok(
+        &["label", "--samples", "3", "--estimator", "paper"],
+        &[("--proxy", &proxy), ("--out", &paper)],
+    );
+    let paper_config = std::fs::read_to_string(paper.join("config/label.toml")).unwrap();
+    assert!(!paper_config.contains("pool_chunks"), "{paper_config}");
+    let err = run_err(
+        &["label", "--samples", "3", "--pool-chunks", "0"],
+        &[
+            ("--proxy", &proxy),
+            ("--out", &tmp.path().join("label_bad_pool")),
+        ],
+    );
+    assert!(
+        err.contains("--pool-chunks") && err.contains("`0`"),
+        "{err}"
+    );
     // `--pool-chunks 3`: the entropy pools only the chunks predicted at the last 3 frames,
     // exactly what `entropy --pool-chunks 3` makes of the same samples with the same h.
     let window = tmp.path().join("label_window");
@@ -615,6 +647,24 @@ fn act_train_label_eval_and_run_are_deterministic() {
         m["origin"]["success_rate"].is_number() && m["demospeedup"]["success_rate"].is_number()
     );
     assert!(tmp.path().join("run_a/report.html").is_file());
+    // A re-run into the same folder keeps every stage and prints the same table; one with other
+    // settings is refused before anything runs, naming what differs.
+    let again = run_ok(
+        &tiny_run,
+        &[("--assets", &assets), ("--out", &tmp.path().join("run_a"))],
+    );
+    assert_eq!(table(&again), table(&a));
+    let before = std::fs::read_to_string(tmp.path().join("run_a/config/run.toml")).unwrap();
+    let err = run_err(
+        &[&tiny_run[..], &["--pool-chunks", "all", "--r-high", "5"]].concat(),
+        &[("--assets", &assets), ("--out", &tmp.path().join("run_a"))],
+    );
+    assert!(
+        err.contains("pool_chunks: 10 → (unset)") && err.contains("r_high: 4 → 5"),
+        "{err}"
+    );
+    let after = std::fs::read_to_string(tmp.path().join("run_a/config/run.toml")).unwrap();
+    assert_eq!(before, after);
 }
 
 /// The main job with Diffusion Policy as proxy and fast policy, tiny: its table, its fast

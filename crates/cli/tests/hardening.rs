@@ -292,6 +292,30 @@ fn rerunning_a_stage_removes_what_was_made_from_the_old_one() {
     );
     let config = std::fs::read_to_string(run_dir.join("config.toml")).unwrap();
     assert!(config.contains("anticipate = 3"), "{config}");
+    // `--precision-cut Z`: a cluster is precision when its mean z-entropy is below Z. At 10
+    // every clustered frame is (noise stays casual); at −10 none is.
+    ok(&run(&["segment", "--run", &r, "--precision-cut", "10"]));
+    let file: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run_dir.join("labels.json")).unwrap()).unwrap();
+    for e in file["episodes"].as_array().unwrap() {
+        let clusters = e["clusters"].as_array().unwrap();
+        let want: Vec<u64> = clusters
+            .iter()
+            .map(|c| u64::from(c.as_i64().unwrap() < 0))
+            .collect();
+        assert_eq!(e["labels"].as_array().unwrap().len(), want.len());
+        assert!(e["labels"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(&want)
+            .all(|(l, w)| l.as_u64() == Some(*w)));
+        assert!(want.contains(&0), "the demo's episodes have clusters");
+    }
+    let config = std::fs::read_to_string(run_dir.join("config.toml")).unwrap();
+    assert!(config.contains("precision_cut = 10.0"), "{config}");
+    ok(&run(&["segment", "--run", &r, "--precision-cut=-10"]));
+    assert!(labels(run_dir).iter().flatten().all(|&p| p == 1));
 }
 
 #[test]
@@ -503,6 +527,18 @@ fn arguments_are_checked_where_they_are_parsed() {
         (
             vec!["segment", "--run", e, "--min-cluster-size", "1"],
             "2..=100000",
+        ),
+        (
+            vec!["segment", "--run", e, "--precision-cut", "11"],
+            "[−10, 10]",
+        ),
+        (
+            vec!["run", "--out", e, "--precision-cut", "high"],
+            "expected `auto` or a number",
+        ),
+        (
+            vec!["run", "--out", e, "--pool-chunks", "0"],
+            "expected `auto`, `all` or a window",
         ),
     ] {
         let o = run(&args);

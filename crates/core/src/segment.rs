@@ -57,6 +57,14 @@ impl PrecisionRule {
     pub fn default_outliers(self) -> bool {
         !matches!(self, PrecisionRule::OfficialAloha)
     }
+
+    /// The z-entropy a cluster's mean (paper) or any member (official code) must fall below.
+    pub fn default_cut(self) -> f64 {
+        match self {
+            PrecisionRule::Paper | PrecisionRule::OfficialAloha => 0.0,
+            PrecisionRule::OfficialBigym => 1.0,
+        }
+    }
 }
 
 /// Settings of the segmentation stage.
@@ -73,6 +81,10 @@ pub struct SegmentConfig {
     /// later than the slow-down that precedes a grasp; see [`anticipate`].
     #[serde(default, skip_serializing_if = "crate::plan::is_zero")]
     pub anticipation: usize,
+    /// The rule's z-entropy cut (None: the rule's own, [`PrecisionRule::default_cut`]). Above
+    /// 0 the paper's rule also takes clusters a little above the episode's mean entropy.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cut: Option<f64>,
 }
 
 impl Default for SegmentConfig {
@@ -82,6 +94,7 @@ impl Default for SegmentConfig {
             hdbscan: HdbscanConfig::default(),
             rule: PrecisionRule::Paper,
             anticipation: 0,
+            cut: None,
         }
     }
 }
@@ -142,7 +155,8 @@ pub fn segment(entropy: &[f64], config: &SegmentConfig) -> Result<Segmentation, 
         .flat_map(|(&a, &b)| [a, b])
         .collect();
     let mut clusters = hdbscan(&points, 2, &config.hdbscan)?;
-    let mut labels = apply_rule(&mut clusters, &z_entropy, config.rule);
+    let cut = config.cut.unwrap_or(config.rule.default_cut());
+    let mut labels = apply_rule(&mut clusters, &z_entropy, config.rule, cut);
     anticipate(&mut labels, config.anticipation);
     Ok(Segmentation {
         outliers,
@@ -152,9 +166,15 @@ pub fn segment(entropy: &[f64], config: &SegmentConfig) -> Result<Segmentation, 
     })
 }
 
-/// Applies a precision rule. The official rules edit the cluster labels first (ALOHA: frames
+/// Applies a precision rule with its z-entropy `cut` ([`PrecisionRule::default_cut`] is the
+/// paper's and the code's). The official rules edit the cluster labels first (ALOHA: frames
 /// 0–49 become noise; BiGym: clusters are split), and those edits are kept in `clusters`.
-pub fn apply_rule(clusters: &mut [i32], z_entropy: &[f64], rule: PrecisionRule) -> Vec<Phase> {
+pub fn apply_rule(
+    clusters: &mut [i32],
+    z_entropy: &[f64],
+    rule: PrecisionRule,
+    cut: f64,
+) -> Vec<Phase> {
     match rule {
         PrecisionRule::OfficialAloha => {
             for c in clusters.iter_mut().take(50) {
@@ -182,9 +202,8 @@ pub fn apply_rule(clusters: &mut [i32], z_entropy: &[f64], rule: PrecisionRule) 
     }
     let precise: Vec<bool> = (0..n_clusters)
         .map(|c| match rule {
-            PrecisionRule::Paper => count[c] > 0 && sum[c] / (count[c] as f64) < 0.0,
-            PrecisionRule::OfficialAloha => min[c] < 0.0,
-            PrecisionRule::OfficialBigym => min[c] < 1.0,
+            PrecisionRule::Paper => count[c] > 0 && sum[c] / (count[c] as f64) < cut,
+            PrecisionRule::OfficialAloha | PrecisionRule::OfficialBigym => min[c] < cut,
         })
         .collect();
     clusters
@@ -301,15 +320,25 @@ mod tests {
         // Cluster 0: z = [-1, 0.5] (mean −0.25 → precision); cluster 1: z = [-0.1, 0.5] (mean 0.2).
         let mut c = vec![0, 0, 1, 1, NOISE];
         let z = [-1.0, 0.5, -0.1, 0.5, -3.0];
-        let labels = apply_rule(&mut c, &z, PrecisionRule::Paper);
+        let labels = apply_rule(&mut c, &z, PrecisionRule::Paper, 0.0);
         use Phase::*;
         assert_eq!(labels, vec![Precision, Precision, Casual, Casual, Casual]);
+        // A cut of 0.25 also takes cluster 1 (mean 0.2); noise stays casual at any cut.
+        let mut c = vec![0, 0, 1, 1, NOISE];
+        let labels = apply_rule(&mut c, &z, PrecisionRule::Paper, 0.25);
+        assert_eq!(
+            labels,
+            vec![Precision, Precision, Precision, Precision, Casual]
+        );
+        // Below −0.25 neither cluster qualifies.
+        let labels = apply_rule(&mut c, &z, PrecisionRule::Paper, -0.3);
+        assert_eq!(labels, vec![Casual; 5]);
         // Official ALOHA: any point < 0 → both clusters precision (no frame ≥ 50 here is forced).
         let mut c2: Vec<i32> = std::iter::repeat_n(NOISE, 50)
             .chain([0, 0, 1, 1, NOISE])
             .collect();
         let z2: Vec<f64> = std::iter::repeat_n(-5.0, 50).chain(z).collect();
-        let l2 = apply_rule(&mut c2, &z2, PrecisionRule::OfficialAloha);
+        let l2 = apply_rule(&mut c2, &z2, PrecisionRule::OfficialAloha, 0.0);
         assert_eq!(
             &l2[50..],
             &[Precision, Precision, Precision, Precision, Casual]
@@ -321,7 +350,7 @@ mod tests {
     fn aloha_forces_first_50_frames_to_noise() {
         let mut c = vec![0; 60];
         let z = vec![-1.0; 60];
-        let labels = apply_rule(&mut c, &z, PrecisionRule::OfficialAloha);
+        let labels = apply_rule(&mut c, &z, PrecisionRule::OfficialAloha, 0.0);
         assert!(labels[..50].iter().all(|&p| p == Phase::Casual));
         assert!(labels[50..].iter().all(|&p| p == Phase::Precision));
         assert!(c[..50].iter().all(|&x| x == NOISE));
@@ -333,7 +362,7 @@ mod tests {
         let mut c = vec![0; 30];
         let mut z = vec![2.0; 30];
         z[27] = 0.9;
-        let labels = apply_rule(&mut c, &z, PrecisionRule::OfficialBigym);
+        let labels = apply_rule(&mut c, &z, PrecisionRule::OfficialBigym, 1.0);
         assert!(labels[..25].iter().all(|&p| p == Phase::Casual));
         assert!(labels[25..].iter().all(|&p| p == Phase::Precision));
         assert_eq!((c[0], c[29]), (1, 2));

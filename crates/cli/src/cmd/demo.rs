@@ -81,6 +81,7 @@ pub fn run(args: Args) -> Result<()> {
         min_samples: 5,
         seed: args.seed,
         anticipate: 0,
+        cut: None,
         truth: Some(data_dir.clone()),
     })?;
     super::plan::run(super::plan::Args::for_run(

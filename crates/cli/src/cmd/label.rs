@@ -54,10 +54,11 @@ pub struct Args {
     /// such as `0-5,7-12`. Saved samples keep every dimension.
     #[arg(long, default_value = "auto", value_parser = super::entropy_dims)]
     pub entropy_dims: super::EntropyDims,
-    /// Pool only the chunks predicted at the last W frames (`entropy --pool-chunks`; default:
-    /// all K that cover t, the paper's pool).
-    #[arg(long, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
-    pub pool_chunks: Option<usize>,
+    /// Which chunks a frame's entropy pools: `auto` (the default: the chunks predicted at the
+    /// last 10 frames with `centred`, chosen by `study labels`; all K with the other
+    /// estimators), `all` (the K chunks that cover t, the paper's pool) or a window W.
+    #[arg(long, default_value = "auto", value_parser = super::pool_chunks)]
+    pub pool_chunks: super::PoolChunks,
     /// Also keep the samples as `samples/episode_<i>.npy` ([T, N, K, A]) for `demospeedup entropy`.
     #[arg(long)]
     pub save_samples: bool,
@@ -70,6 +71,11 @@ pub struct Args {
     /// HDBSCAN min_samples.
     #[arg(long, default_value_t = 5, value_parser = |s: &str| super::usize_in(s, 1, 100000))]
     pub min_samples: usize,
+    /// The precision rule's z-entropy cut: `auto` (the default: 0.2 with `paper`, chosen by
+    /// `study labels`; the official rules' own) or a number (`segment --precision-cut`; the
+    /// paper's is 0).
+    #[arg(long, default_value = "auto", allow_hyphen_values = true, value_parser = super::precision_cut)]
+    pub precision_cut: super::PrecisionCut,
     /// Frames before each precision phase also labelled precision (`segment --anticipate`; 0:
     /// the paper's labels).
     #[arg(long, default_value_t = 0, value_parser = |s: &str| super::usize_in(s, 0, 100000))]
@@ -106,6 +112,13 @@ pub struct Args {
     /// identical to an unsharded `label` with the same flags.
     #[arg(long)]
     pub merge: bool,
+}
+
+impl Args {
+    /// `--pool-chunks` resolved for `--estimator` (None: all K chunks).
+    pub fn pool_window(&self) -> Option<usize> {
+        self.pool_chunks.resolve(self.estimator)
+    }
 }
 
 /// What every part of a labelling reads: the proxy, the dataset and the resolved settings.
@@ -197,7 +210,7 @@ impl Setup {
             "bandwidth": args.bandwidth, "dims": self.dims,
         });
         // Only when set, so shards written before the option still merge.
-        if let Some(w) = args.pool_chunks {
+        if let Some(w) = args.pool_window() {
             settings["pool_chunks"] = w.into();
         }
         let settings = settings.to_string();
@@ -235,7 +248,7 @@ impl Sampled {
     fn score(&mut self, args: &Args, s: &ChunkSamples, h: f64, index: usize) -> Result<()> {
         let t1 = Instant::now();
         let config = EntropyConfig {
-            pool_chunks: args.pool_chunks,
+            pool_chunks: args.pool_window(),
             ..EntropyConfig::new(args.estimator, h)
         };
         let entropy = entropy_curve(s, &config)?;
@@ -514,6 +527,7 @@ fn finish(args: &Args, setup: &Setup, h: f64, sampled: Sampled) -> Result<()> {
         min_samples: args.min_samples,
         seed: args.seed,
         anticipate: args.anticipate,
+        cut: args.precision_cut.resolve(args.rule),
         truth: has_truth.then(|| dataset.clone()),
     })?;
     super::plan::run(super::plan::Args {
@@ -568,7 +582,7 @@ impl<'a> LabelToml<'a> {
             bandwidth_rule: (!matches!(rule, Bandwidth::Fixed(_))).then_some(a.bandwidth.as_str()),
             entropy_dims: &a.entropy_dims,
             dims,
-            pool_chunks: a.pool_chunks,
+            pool_chunks: a.pool_window(),
         }
     }
 }

@@ -86,6 +86,15 @@ pub fn positive(text: &str) -> Result<f64, String> {
     number_where(text, |v| v.is_finite() && v > 0.0, "a finite number > 0")
 }
 
+/// A z-score cut: a finite number in [−10, 10].
+pub fn z_cut(text: &str) -> Result<f64, String> {
+    number_where(
+        text,
+        |v| (-10.0..=10.0).contains(&v),
+        "a number in [−10, 10]",
+    )
+}
+
 /// A finite number ≥ 0 (a weight, a decay).
 pub fn non_negative(text: &str) -> Result<f64, String> {
     number_where(text, |v| v.is_finite() && v >= 0.0, "a finite number ≥ 0")
@@ -175,6 +184,95 @@ pub fn entropy_view(
         Some(d) => s.select_dims(d)?,
         None => s,
     })
+}
+
+/// Which of the K chunks that cover a frame its entropy pools (`--pool-chunks`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PoolChunks {
+    /// The chunks predicted at the last [`DEFAULT_POOL_CHUNKS`] frames with the `centred`
+    /// estimator (chosen by `study labels` on selection demonstrations of both tasks); all K
+    /// with every other estimator, so `paper` and `official` stay the paper's and the code's.
+    Auto,
+    /// All K chunks that cover the frame (the paper's pool).
+    All,
+    /// The chunks predicted at the last W frames.
+    Last(usize),
+}
+
+/// `--pool-chunks auto`'s window for the `centred` estimator: on the selection seeds the
+/// 10-chunk window ranked insertion's precision frames at AUC 0.83 against 0.71 for all K,
+/// and transfer's at 0.87 against 0.85 (BENCHMARKS.md, the labels study).
+pub const DEFAULT_POOL_CHUNKS: usize = 10;
+
+impl PoolChunks {
+    /// The window of [`demospeedup_core::entropy::EntropyConfig::pool_chunks`] (None: all K).
+    pub fn resolve(self, estimator: demospeedup_core::Estimator) -> Option<usize> {
+        match self {
+            Self::Auto => {
+                (estimator == demospeedup_core::Estimator::Centred).then_some(DEFAULT_POOL_CHUNKS)
+            }
+            Self::All => None,
+            Self::Last(w) => Some(w),
+        }
+    }
+
+    /// The flag's text for a resolved window (`pool_chunks` parses it back).
+    pub fn arg(window: Option<usize>) -> String {
+        window.map_or("all".into(), |w| w.to_string())
+    }
+}
+
+/// `--pool-chunks`: `auto`, `all`, or a window W of 1–1000 frames.
+pub fn pool_chunks(text: &str) -> Result<PoolChunks, String> {
+    match text {
+        "auto" => Ok(PoolChunks::Auto),
+        "all" => Ok(PoolChunks::All),
+        _ => usize_in(text, 1, 1000).map(PoolChunks::Last).map_err(|_| {
+            format!("expected `auto`, `all` or a window of 1..=1000 frames, found `{text}`")
+        }),
+    }
+}
+
+/// The precision rule's z-entropy cut (`--precision-cut`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PrecisionCut {
+    /// [`DEFAULT_PAPER_CUT`] with the `paper` rule (chosen by `study labels`); the official
+    /// rules keep their code's cuts.
+    Auto,
+    /// This cut.
+    Z(f64),
+}
+
+/// `--precision-cut auto`'s cut for the `paper` rule: a cluster is precision when its mean
+/// cleaned z-entropy is below 0.2 (the paper: 0). On the selection seeds of both tasks it
+/// raised the labels' F1 on every seed (BENCHMARKS.md, the labels study).
+pub const DEFAULT_PAPER_CUT: f64 = 0.2;
+
+impl PrecisionCut {
+    /// [`demospeedup_core::SegmentConfig::cut`] for `rule` (None: the rule's own cut).
+    pub fn resolve(self, rule: demospeedup_core::PrecisionRule) -> Option<f64> {
+        let z = match self {
+            Self::Auto if rule == demospeedup_core::PrecisionRule::Paper => DEFAULT_PAPER_CUT,
+            Self::Auto => return None,
+            Self::Z(z) => z,
+        };
+        (z != rule.default_cut()).then_some(z)
+    }
+
+    /// The flag's text for a resolved cut (`precision_cut` parses it back).
+    pub fn arg(cut: Option<f64>, rule: demospeedup_core::PrecisionRule) -> String {
+        cut.unwrap_or(rule.default_cut()).to_string()
+    }
+}
+
+/// `--precision-cut`: `auto` or a z-entropy in [−10, 10].
+pub fn precision_cut(text: &str) -> Result<PrecisionCut, String> {
+    match text {
+        "auto" => Ok(PrecisionCut::Auto),
+        _ => z_cut(text)
+            .map(PrecisionCut::Z)
+            .map_err(|_| format!("expected `auto` or a number in [−10, 10], found `{text}`")),
+    }
 }
 
 /// `--entropy-dims`: `auto`, `all`, or dimensions and ranges such as `0-5,7-12`.
@@ -351,7 +449,73 @@ pub fn print(text: &str) -> Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::{entropy_dims, EntropyDims};
+    use super::{entropy_dims, pool_chunks, precision_cut, EntropyDims, PoolChunks, PrecisionCut};
+    use demospeedup_core::{Estimator, PrecisionRule};
+
+    #[test]
+    fn precision_cut_parse_and_resolve() {
+        assert_eq!(precision_cut("auto"), Ok(PrecisionCut::Auto));
+        assert_eq!(precision_cut("-0.5"), Ok(PrecisionCut::Z(-0.5)));
+        for bad in ["11", "x", "NaN", ""] {
+            let e = precision_cut(bad).unwrap_err();
+            assert!(e.contains(&format!("`{bad}`")), "{e}");
+        }
+        // `auto` moves the paper rule's cut only; a rule's own cut resolves to None.
+        assert_eq!(PrecisionCut::Auto.resolve(PrecisionRule::Paper), Some(0.2));
+        assert_eq!(
+            PrecisionCut::Auto.resolve(PrecisionRule::OfficialAloha),
+            None
+        );
+        assert_eq!(
+            PrecisionCut::Auto.resolve(PrecisionRule::OfficialBigym),
+            None
+        );
+        assert_eq!(PrecisionCut::Z(0.0).resolve(PrecisionRule::Paper), None);
+        assert_eq!(
+            PrecisionCut::Z(1.0).resolve(PrecisionRule::OfficialBigym),
+            None
+        );
+        assert_eq!(
+            PrecisionCut::Z(0.5).resolve(PrecisionRule::OfficialBigym),
+            Some(0.5)
+        );
+        // The text a cell passes back resolves to the same cut.
+        for (cut, rule) in [
+            (None, PrecisionRule::Paper),
+            (Some(0.2), PrecisionRule::Paper),
+            (None, PrecisionRule::OfficialBigym),
+        ] {
+            let back = precision_cut(&PrecisionCut::arg(cut, rule)).unwrap();
+            assert_eq!(back.resolve(rule), cut);
+        }
+    }
+
+    #[test]
+    fn pool_chunks_parse_and_resolve() {
+        assert_eq!(pool_chunks("auto"), Ok(PoolChunks::Auto));
+        assert_eq!(pool_chunks("all"), Ok(PoolChunks::All));
+        assert_eq!(pool_chunks("7"), Ok(PoolChunks::Last(7)));
+        for bad in ["0", "1001", "ten", ""] {
+            let e = pool_chunks(bad).unwrap_err();
+            assert!(e.contains(&format!("`{bad}`")) && e.contains("auto"), "{e}");
+        }
+        // `auto` windows the default estimator only; the paper's and the code's keep all K.
+        assert_eq!(PoolChunks::Auto.resolve(Estimator::Centred), Some(10));
+        for e in [
+            Estimator::Paper,
+            Estimator::Official,
+            Estimator::ChunkSpread,
+        ] {
+            assert_eq!(PoolChunks::Auto.resolve(e), None, "{e:?}");
+        }
+        assert_eq!(PoolChunks::All.resolve(Estimator::Centred), None);
+        assert_eq!(PoolChunks::Last(3).resolve(Estimator::Paper), Some(3));
+        // The text a cell passes back parses to the same window.
+        for w in [None, Some(4)] {
+            let back = pool_chunks(&PoolChunks::arg(w)).unwrap();
+            assert_eq!(back.resolve(Estimator::Centred), w);
+        }
+    }
 
     #[test]
     fn entropy_dims_parse_and_resolve() {

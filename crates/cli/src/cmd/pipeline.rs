@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use demospeedup_core::{Bandwidth, Estimator, PrecisionRule};
 use demospeedup_policy::act::Preset;
 use demospeedup_policy::normalize::ActionNorm;
@@ -103,13 +103,18 @@ pub struct Stages {
     /// default), `all` (the paper) or a list such as `0-5,7-12` (`label --entropy-dims`).
     #[arg(long, default_value = "auto", value_parser = super::entropy_dims)]
     pub entropy_dims: super::EntropyDims,
-    /// Pool only the chunks predicted at the last W frames (`label --pool-chunks`; default:
-    /// all K, the paper's pool).
-    #[arg(long, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
-    pub pool_chunks: Option<usize>,
+    /// Which chunks a frame's entropy pools: `auto` (the default: the last 10 frames' with
+    /// `centred`, all K with the other estimators), `all` (the paper's pool) or a window W
+    /// (`label --pool-chunks`).
+    #[arg(long, default_value = "auto", value_parser = super::pool_chunks)]
+    pub pool_chunks: super::PoolChunks,
     /// Precision rule.
     #[arg(long, default_value = "paper", value_parser = |s: &str| super::parse_kebab::<PrecisionRule>(s, &super::RULES))]
     pub rule: PrecisionRule,
+    /// The precision rule's z-entropy cut: `auto` (0.2 with `paper`, the default) or a number
+    /// (`label --precision-cut`; the paper's is 0).
+    #[arg(long, default_value = "auto", allow_hyphen_values = true, value_parser = super::precision_cut)]
+    pub precision_cut: super::PrecisionCut,
     /// Frames before each precision phase also labelled precision (`label --anticipate`; 0:
     /// the paper's labels).
     #[arg(long, default_value_t = 0, value_parser = |s: &str| super::usize_in(s, 0, 1000))]
@@ -213,8 +218,9 @@ impl Stages {
             estimator: self.estimator,
             entropy_dims: self.entropy_dims.clone(),
             bandwidth: self.bandwidth,
-            pool_chunks: self.pool_chunks,
+            pool_chunks: self.pool_chunks.resolve(self.estimator),
             rule: self.rule,
+            cut: self.precision_cut.resolve(self.rule),
             anticipation: self.anticipate,
             r_low: self.r_low,
             r_high: self.r_high,
@@ -338,6 +344,9 @@ pub fn run(args: Args) -> Result<()> {
     let out = &args.out;
     let st = &args.stages;
     crate::outdir::prepare(out, crate::outdir::Kind::Pipeline, &[])?;
+    let request = RunToml::from(&args);
+    same_request(out, &request)?;
+    crate::run::write_config(out, "run", &request)?;
     let demos = out.join("demos");
     let proxy = out.join("proxy");
     let label = out.join("label");
@@ -403,7 +412,6 @@ pub fn run(args: Args) -> Result<()> {
         "total_seconds": started.elapsed().as_secs_f64(),
     });
     write_json(&out.join("metrics.json"), &metrics)?;
-    crate::run::write_config(out, "run", &RunToml::from(&args))?;
     let table = table(&args, &origin, &ours, speedup, &plan);
     crate::report::write(out, &args.task, &table, &metrics, &plan)
         .context("writing report.html")?;
@@ -500,6 +508,8 @@ struct RunToml {
     #[serde(skip_serializing_if = "Option::is_none")]
     pool_chunks: Option<usize>,
     rule: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    precision_cut: Option<f64>,
     #[serde(skip_serializing_if = "crate::cells::is_zero_steps")]
     anticipate: usize,
     r_low: usize,
@@ -537,8 +547,9 @@ impl From<&Args> for RunToml {
             estimator: super::kebab_name(a.estimator),
             bandwidth: crate::cells::bandwidth_arg(a.bandwidth),
             entropy_dims: a.entropy_dims.arg(),
-            pool_chunks: a.pool_chunks,
+            pool_chunks: a.pool_chunks.resolve(a.estimator),
             rule: super::kebab_name(a.rule),
+            precision_cut: a.precision_cut.resolve(a.rule),
             anticipate: a.anticipate,
             r_low: a.r_low,
             r_high: a.r_high,
@@ -553,6 +564,39 @@ impl From<&Args> for RunToml {
             auto_rates: args.auto_rates,
         }
     }
+}
+
+/// A re-run into the same `--out` keeps every finished stage, which is right only when it asks
+/// for what the folder was started with (`config/run.toml`, written before the first stage):
+/// otherwise its table would mix two settings. Refuses the re-run, naming what differs.
+fn same_request(out: &Path, now: &RunToml) -> Result<()> {
+    let path = out.join("config/run.toml");
+    if !path.is_file() {
+        return Ok(());
+    }
+    let text = std::fs::read_to_string(&path).with_context(|| format!("{}", path.display()))?;
+    let before: toml::Table = toml::from_str(&text)
+        .with_context(|| format!("{}: not a run's settings", path.display()))?;
+    let now = toml::Value::try_from(now)?;
+    let now = now
+        .as_table()
+        .context("run settings serialise as a table")?;
+    let keys: std::collections::BTreeSet<&String> = before.keys().chain(now.keys()).collect();
+    let show = |v: Option<&toml::Value>| v.map_or("(unset)".to_string(), |v| v.to_string());
+    let differ: Vec<String> = keys
+        .into_iter()
+        .filter(|k| before.get(*k) != now.get(*k))
+        .map(|k| format!("{k}: {} → {}", show(before.get(k)), show(now.get(k))))
+        .collect();
+    if !differ.is_empty() {
+        bail!(
+            "{}: this folder holds a run with other settings ({}); its finished stages would be \
+             kept, so use another --out (or delete the folder)",
+            out.display(),
+            differ.join(", ")
+        );
+    }
+    Ok(())
 }
 
 /// Refuses flags that cannot work before any stage starts.

@@ -40,6 +40,11 @@ pub struct Args {
     /// Frames before each precision phase also labelled precision (0: the paper's labels).
     #[arg(long, default_value_t = 0, value_parser = |s: &str| super::usize_in(s, 0, 100000))]
     pub anticipate: usize,
+    /// The rule's z-entropy cut: a cluster is precision when its mean (`paper`) or any member
+    /// (`official-*`) of the cleaned, z-scored entropy lies below it (default: the rule's own,
+    /// 0, or 1 for `official-bigym`).
+    #[arg(long = "precision-cut", allow_hyphen_values = true, value_parser = super::z_cut)]
+    pub cut: Option<f64>,
     /// A dataset with ground-truth phases, to score the labels and draw the truth in the plots.
     #[arg(long)]
     pub truth: Option<PathBuf>,
@@ -66,6 +71,7 @@ pub fn run(args: Args) -> Result<()> {
         },
         rule: args.rule,
         anticipation: args.anticipate,
+        cut: args.cut,
     };
     let truth = match &args.truth {
         Some(p) => {
@@ -169,6 +175,8 @@ pub fn run(args: Args) -> Result<()> {
         seed: u64,
         #[serde(skip_serializing_if = "crate::cells::is_zero_steps")]
         anticipate: usize,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        precision_cut: Option<f64>,
     }
     write_config(
         &args.run,
@@ -182,6 +190,7 @@ pub fn run(args: Args) -> Result<()> {
             min_samples: args.min_samples,
             seed: args.seed,
             anticipate: args.anticipate,
+            precision_cut: args.cut,
         },
     )?;
     let frames: usize = segs.iter().map(|s| s.labels.len()).sum();
@@ -199,12 +208,13 @@ pub fn run(args: Args) -> Result<()> {
     super::record_metrics(
         &args.run,
         "segment",
-        serde_json::json!({"rule": rule, "anticipate": args.anticipate, "frames": frames, "precision_share": precision as f64 / frames.max(1) as f64, "precision_f1_vs_truth": mean_f1, "per_episode_f1": f1s, "entropy_auc_vs_truth": mean_auc}),
+        serde_json::json!({"rule": rule, "precision_cut": args.cut.unwrap_or(args.rule.default_cut()), "anticipate": args.anticipate, "frames": frames, "precision_share": precision as f64 / frames.max(1) as f64, "precision_f1_vs_truth": mean_f1, "per_episode_f1": f1s, "entropy_auc_vs_truth": mean_auc}),
     )?;
     print!(
-        "segment: {} episodes, precision share {:.1} % ({rule}{}{})",
+        "segment: {} episodes, precision share {:.1} % ({rule}{}{}{})",
         segs.len(),
         100.0 * precision as f64 / frames.max(1) as f64,
+        args.cut.map_or(String::new(), |z| format!(" below z {z}")),
         if use_if { ", isolation forest" } else { "" },
         if args.anticipate > 0 {
             format!(", {} frames ahead", args.anticipate)

@@ -284,7 +284,8 @@ pub struct EstimatorVariant {
 
 /// The estimators the study scores at N = `samples` and, if more were drawn, at N = `max`
 /// (named `…-n<max>`); with `arms` (the action dimensions without the grippers) also the
-/// `…-arms` variants that see only those. `centred-scott-arms` is `label`'s default today.
+/// `…-arms` variants that see only those. `centred-scott-arms-window10` is `label`'s default
+/// today (`--pool-chunks auto`).
 pub fn estimator_variants(
     samples: usize,
     max_samples: usize,
@@ -378,6 +379,9 @@ pub struct SegmentVariant {
     pub isolation_forest: bool,
     /// `label --anticipate`: frames before each precision phase also labelled precision.
     pub anticipation: usize,
+    /// `segment --cut`: the rule's z-entropy cut (None: the rule's own).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cut: Option<f64>,
 }
 
 /// The segmentations the study scores (`paper` is `label`'s default).
@@ -388,6 +392,11 @@ pub fn segment_variants() -> Vec<SegmentVariant> {
         min_cluster_size,
         isolation_forest,
         anticipation,
+        cut: None,
+    };
+    let cut = |name, z| SegmentVariant {
+        cut: Some(z),
+        ..v(name, PrecisionRule::Paper, 5, true, 0)
     };
     vec![
         v("paper", PrecisionRule::Paper, 5, true, 0),
@@ -400,6 +409,10 @@ pub fn segment_variants() -> Vec<SegmentVariant> {
         v("paper-ahead10", PrecisionRule::Paper, 5, true, 10),
         v("paper-ahead20", PrecisionRule::Paper, 5, true, 20),
         v("paper-ahead30", PrecisionRule::Paper, 5, true, 30),
+        // Insertion's labels mark too few frames (22 % against 32 %) while its curve ranks
+        // them well: clusters up to a little above the mean entropy also become precision.
+        cut("paper-cut0.2", 0.2),
+        cut("paper-cut0.4", 0.4),
     ]
 }
 
@@ -603,6 +616,7 @@ fn labels(args: LabelsArgs) -> Result<()> {
                             bandwidth: Bandwidth::Fixed(1.0),
                             entropy_dims: super::EntropyDims::All,
                             pool_chunks: None,
+                            cut: None,
                             anticipation: 0,
                             ..fst.labelling(seed, None)
                         },
@@ -762,6 +776,7 @@ fn score_cell(
                 },
                 rule: sv.rule,
                 anticipation: sv.anticipation,
+                cut: sv.cut,
             };
             let labels: Vec<Vec<Phase>> = crate::stages::segment_all(&curves, &sc)?
                 .into_iter()
