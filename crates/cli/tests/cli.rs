@@ -1316,8 +1316,24 @@ fn study_labels_tiny_scores_every_variant() {
     let study = read_json(&out.join("study.json"));
     let rows = study["rows"].as_array().unwrap();
     // 4 proxies × 1 checkpoint × 13 estimators (6 + 3 without the grippers at N = 3, 3 + 1
-    // at N = 5) × 8 segmentations.
-    assert_eq!(rows.len(), 4 * 13 * 8);
+    // at N = 5) × 10 segmentations.
+    assert_eq!(rows.len(), 4 * 13 * 10);
+    // A higher cut keeps every precision cluster of a lower one: the share never falls.
+    let share = |p: &serde_json::Value, e: &serde_json::Value, seg: &str| {
+        rows.iter()
+            .find(|r| r["proxy"] == *p && r["estimator"] == *e && r["segmentation"] == seg)
+            .and_then(|r| r["precision_share"].as_f64())
+            .unwrap()
+    };
+    for r in rows.iter().filter(|r| r["segmentation"] == "paper") {
+        let (p, e) = (&r["proxy"], &r["estimator"]);
+        let (s0, s2, s4) = (
+            share(p, e, "paper"),
+            share(p, e, "paper-cut0.2"),
+            share(p, e, "paper-cut0.4"),
+        );
+        assert!(s0 <= s2 && s2 <= s4, "{p} {e}: {s0} {s2} {s4}");
+    }
     for r in rows {
         let f1 = r["precision_f1"].as_f64().unwrap();
         let share = r["precision_share"].as_f64().unwrap();
@@ -1454,8 +1470,8 @@ fn study_labels_tiny_scores_every_variant() {
     dp_only[21] = "3";
     run_ok(&dp_only, &[("--assets", &assets), ("--out", &out)]);
     let merged = read_json(&seed_file);
-    // The ACT rows kept (13 estimators each), dp's re-scored at N = 3 (9); 8 segmentations.
-    assert_eq!(merged["rows"].as_array().unwrap().len(), (3 * 13 + 9) * 8);
+    // The ACT rows kept (13 estimators each), dp's re-scored at N = 3 (9); 10 segmentations.
+    assert_eq!(merged["rows"].as_array().unwrap().len(), (3 * 13 + 9) * 10);
     // The distinct values of `field` over the entries of list `list`.
     let values = |list: &str, field: &str| -> std::collections::BTreeSet<String> {
         merged[list]
