@@ -244,8 +244,8 @@ pub enum PrecisionCut {
 }
 
 /// `--precision-cut auto`'s cut for the `paper` rule: a cluster is precision when its mean
-/// cleaned z-entropy is below 0.2 (the paper: 0). On the selection seeds of both tasks it
-/// raised the labels' F1 on every seed (BENCHMARKS.md, the labels study).
+/// cleaned z-entropy is below 0.2 (the paper: 0). On the selection seeds it raised both
+/// tasks' mean F1, on five seeds of six (BENCHMARKS.md, the labels study).
 pub const DEFAULT_PAPER_CUT: f64 = 0.2;
 
 impl PrecisionCut {
