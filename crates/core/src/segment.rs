@@ -65,6 +65,11 @@ impl PrecisionRule {
             PrecisionRule::OfficialBigym => 1.0,
         }
     }
+
+    /// The cut in force: `cut` where one is set ([`SegmentConfig::cut`]), else the rule's own.
+    pub fn effective_cut(self, cut: Option<f64>) -> f64 {
+        cut.unwrap_or(self.default_cut())
+    }
 }
 
 /// Settings of the segmentation stage.
@@ -155,7 +160,7 @@ pub fn segment(entropy: &[f64], config: &SegmentConfig) -> Result<Segmentation, 
         .flat_map(|(&a, &b)| [a, b])
         .collect();
     let mut clusters = hdbscan(&points, 2, &config.hdbscan)?;
-    let cut = config.cut.unwrap_or(config.rule.default_cut());
+    let cut = config.rule.effective_cut(config.cut);
     let mut labels = apply_rule(&mut clusters, &z_entropy, config.rule, cut);
     anticipate(&mut labels, config.anticipation);
     Ok(Segmentation {

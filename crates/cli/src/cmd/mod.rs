@@ -261,7 +261,7 @@ impl PrecisionCut {
 
     /// The flag's text for a resolved cut (`precision_cut` parses it back).
     pub fn arg(cut: Option<f64>, rule: demospeedup_core::PrecisionRule) -> String {
-        cut.unwrap_or(rule.default_cut()).to_string()
+        rule.effective_cut(cut).to_string()
     }
 }
 

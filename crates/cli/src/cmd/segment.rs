@@ -208,7 +208,7 @@ pub fn run(args: Args) -> Result<()> {
     super::record_metrics(
         &args.run,
         "segment",
-        serde_json::json!({"rule": rule, "precision_cut": args.cut.unwrap_or(args.rule.default_cut()), "anticipate": args.anticipate, "frames": frames, "precision_share": precision as f64 / frames.max(1) as f64, "precision_f1_vs_truth": mean_f1, "per_episode_f1": f1s, "entropy_auc_vs_truth": mean_auc}),
+        serde_json::json!({"rule": rule, "precision_cut": args.rule.effective_cut(args.cut), "anticipate": args.anticipate, "frames": frames, "precision_share": precision as f64 / frames.max(1) as f64, "precision_f1_vs_truth": mean_f1, "per_episode_f1": f1s, "entropy_auc_vs_truth": mean_auc}),
     )?;
     print!(
         "segment: {} episodes, precision share {:.1} % ({rule}{}{}{})",

@@ -379,7 +379,7 @@ pub struct SegmentVariant {
     pub isolation_forest: bool,
     /// `label --anticipate`: frames before each precision phase also labelled precision.
     pub anticipation: usize,
-    /// `segment --cut`: the rule's z-entropy cut (None: the rule's own).
+    /// `segment --precision-cut`: the rule's z-entropy cut (None: the rule's own).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cut: Option<f64>,
 }
