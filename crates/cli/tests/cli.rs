@@ -1315,9 +1315,31 @@ fn study_labels_tiny_scores_every_variant() {
     run_ok(&tiny, &[("--assets", &assets), ("--out", &out)]);
     let study = read_json(&out.join("study.json"));
     let rows = study["rows"].as_array().unwrap();
-    // 4 proxies × 1 checkpoint × 13 estimators (6 + 3 without the grippers at N = 3, 3 + 1
+    // 4 proxies × 1 checkpoint × 16 estimators (6 + 5 without the grippers at N = 3, 3 + 2
     // at N = 5) × 10 segmentations.
-    assert_eq!(rows.len(), 4 * 13 * 10);
+    assert_eq!(rows.len(), 4 * 16 * 10);
+    // A pool window of 20 chunks is all K = 8 of them: the same curve, the same labels.
+    for r in rows
+        .iter()
+        .filter(|r| r["estimator"] == "centred-scott-arms")
+    {
+        let w20 = rows
+            .iter()
+            .find(|o| {
+                o["proxy"] == r["proxy"]
+                    && o["segmentation"] == r["segmentation"]
+                    && o["estimator"] == "centred-scott-arms-window20"
+            })
+            .unwrap();
+        for k in [
+            "auc",
+            "precision_f1",
+            "precision_share",
+            "best_threshold_f1",
+        ] {
+            assert_eq!(r[k], w20[k], "{k}: {r} vs {w20}");
+        }
+    }
     // A higher cut keeps every precision cluster of a lower one: the share never falls.
     let share = |p: &serde_json::Value, e: &serde_json::Value, seg: &str| {
         rows.iter()

@@ -349,21 +349,33 @@ pub fn estimator_variants(
                 n,
                 None,
             )),
-            with_arms(v(
-                "centred-scott-arms-window10",
+        ]);
+        // The pool window: 10 is the default; 5 and 20 bracket it (AUC peaks between one
+        // chunk, `chunk-spread`, and all K).
+        for w in [5, 10, 20] {
+            out.push(with_arms(v(
+                &format!("centred-scott-arms-window{w}"),
                 Estimator::Centred,
                 Bandwidth::Scott,
                 n,
-                Some(10),
-            )),
-        ]);
+                Some(w),
+            )));
+        }
         if max_samples > n {
+            let m = max_samples;
             out.push(with_arms(v(
-                &format!("centred-scott-arms-n{max_samples}"),
+                &format!("centred-scott-arms-n{m}"),
                 Estimator::Centred,
                 Bandwidth::Scott,
-                max_samples,
+                m,
                 None,
+            )));
+            out.push(with_arms(v(
+                &format!("centred-scott-arms-window10-n{m}"),
+                Estimator::Centred,
+                Bandwidth::Scott,
+                m,
+                Some(10),
             )));
         }
     }
