@@ -1492,8 +1492,8 @@ fn study_labels_tiny_scores_every_variant() {
     dp_only[21] = "3";
     run_ok(&dp_only, &[("--assets", &assets), ("--out", &out)]);
     let merged = read_json(&seed_file);
-    // The ACT rows kept (13 estimators each), dp's re-scored at N = 3 (9); 10 segmentations.
-    assert_eq!(merged["rows"].as_array().unwrap().len(), (3 * 13 + 9) * 10);
+    // The ACT rows kept (16 estimators each), dp's re-scored at N = 3 (11); 10 segmentations.
+    assert_eq!(merged["rows"].as_array().unwrap().len(), (3 * 16 + 11) * 10);
     // The distinct values of `field` over the entries of list `list`.
     let values = |list: &str, field: &str| -> std::collections::BTreeSet<String> {
         merged[list]

@@ -540,6 +540,15 @@ fn arguments_are_checked_where_they_are_parsed() {
             vec!["run", "--out", e, "--pool-chunks", "0"],
             "expected `auto`, `all` or a window",
         ),
+        // One bound for `--anticipate` on every command that takes it.
+        (
+            vec!["segment", "--run", e, "--anticipate", "100001"],
+            "0..=100000",
+        ),
+        (
+            vec!["compare", "--out", e, "--anticipate", "100001"],
+            "0..=100000",
+        ),
     ] {
         let o = run(&args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));

@@ -78,7 +78,7 @@ pub struct Args {
     pub precision_cut: super::PrecisionCut,
     /// Frames before each precision phase also labelled precision (`segment --anticipate`; 0:
     /// the paper's labels).
-    #[arg(long, default_value_t = 0, value_parser = |s: &str| super::usize_in(s, 0, 100000))]
+    #[arg(long, default_value_t = 0, value_parser = super::anticipate)]
     pub anticipate: usize,
     #[command(flatten)]
     pub plan: super::plan::Options,

@@ -73,6 +73,12 @@ pub fn usize_in(text: &str, lo: usize, hi: usize) -> Result<usize, String> {
         .ok_or_else(|| format!("expected an integer in {lo}..={hi}, found `{text}`"))
 }
 
+/// `--anticipate` of `segment`, `label`, `run` and `compare`: one bound for all four, so a
+/// value one accepts is never refused by another.
+pub fn anticipate(text: &str) -> Result<usize, String> {
+    usize_in(text, 0, 100_000)
+}
+
 /// A number flag that must satisfy `ok`; `expected` says what in the message.
 fn number_where(text: &str, ok: impl Fn(f64) -> bool, expected: &str) -> Result<f64, String> {
     text.parse::<f64>()

@@ -117,7 +117,7 @@ pub struct Stages {
     pub precision_cut: super::PrecisionCut,
     /// Frames before each precision phase also labelled precision (`label --anticipate`; 0:
     /// the paper's labels).
-    #[arg(long, default_value_t = 0, value_parser = |s: &str| super::usize_in(s, 0, 1000))]
+    #[arg(long, default_value_t = 0, value_parser = super::anticipate)]
     pub anticipate: usize,
     /// Stride in precision phases (1–20).
     #[arg(long, default_value_t = 2, value_parser = |s: &str| super::usize_in(s, 1, super::MAX_STRIDE))]

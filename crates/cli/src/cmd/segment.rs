@@ -38,7 +38,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Frames before each precision phase also labelled precision (0: the paper's labels).
-    #[arg(long, default_value_t = 0, value_parser = |s: &str| super::usize_in(s, 0, 100000))]
+    #[arg(long, default_value_t = 0, value_parser = super::anticipate)]
     pub anticipate: usize,
     /// The rule's z-entropy cut: a cluster is precision when its mean (`paper`) or any member
     /// (`official-*`) of the cleaned, z-scored entropy lies below it (default: the rule's own,
