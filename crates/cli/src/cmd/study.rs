@@ -987,7 +987,18 @@ pub fn markdown(task: &str, setting: &str, seeds: &[u64], rows: &[Row]) -> Strin
         }
     }
     for e in estimators {
-        md += &format!("| {e} |");
+        // An estimator added to some seeds only: say over how many its means are.
+        let n = rows
+            .iter()
+            .filter(|r| {
+                r.proxy == p0 && r.checkpoint == c0 && r.estimator == e && r.segmentation == "paper"
+            })
+            .count();
+        if n < seeds.len() {
+            md += &format!("| {e} ({n} of {} seeds) |", seeds.len());
+        } else {
+            md += &format!("| {e} |");
+        }
         for s in &segs {
             let sel: Vec<&Row> = rows
                 .iter()
@@ -1029,6 +1040,36 @@ mod tests {
             setting_dir(Benchmark::Standard, Heading::World),
             "standard-world"
         );
+    }
+
+    #[test]
+    fn a_variant_scored_on_some_seeds_says_over_how_many_its_means_are() {
+        let row = |seed, estimator: &str, f1| Row {
+            seed,
+            proxy: "default".into(),
+            checkpoint: "best".into(),
+            estimator: estimator.into(),
+            segmentation: "paper".into(),
+            precision_f1: f1,
+            auc: Some(0.8),
+            best_threshold_f1: Some(0.7),
+            precision_share: 0.3,
+            true_share: 0.3,
+            planned_speedup: 3.0,
+            proxy_kl: None,
+            sample_spread: 0.01,
+            bandwidth: 1.0,
+        };
+        let rows = [row(100, "a", 0.5), row(101, "a", 0.7), row(100, "b", 0.4)];
+        let md = markdown("insertion", "x", &[100, 101], &rows);
+        // Both tables: `a` over both seeds (F1 0.6), `b` marked as one seed's.
+        assert!(
+            md.contains("| default | best | a | 0.800 | 0.600 |"),
+            "{md}"
+        );
+        assert!(md.contains("| default (1 of 2 seeds) | best | b |"), "{md}");
+        assert!(md.contains("| a | 0.600 (0.30) |"), "{md}");
+        assert!(md.contains("| b (1 of 2 seeds) | 0.400 (0.30) |"), "{md}");
     }
 
     fn stages(argv: &[&str]) -> Stages {
