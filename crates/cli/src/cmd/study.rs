@@ -925,6 +925,14 @@ pub fn markdown(task: &str, setting: &str, seeds: &[u64], rows: &[Row]) -> Strin
         setting,
         seeds.join(", ")
     );
+    // A name whose means cover only `n` of the seeds (a variant added to some seeds only) says so.
+    let of_seeds = |name: &str, n: usize| {
+        if n < seeds.len() {
+            format!("{name} ({n} of {} seeds)", seeds.len())
+        } else {
+            name.to_string()
+        }
+    };
     let mut keys: Vec<(String, String, String)> = Vec::new();
     for r in rows {
         let k = (r.proxy.clone(), r.checkpoint.clone(), r.estimator.clone());
@@ -947,12 +955,7 @@ pub fn markdown(task: &str, setting: &str, seeds: &[u64], rows: &[Row]) -> Strin
             }
             v => fmt(v, 3),
         };
-        // A proxy added to some seeds only: say over how many its means are.
-        let proxy = if sel.len() < seeds.len() {
-            format!("{p} ({} of {} seeds)", sel.len(), seeds.len())
-        } else {
-            p.clone()
-        };
+        let proxy = of_seeds(p, sel.len());
         md += &format!(
             "| {proxy} | {c} | {e} | {} | {} | {best} | {} ({}) | {}× | {} | {} |\n",
             fmt(mean(&sel, |r| r.auc), 3),
@@ -987,18 +990,13 @@ pub fn markdown(task: &str, setting: &str, seeds: &[u64], rows: &[Row]) -> Strin
         }
     }
     for e in estimators {
-        // An estimator added to some seeds only: say over how many its means are.
         let n = rows
             .iter()
             .filter(|r| {
                 r.proxy == p0 && r.checkpoint == c0 && r.estimator == e && r.segmentation == "paper"
             })
             .count();
-        if n < seeds.len() {
-            md += &format!("| {e} ({n} of {} seeds) |", seeds.len());
-        } else {
-            md += &format!("| {e} |");
-        }
+        md += &format!("| {} |", of_seeds(e, n));
         for s in &segs {
             let sel: Vec<&Row> = rows
                 .iter()
