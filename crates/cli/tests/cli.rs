@@ -1523,6 +1523,61 @@ fn study_labels_tiny_scores_every_variant() {
         .as_str()
         .unwrap()
         .contains("--proxies dp "));
+    // `--install` merges the seed file into a results tree: a first install copies it; a row
+    // that differs there is refused with nothing written; the earlier file's other rows stay.
+    let repo = tmp.path().join("repo");
+    let installed = repo.join("servo-lag/transfer_cube/seed7.json");
+    let install = [
+        ("--assets", assets.as_path()),
+        ("--out", &out),
+        ("--install", &repo),
+    ];
+    run_ok(&dp_only, &install);
+    let first = read_json(&installed);
+    assert_eq!(first["rows"], merged["rows"]);
+    assert!(
+        first["note"]
+            .as_str()
+            .unwrap()
+            .ends_with(": no earlier file"),
+        "{first}"
+    );
+    let mut extra = first["rows"][0].clone();
+    extra["checkpoint"] = "best".into();
+    let mut earlier = first.clone();
+    earlier["commit"] = "0123abc".into();
+    earlier["rows"].as_array_mut().unwrap().push(extra.clone());
+    let mut tampered = earlier.clone();
+    tampered["rows"][3]["precision_f1"] = 0.123.into();
+    std::fs::write(&installed, tampered.to_string()).unwrap();
+    let err = run_err(&dp_only, &install);
+    assert!(
+        err.contains(&installed.display().to_string())
+            && err.contains("field `precision_f1` (0.123 there")
+            && err.contains("bit for bit"),
+        "{err}"
+    );
+    assert_eq!(read_json(&installed), tampered, "nothing written");
+    std::fs::write(&installed, earlier.to_string()).unwrap();
+    run_ok(&dp_only, &install);
+    let after = read_json(&installed);
+    let rows = after["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), merged["rows"].as_array().unwrap().len() + 1);
+    assert_eq!(rows.last(), Some(&extra));
+    let note = after["note"].as_str().unwrap();
+    assert!(
+        note.ends_with(&format!(
+            ": {} rows shared with the earlier file (commit 0123abc) reproduced bit for bit, 1 of its rows kept",
+            rows.len() - 1
+        )),
+        "{note}"
+    );
+    assert!(after["earlier"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|e| e["commit"] == "0123abc"));
+
     // The report says over how many seeds a proxy's means are.
     let one_seed = tmp.path().join("report/servo-lag/transfer_cube");
     std::fs::create_dir_all(&one_seed).unwrap();

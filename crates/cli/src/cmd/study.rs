@@ -101,6 +101,12 @@ pub struct LabelsArgs {
     /// in this file.
     #[arg(long, requires = "report")]
     pub update: Option<PathBuf>,
+    /// After the run, merge each seed's result file into this tree (the repository's
+    /// `results/study/labels`): every row it shares with a file already there must be equal bit
+    /// for bit, that file's other rows are kept, and its commit, command and note go to
+    /// `earlier`. Nothing is written unless every seed merges.
+    #[arg(long, conflicts_with = "report")]
+    pub install: Option<PathBuf>,
     #[command(flatten)]
     pub stages: Stages,
 }
@@ -658,7 +664,122 @@ fn labels(args: LabelsArgs) -> Result<()> {
         rows.extend(seed_rows);
     }
     print!("{}", write_tables(&args, &rows)?);
+    if let Some(dir) = &args.install {
+        install(&args, dir)?;
+    }
     Ok(())
+}
+
+/// `--install DIR`: each seed's file of this study merged into DIR's (see `LabelsArgs::install`).
+fn install(args: &LabelsArgs, dir: &Path) -> Result<()> {
+    let setting = setting_dir(args.stages.benchmark, args.stages.heading);
+    let mut merged = Vec::new();
+    for seed in &args.seeds {
+        let name = format!("seed{seed}.json");
+        let src = seed_results_dir(args).join(&name);
+        let dst = dir.join(&setting).join(args.task.name()).join(&name);
+        let mut file: Value = read_json(&src)?;
+        let summary = match dst.exists() {
+            true => install_into(&mut file, &read_json(&dst)?, &dst)?,
+            false => "no earlier file".to_string(),
+        };
+        file["note"] = Value::from(format!(
+            "installed by `study labels --install` from {}: {summary}",
+            args.out.display()
+        ));
+        merged.push((dst, file, summary));
+    }
+    for (dst, file, summary) in merged {
+        write_json(&dst, &file)?;
+        println!("study: installed {} ({summary})", dst.display());
+    }
+    Ok(())
+}
+
+/// Merges the earlier file `old` (at `path`) into `file`: the rows both hold must be equal bit
+/// for bit; `old`'s other rows are kept. Returns what the note says about it.
+fn install_into(file: &mut Value, old: &Value, path: &Path) -> Result<String> {
+    let key = |r: &Value| {
+        ["proxy", "checkpoint", "estimator", "segmentation"]
+            .map(|k| r[k].as_str().unwrap_or_default().to_string())
+    };
+    let rows = file["rows"].as_array().cloned().unwrap_or_default();
+    let mut shared = 0;
+    for old_row in old["rows"].as_array().into_iter().flatten() {
+        let Some(new_row) = rows.iter().find(|r| key(r) == key(old_row)) else {
+            continue;
+        };
+        shared += 1;
+        if new_row != old_row {
+            let fields = old_row.as_object().into_iter().flatten();
+            let field = fields
+                .filter(|(k, v)| new_row.get(k.as_str()) != Some(v))
+                .map(|(k, _)| k.as_str())
+                .next()
+                .unwrap_or("rows");
+            bail!(
+                "{}: row {} differs in field `{field}` ({} there, {} now): expected every row \
+                 both files hold to reproduce bit for bit (remove the file to replace it)",
+                path.display(),
+                key(old_row).join(" · "),
+                old_row[field],
+                new_row[field]
+            );
+        }
+    }
+    let keys: Vec<_> = rows.iter().map(key).collect();
+    let kept = keep_earlier(file, old, path, |r| {
+        let k = [&r.proxy, &r.checkpoint, &r.estimator, &r.segmentation].map(String::clone);
+        keys.contains(&k)
+    })?;
+    Ok(format!(
+        "{shared} rows shared with the earlier file (commit {}) reproduced bit for bit, {kept} of its rows kept",
+        old["commit"].as_str().unwrap_or("unknown")
+    ))
+}
+
+/// Keeps in `file` (after its own rows) the rows of the earlier seed file `old` (at `path`)
+/// that `replaced` does not match, with the estimators they use, and records `old`'s commit,
+/// command and note under `earlier`. Returns how many rows were kept.
+fn keep_earlier(
+    file: &mut Value,
+    old: &Value,
+    path: &Path,
+    replaced: impl Fn(&Row) -> bool,
+) -> Result<usize> {
+    let old_rows: Vec<Row> = serde_json::from_value(old["rows"].clone())
+        .with_context(|| format!("{}: field `rows`", path.display()))?;
+    let kept: Vec<Row> = old_rows.into_iter().filter(|r| !replaced(r)).collect();
+    if kept.is_empty() {
+        return Ok(0);
+    }
+    let mut estimators = file["estimators"].as_array().cloned().unwrap_or_default();
+    // The kept rows' estimators stay described (an earlier run may have drawn more N).
+    for e in old["estimators"].as_array().cloned().unwrap_or_default() {
+        if !estimators.iter().any(|x| x["name"] == e["name"]) {
+            estimators.push(e);
+        }
+    }
+    let mut earlier = file["earlier"].as_array().cloned().unwrap_or_default();
+    let mut this = serde_json::json!({"commit": old["commit"], "command": old["command"]});
+    if let Some(note) = old.get("note") {
+        this["note"] = note.clone();
+    }
+    let runs = old["earlier"].as_array().cloned().unwrap_or_default();
+    for r in runs.into_iter().chain([this]) {
+        let current = r["commit"] == file["commit"] && r["command"] == file["command"];
+        if !current && !earlier.contains(&r) {
+            earlier.push(r);
+        }
+    }
+    let mut rows = file["rows"].as_array().cloned().unwrap_or_default();
+    rows.extend(kept.iter().map(|r| serde_json::json!(r)));
+    file["rows"] = Value::from(rows);
+    file["estimators"] = Value::from(estimators);
+    if !earlier.is_empty() {
+        file["earlier"] = Value::from(earlier);
+    }
+    Ok(kept.len())
 }
 
 /// Refuses rendered demonstrations whose actions or phases differ from the plain recording's.
@@ -847,62 +968,39 @@ fn write_seed_results(
     rows: &[Row],
     arms: Option<&[usize]>,
 ) -> Result<()> {
-    let dir = args
-        .out
-        .join("results")
-        .join(setting_dir(args.stages.benchmark, args.stages.heading))
-        .join(args.task.name());
+    let dir = seed_results_dir(args);
     std::fs::create_dir_all(&dir)?;
     let path = dir.join(format!("seed{seed}.json"));
-    let commit = env!("DEMOSPEEDUP_COMMIT");
     let heading = match args.stages.heading {
         Heading::World => " --heading world",
         Heading::Face => "",
     };
     let command = format!("demospeedup study labels --task {} --seeds {seed} --proxies {} --checkpoints {} --proxy-steps {} --samples {} --max-samples {}{heading}", args.task.name(), args.proxies.join(","), args.checkpoints.join(","), args.stages.proxy_steps, args.stages.samples, args.max_samples);
-    let mut kept: Vec<Row> = Vec::new();
-    let mut earlier: Vec<Value> = Vec::new();
-    let mut estimators: Vec<Value> =
-        estimator_variants(args.stages.samples, args.max_samples, arms)
-            .iter()
-            .map(|v| serde_json::json!(v))
-            .collect();
-    if path.exists() {
-        let old: Value = read_json(&path)?;
-        let old_rows: Vec<Row> = serde_json::from_value(old["rows"].clone())
-            .with_context(|| format!("{}: field `rows`", path.display()))?;
-        kept.extend(old_rows.into_iter().filter(|r| {
-            !(args.proxies.contains(&r.proxy) && args.checkpoints.contains(&r.checkpoint))
-        }));
-        if !kept.is_empty() {
-            // The kept rows' estimators stay described (an earlier run may have drawn more N).
-            for e in old["estimators"].as_array().cloned().unwrap_or_default() {
-                if !estimators.iter().any(|x| x["name"] == e["name"]) {
-                    estimators.push(e);
-                }
-            }
-            let runs = old["earlier"].as_array().cloned().unwrap_or_default();
-            let this = serde_json::json!({"commit": old["commit"], "command": old["command"]});
-            for r in runs.into_iter().chain([this]) {
-                let current = r["commit"] == commit && r["command"] == command.as_str();
-                if !current && !earlier.contains(&r) {
-                    earlier.push(r);
-                }
-            }
-        }
-    }
-    kept.extend(rows.iter().cloned());
+    let estimators: Vec<Value> = estimator_variants(args.stages.samples, args.max_samples, arms)
+        .iter()
+        .map(|v| serde_json::json!(v))
+        .collect();
     let mut file = serde_json::json!({
-        "commit": commit,
+        "commit": env!("DEMOSPEEDUP_COMMIT"),
         "command": command,
         "estimators": estimators,
         "segmentations": segment_variants(),
-        "rows": kept,
+        "rows": rows,
     });
-    if !earlier.is_empty() {
-        file["earlier"] = Value::from(earlier);
+    if path.exists() {
+        keep_earlier(&mut file, &read_json(&path)?, &path, |r| {
+            args.proxies.contains(&r.proxy) && args.checkpoints.contains(&r.checkpoint)
+        })?;
     }
     write_json(&path, &file)
+}
+
+/// `OUT/results/<setting>/<task>`: where the study writes its seed files.
+fn seed_results_dir(args: &LabelsArgs) -> PathBuf {
+    args.out
+        .join("results")
+        .join(setting_dir(args.stages.benchmark, args.stages.heading))
+        .join(args.task.name())
 }
 
 /// Mean of a field over seeds, for one variant.
