@@ -703,10 +703,16 @@ fn install_into(file: &mut Value, old: &Value, path: &Path) -> Result<String> {
         ["proxy", "checkpoint", "estimator", "segmentation"]
             .map(|k| r[k].as_str().unwrap_or_default().to_string())
     };
-    let rows = file["rows"].as_array().cloned().unwrap_or_default();
+    // The new rows by key, once: both the bit-for-bit check and what `keep_earlier` keeps.
+    let rows: std::collections::HashMap<[String; 4], Value> = file["rows"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .map(|r| (key(r), r.clone()))
+        .collect();
     let mut shared = 0;
     for old_row in old["rows"].as_array().into_iter().flatten() {
-        let Some(new_row) = rows.iter().find(|r| key(r) == key(old_row)) else {
+        let Some(new_row) = rows.get(&key(old_row)) else {
             continue;
         };
         shared += 1;
@@ -727,10 +733,9 @@ fn install_into(file: &mut Value, old: &Value, path: &Path) -> Result<String> {
             );
         }
     }
-    let keys: Vec<_> = rows.iter().map(key).collect();
     let kept = keep_earlier(file, old, path, |r| {
         let k = [&r.proxy, &r.checkpoint, &r.estimator, &r.segmentation].map(String::clone);
-        keys.contains(&k)
+        rows.contains_key(&k)
     })?;
     Ok(format!(
         "{shared} rows shared with the earlier file (commit {}) reproduced bit for bit, {kept} of its rows kept",
