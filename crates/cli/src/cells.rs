@@ -78,6 +78,11 @@ fn is_world(h: &Heading) -> bool {
     *h == Heading::World
 }
 
+/// Serde's test for a min_cluster_size left out of a request or a file at the paper's 5.
+pub fn is_paper_min_cluster_size(v: &usize) -> bool {
+    *v == crate::cmd::PAPER_MIN_CLUSTER_SIZE
+}
+
 /// Serde's test for settings left out of a request or a file at 1.
 pub fn is_one(v: &usize) -> bool {
     *v == 1
@@ -338,6 +343,10 @@ pub struct Labelling {
     /// rule's own cut, what every cell before the option used).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cut: Option<f64>,
+    /// `label --min-cluster-size` resolved for the estimator (not part of the name at the
+    /// paper's 5, what every cell before the option used).
+    #[serde(skip_serializing_if = "is_paper_min_cluster_size")]
+    pub min_cluster_size: usize,
     /// `label --anticipate` (not part of the name at 0, the paper's labels).
     #[serde(skip_serializing_if = "is_zero_steps")]
     pub anticipation: usize,
@@ -462,6 +471,8 @@ impl Label {
             kebab_name(l.rule),
             "--precision-cut".into(),
             crate::cmd::PrecisionCut::arg(l.cut, l.rule),
+            "--min-cluster-size".into(),
+            l.min_cluster_size.to_string(),
             "--anticipate".into(),
             l.anticipation.to_string(),
             "--r-low".into(),

@@ -463,9 +463,7 @@ fn act_train_label_eval_and_run_are_deterministic() {
         let mut args = vec![
             "entropy",
             "--estimator",
-            "centred",
-            "--bandwidth",
-            "scott",
+            "relative",
             "--entropy-dims",
             "0-5,7-12",
         ];
@@ -491,7 +489,10 @@ fn act_train_label_eval_and_run_are_deterministic() {
     assert_eq!(again["bandwidth"], entropy["bandwidth"]);
     same_curves(&again, &entropy);
     // The default pools the chunks of the last 10 frames (`--pool-chunks auto` with
-    // `centred`), recorded as such; with this proxy's K = 10 that is all of them, as above.
+    // `relative`), recorded as such; with this proxy's K = 10 that is all of them, as above.
+    // It uses no kernel, so no dataset-wide bandwidth is resolved.
+    assert_eq!(entropy["estimator"], "relative");
+    assert_eq!(entropy["bandwidth"], 1.0);
     let default_config = std::fs::read_to_string(label.join("config/label.toml")).unwrap();
     assert!(
         default_config.contains("pool_chunks = 10"),
@@ -1386,6 +1387,8 @@ fn study_labels_tiny_scores_every_variant() {
         "official",
         "centred-scott-arms",
         "centred-scott-arms-n5",
+        "relative-arms-window10",
+        "relative-arms-window10-n5",
     ] {
         assert!(names.contains(n), "{names:?}");
     }
@@ -1937,6 +1940,8 @@ fn label_shards_merge_to_the_unsharded_files_byte_for_byte() {
                     "label",
                     "--samples",
                     "3",
+                    "--estimator",
+                    "centred",
                     "--bandwidth",
                     bandwidth,
                     "--proxy",

@@ -23,6 +23,15 @@
 //! - [`Estimator::ChunkSpread`]: the Gaussian entropy of the N samples of the chunk predicted
 //!   at t alone, averaged over its K·A values: `(1/KA) Σ_{k,a} ½ ln(2πe σ²_{k,a})`, σ² the
 //!   population variance over the N samples. No kernel, no pool, no bandwidth.
+//! - [`Estimator::Relative`]: the spread of `Centred`'s pool in units of the proxy's own
+//!   predicted motion, per dimension: `(1/A) Σ_a [½ ln(2πe σ²_a) − ln(v_a + s_a)]`, σ²_a the
+//!   variance of the centred pool, v_a = |x̄_{t,H} − x̄_{t,0}| / H the speed of chunk t's mean
+//!   over its first H = [`SPEED_HORIZON`] steps, and s_a the median of v_a over the episode (a
+//!   floor, so a still arm does not divide by zero). σ / v is how many control steps of timing
+//!   the samples disagree by: a latent that encodes *when* (the demonstrator's varying pace)
+//!   spreads the samples in proportion to the speed, so the raw spread is high wherever the arm
+//!   moves fast, precision or not; in step units a consistent precision phase reads low even
+//!   while it moves. No kernel, no bandwidth; scale-free in the action units.
 //!
 //! `Paper` is the resubstitution estimate of the differential entropy that Eq. 2 stands for; it is
 //! computed in log space (`ln S_i − ln M − (A/2) ln(2πh²)`), so tight clusters cannot underflow.
@@ -221,14 +230,7 @@ impl ChunkSamples {
 
     /// The proxy's sampling spread: the median over frames of [`Self::frame_spread`].
     pub fn sample_spread(&self) -> f64 {
-        let mut per_frame = self.frame_spread();
-        per_frame.sort_by(f64::total_cmp);
-        let m = per_frame.len();
-        if m % 2 == 1 {
-            per_frame[m / 2]
-        } else {
-            0.5 * (per_frame[m / 2 - 1] + per_frame[m / 2])
-        }
+        median_of(&mut self.frame_spread())
     }
 }
 
@@ -246,6 +248,8 @@ pub enum Estimator {
     Centred,
     /// Gaussian entropy of the N samples of the chunk predicted at t (no pooling, no kernel).
     ChunkSpread,
+    /// Gaussian entropy of `Centred`'s pool in units of the predicted speed (module docs).
+    Relative,
 }
 
 impl Estimator {
@@ -258,6 +262,15 @@ impl Estimator {
 /// Per-dimension variance floor of [`Estimator::ChunkSpread`] (normalised units²), so that N
 /// identical samples give a finite, minimal entropy.
 pub const SPREAD_FLOOR: f64 = 1e-12;
+
+/// Steps of chunk t over which [`Estimator::Relative`] measures the predicted speed (at most
+/// K − 1): long enough to average out one step's jitter, short enough to stay local (1, 5 and
+/// 10 were compared on the selection seeds; BENCHMARKS.md, the labels study).
+pub const SPEED_HORIZON: usize = 5;
+
+/// Speed floor of [`Estimator::Relative`] (normalised units per step) for a dimension that never
+/// moves in the episode.
+pub const SPEED_FLOOR: f64 = 1e-6;
 
 /// Kernel bandwidth h in normalised action units.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -398,6 +411,9 @@ pub fn entropy_curve(
         None => samples.chunk,
     };
     let estimator = config.estimator;
+    if estimator == Estimator::Relative {
+        return relative_curve(samples, window);
+    }
     if estimator == Estimator::ChunkSpread {
         if samples.samples < 2 {
             return Err(CoreError::Config(format!(
@@ -456,9 +472,13 @@ pub fn pool_entropy(
             points.len()
         )));
     }
-    if matches!(estimator, Estimator::Centred | Estimator::ChunkSpread) {
+    if matches!(
+        estimator,
+        Estimator::Centred | Estimator::ChunkSpread | Estimator::Relative
+    ) {
         return Err(CoreError::Config(
-            "centred and chunk-spread need the chunks a pool comes from: use entropy_curve".into(),
+            "centred, chunk-spread and relative need the chunks a pool comes from: use entropy_curve"
+                .into(),
         ));
     }
     let h = match estimator {
@@ -489,7 +509,73 @@ fn entropy_from_sums(sums: &[f64], a: usize, h: f64, estimator: Estimator) -> f6
                 })
                 .sum::<f64>()
         }
-        Estimator::ChunkSpread => unreachable!("chunk-spread uses no kernel sums"),
+        Estimator::ChunkSpread | Estimator::Relative => {
+            unreachable!("chunk-spread and relative use no kernel sums")
+        }
+    }
+}
+
+/// [`Estimator::Relative`] over the chunks drawn at the last `window` frames.
+fn relative_curve(samples: &ChunkSamples, window: usize) -> Result<Vec<f64>, CoreError> {
+    let (n, k, a) = (samples.samples, samples.chunk, samples.action_dim);
+    if n < 2 || k < 2 {
+        return Err(CoreError::Config(format!(
+            "the relative estimator needs N ≥ 2 samples per frame and chunks of K ≥ 2 actions, found N = {n}, K = {k}"
+        )));
+    }
+    let horizon = SPEED_HORIZON.min(k - 1);
+    let mean = |j: usize, kk: usize, d: usize| {
+        (0..n)
+            .map(|s| samples.action(j, s, kk)[d] as f64)
+            .sum::<f64>()
+            / n as f64
+    };
+    let speed: Vec<f64> = (0..samples.frames)
+        .flat_map(|t| {
+            (0..a).map(move |d| (mean(t, horizon, d) - mean(t, 0, d)).abs() / horizon as f64)
+        })
+        .collect();
+    let floor: Vec<f64> = (0..a)
+        .map(|d| {
+            let mut v: Vec<f64> = speed.iter().skip(d).step_by(a).copied().collect();
+            median_of(&mut v) + SPEED_FLOOR
+        })
+        .collect();
+    let c = 0.5 * (2.0 * std::f64::consts::PI * std::f64::consts::E).ln();
+    Ok((0..samples.frames)
+        .into_par_iter()
+        .map(|t| {
+            let j0 = (t + 1).saturating_sub(window);
+            let count = (n * (t + 1 - j0)) as f64;
+            let total: f64 = (0..a)
+                .map(|d| {
+                    let sq: f64 = (j0..=t)
+                        .map(|j| {
+                            let m = mean(j, t - j, d);
+                            (0..n)
+                                .map(|s| (samples.action(j, s, t - j)[d] as f64 - m).powi(2))
+                                .sum::<f64>()
+                        })
+                        .sum();
+                    0.5 * (sq / count + SPREAD_FLOOR).ln() - (speed[t * a + d] + floor[d]).ln()
+                })
+                .sum();
+            c + total / a as f64
+        })
+        .collect())
+}
+
+/// The median of `v` (reordered); 0 for an empty slice.
+fn median_of(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(f64::total_cmp);
+    let m = v.len();
+    if m % 2 == 1 {
+        v[m / 2]
+    } else {
+        0.5 * (v[m / 2 - 1] + v[m / 2])
     }
 }
 
@@ -874,6 +960,66 @@ mod tests {
                 "{est:?}: {max_precision} !< {min_casual}"
             );
         }
+    }
+
+    #[test]
+    fn relative_by_hand() {
+        // T = 2, N = 2, K = 2, A = 1: x[t][n] = [x(t + 0), x(t + 1)].
+        let data = vec![0.0, 1.0, 2.0, 3.0, 1.0, 1.0, 1.0, 5.0];
+        let cs = ChunkSamples::new(data, 2, 2, 2, 1).unwrap();
+        // Speed (H = min(5, K − 1) = 1): chunk 0's mean goes 1 → 2, chunk 1's 1 → 3; median 1.5.
+        // Frame 0 pools chunk 0's element 0 (0, 2: variance 1); frame 1 chunk 0's element 1
+        // (1, 3) and chunk 1's element 0 (1, 1): variance (1 + 1 + 0 + 0) / 4 = 0.5.
+        let c = 0.5 * (2.0 * std::f64::consts::PI * std::f64::consts::E).ln();
+        let f = 1.5 + SPEED_FLOOR;
+        let want = [
+            c + 0.5 * (1.0 + SPREAD_FLOOR).ln() - (1.0 + f).ln(),
+            c + 0.5 * (0.5 + SPREAD_FLOOR).ln() - (2.0 + f).ln(),
+        ];
+        let cfg = EntropyConfig::new(Estimator::Relative, f64::NAN);
+        let got = entropy_curve(&cs, &cfg).unwrap();
+        for (g, w) in got.iter().zip(want) {
+            assert!((g - w).abs() < 1e-12, "{got:?} vs {want:?}");
+        }
+        // A window of one chunk: frame 1 sees only chunk 1's two equal samples.
+        let one = EntropyConfig {
+            pool_chunks: Some(1),
+            ..cfg
+        };
+        let got = entropy_curve(&cs, &one).unwrap();
+        let w1 = c + 0.5 * SPREAD_FLOOR.ln() - (2.0 + f).ln();
+        assert!((got[1] - w1).abs() < 1e-9, "{got:?}");
+        assert!((got[0] - want[0]).abs() < 1e-12);
+        // K = 1 has no speed to measure.
+        let flat = ChunkSamples::new(vec![0.0, 1.0], 1, 2, 1, 1).unwrap();
+        let err = entropy_curve(&flat, &cfg).unwrap_err().to_string();
+        assert!(err.contains("K ≥ 2"), "{err}");
+    }
+
+    #[test]
+    fn relative_is_scale_free() {
+        // Spread and speed scale together, so scaling every action (a change of units) and
+        // shifting it leave the estimate unchanged, up to the floors.
+        let (t, n, k, a) = (12, 4, 6, 3);
+        let pts = lcg_points(t * n * k, a, 1.0, 7);
+        let cs = ChunkSamples::new(pts.clone(), t, n, k, a).unwrap();
+        let scaled: Vec<f32> = pts.iter().map(|v| 8.0 * v + 3.0).collect();
+        let cs8 = ChunkSamples::new(scaled, t, n, k, a).unwrap();
+        let cfg = EntropyConfig {
+            pool_chunks: Some(4),
+            ..EntropyConfig::new(Estimator::Relative, 1.0)
+        };
+        let (h, h8) = (
+            entropy_curve(&cs, &cfg).unwrap(),
+            entropy_curve(&cs8, &cfg).unwrap(),
+        );
+        for (x, y) in h.iter().zip(&h8) {
+            assert!((x - y).abs() < 1e-4, "{x} vs {y}");
+        }
+        // Whereas the spread alone moves by ln 8.
+        let cfg = EntropyConfig::new(Estimator::ChunkSpread, 1.0);
+        let d = entropy_curve(&cs8, &cfg).unwrap()[0] - entropy_curve(&cs, &cfg).unwrap()[0];
+        assert!((d - 8f64.ln()).abs() < 1e-4, "{d}");
     }
 
     #[test]

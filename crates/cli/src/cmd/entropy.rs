@@ -18,8 +18,9 @@ pub struct Args {
     pub out: PathBuf,
     /// `paper` (normalised KDE, resubstitution entropy), `official` (the released code),
     /// `centred` (the KDE of each chunk's samples centred on their mean), `chunk-spread` (the
-    /// Gaussian entropy of the chunk predicted at t alone) or `paper-literal` (Eq. 2 as printed;
-    /// inverted, for experiments).
+    /// Gaussian entropy of the chunk predicted at t alone), `relative` (the centred spread in
+    /// units of the proxy's predicted speed: steps of timing) or `paper-literal` (Eq. 2 as
+    /// printed; inverted, for experiments).
     #[arg(long, default_value = "paper", value_parser = |s: &str| super::parse_kebab::<Estimator>(s, &super::ESTIMATORS))]
     pub estimator: Estimator,
     /// Kernel bandwidth h: a number, or `scott` / `silverman` (computed once for the dataset).

@@ -39,13 +39,16 @@ pub struct Args {
     /// Seed of the latent samples.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Entropy estimator: `centred` (default, chosen by `study labels`), `paper` (the paper's
-    /// pooled KDE), `official`, `chunk-spread` or `paper-literal` (`demospeedup entropy --help`).
-    #[arg(long, default_value = "centred", value_parser = |s: &str| super::parse_kebab::<Estimator>(s, &super::ESTIMATORS))]
+    /// Entropy estimator: `relative` (default, chosen by `study labels`: the centred spread in
+    /// units of the proxy's predicted speed), `centred` (the previous default), `paper` (the
+    /// paper's pooled KDE), `official`, `chunk-spread` or `paper-literal` (`demospeedup entropy
+    /// --help`).
+    #[arg(long, default_value = "relative", value_parser = |s: &str| super::parse_kebab::<Estimator>(s, &super::ESTIMATORS))]
     pub estimator: Estimator,
-    /// Kernel bandwidth h in the proxy's normalised action units: a number (the paper's is 1),
-    /// or `scott` (the default) / `silverman`, computed once over the whole dataset's samples,
-    /// which are then held in memory (~T·N·K·A·4 bytes).
+    /// Kernel bandwidth h of the KDE estimators (`centred`, `paper`, `paper-literal`) in the
+    /// proxy's normalised action units: a number (the paper's is 1), or `scott` (the default) /
+    /// `silverman`, computed once over the whole dataset's samples, which are then held in
+    /// memory (~T·N·K·A·4 bytes). Ignored by `relative`, `chunk-spread` and `official`.
     #[arg(long, default_value = "scott", allow_hyphen_values = true, value_parser = super::bandwidth_text)]
     pub bandwidth: String,
     /// Action dimensions the entropy sees: `auto` (the default: all but the grippers the
@@ -55,7 +58,7 @@ pub struct Args {
     #[arg(long, default_value = "auto", value_parser = super::entropy_dims)]
     pub entropy_dims: super::EntropyDims,
     /// Which chunks a frame's entropy pools: `auto` (the default: the chunks predicted at the
-    /// last 10 frames with `centred`, chosen by `study labels`; all K with the other
+    /// last 10 frames with `relative` and `centred`, chosen by `study labels`; all K with the other
     /// estimators), `all` (the K chunks that cover t, the paper's pool) or a window W.
     #[arg(long, default_value = "auto", value_parser = super::pool_chunks)]
     pub pool_chunks: super::PoolChunks,
@@ -65,9 +68,10 @@ pub struct Args {
     /// Precision rule: `paper`, `official-aloha` or `official-bigym`.
     #[arg(long, default_value = "paper", value_parser = |s: &str| super::parse_kebab::<PrecisionRule>(s, &super::RULES))]
     pub rule: PrecisionRule,
-    /// HDBSCAN min_cluster_size.
-    #[arg(long, default_value_t = 5, value_parser = |s: &str| super::usize_in(s, 2, 100000))]
-    pub min_cluster_size: usize,
+    /// HDBSCAN min_cluster_size: `auto` (the default: 10 with `relative`, chosen by `study
+    /// labels`; the paper's 5 with the other estimators) or a size.
+    #[arg(long, default_value = "auto", value_parser = super::min_cluster_size)]
+    pub min_cluster_size: super::MinClusterSize,
     /// HDBSCAN min_samples.
     #[arg(long, default_value_t = 5, value_parser = |s: &str| super::usize_in(s, 1, 100000))]
     pub min_samples: usize,
@@ -168,7 +172,12 @@ impl Setup {
                 args.proxy.display()
             );
         }
-        let rule = super::parse_bandwidth(&args.bandwidth)?;
+        // An estimator without a kernel needs no dataset-wide pass (nor the samples held for it).
+        let rule = if args.estimator.uses_bandwidth() {
+            super::parse_bandwidth(&args.bandwidth)?
+        } else {
+            Bandwidth::Fixed(1.0)
+        };
         let k = proxy.file.family.chunk_size();
         let dims = args.entropy_dims.resolve(Some(&ds), ds.action_dim())?;
         Ok(Self {
@@ -523,11 +532,11 @@ fn finish(args: &Args, setup: &Setup, h: f64, sampled: Sampled) -> Result<()> {
         outliers: "auto".into(),
         contamination: 0.1,
         trees: 100,
-        min_cluster_size: args.min_cluster_size,
+        min_cluster_size: args.min_cluster_size.resolve(args.estimator),
         min_samples: args.min_samples,
         seed: args.seed,
         anticipate: args.anticipate,
-        cut: args.precision_cut.resolve(args.rule),
+        cut: args.precision_cut.resolve(args.rule, args.estimator),
         truth: has_truth.then(|| dataset.clone()),
     })?;
     super::plan::run(super::plan::Args {

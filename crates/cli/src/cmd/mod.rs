@@ -195,9 +195,9 @@ pub fn entropy_view(
 /// Which of the K chunks that cover a frame its entropy pools (`--pool-chunks`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PoolChunks {
-    /// The chunks predicted at the last [`DEFAULT_POOL_CHUNKS`] frames with the `centred`
-    /// estimator (chosen by `study labels` on selection demonstrations of both tasks); all K
-    /// with every other estimator, so `paper` and `official` stay the paper's and the code's.
+    /// The chunks predicted at the last [`DEFAULT_POOL_CHUNKS`] frames with the `centred` and
+    /// `relative` estimators (chosen by `study labels` on selection demonstrations of both
+    /// tasks); all K with every other, so `paper` and `official` stay the paper's and the code's.
     Auto,
     /// All K chunks that cover the frame (the paper's pool).
     All,
@@ -205,7 +205,8 @@ pub enum PoolChunks {
     Last(usize),
 }
 
-/// `--pool-chunks auto`'s window for the `centred` estimator: on the selection seeds the
+/// `--pool-chunks auto`'s window for the `centred` and `relative` estimators (`relative` was
+/// scored on this window only): on the selection seeds the
 /// 10-chunk window ranked insertion's precision frames at AUC 0.83 against 0.71 for all K,
 /// and transfer's at 0.87 against 0.85 (BENCHMARKS.md, the labels study).
 pub const DEFAULT_POOL_CHUNKS: usize = 10;
@@ -214,9 +215,11 @@ impl PoolChunks {
     /// The window of [`demospeedup_core::entropy::EntropyConfig::pool_chunks`] (None: all K).
     pub fn resolve(self, estimator: demospeedup_core::Estimator) -> Option<usize> {
         match self {
-            Self::Auto => {
-                (estimator == demospeedup_core::Estimator::Centred).then_some(DEFAULT_POOL_CHUNKS)
-            }
+            Self::Auto => matches!(
+                estimator,
+                demospeedup_core::Estimator::Centred | demospeedup_core::Estimator::Relative
+            )
+            .then_some(DEFAULT_POOL_CHUNKS),
             Self::All => None,
             Self::Last(w) => Some(w),
         }
@@ -242,8 +245,9 @@ pub fn pool_chunks(text: &str) -> Result<PoolChunks, String> {
 /// The precision rule's z-entropy cut (`--precision-cut`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum PrecisionCut {
-    /// [`DEFAULT_PAPER_CUT`] with the `paper` rule (chosen by `study labels`); the official
-    /// rules keep their code's cuts.
+    /// [`DEFAULT_PAPER_CUT`] with the `paper` rule (chosen by `study labels` for `centred`),
+    /// the paper's 0 with the `relative` estimator (chosen by its study); the official rules
+    /// keep their code's cuts.
     Auto,
     /// This cut.
     Z(f64),
@@ -255,10 +259,20 @@ pub enum PrecisionCut {
 pub const DEFAULT_PAPER_CUT: f64 = 0.2;
 
 impl PrecisionCut {
-    /// [`demospeedup_core::SegmentConfig::cut`] for `rule` (None: the rule's own cut).
-    pub fn resolve(self, rule: demospeedup_core::PrecisionRule) -> Option<f64> {
+    /// [`demospeedup_core::SegmentConfig::cut`] for `rule` and `estimator` (None: the rule's
+    /// own cut). `auto` keeps the paper's cut 0 with `relative`: its study chose it.
+    pub fn resolve(
+        self,
+        rule: demospeedup_core::PrecisionRule,
+        estimator: demospeedup_core::Estimator,
+    ) -> Option<f64> {
         let z = match self {
-            Self::Auto if rule == demospeedup_core::PrecisionRule::Paper => DEFAULT_PAPER_CUT,
+            Self::Auto
+                if rule == demospeedup_core::PrecisionRule::Paper
+                    && estimator != demospeedup_core::Estimator::Relative =>
+            {
+                DEFAULT_PAPER_CUT
+            }
             Self::Auto => return None,
             Self::Z(z) => z,
         };
@@ -268,6 +282,47 @@ impl PrecisionCut {
     /// The flag's text for a resolved cut (`precision_cut` parses it back).
     pub fn arg(cut: Option<f64>, rule: demospeedup_core::PrecisionRule) -> String {
         rule.effective_cut(cut).to_string()
+    }
+}
+
+/// HDBSCAN's min_cluster_size (`--min-cluster-size`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MinClusterSize {
+    /// [`RELATIVE_MIN_CLUSTER_SIZE`] with the `relative` estimator (chosen by `study labels`),
+    /// the paper's 5 with every other.
+    Auto,
+    /// This size.
+    Fixed(usize),
+}
+
+/// `--min-cluster-size auto`'s size with `relative`: on the selection seeds it raised F1 on both
+/// tasks over 5 (transfer 0.667 → 0.715, insertion 0.700 → 0.710; BENCHMARKS.md, the labels
+/// study). Its curve dips briefly inside casual motion, which size-5 clusters label precision.
+pub const RELATIVE_MIN_CLUSTER_SIZE: usize = 10;
+
+/// The paper's (and the official code's) HDBSCAN min_cluster_size.
+pub const PAPER_MIN_CLUSTER_SIZE: usize = 5;
+
+impl MinClusterSize {
+    /// The size for `estimator`.
+    pub fn resolve(self, estimator: demospeedup_core::Estimator) -> usize {
+        match self {
+            Self::Auto if estimator == demospeedup_core::Estimator::Relative => {
+                RELATIVE_MIN_CLUSTER_SIZE
+            }
+            Self::Auto => PAPER_MIN_CLUSTER_SIZE,
+            Self::Fixed(n) => n,
+        }
+    }
+}
+
+/// `--min-cluster-size`: `auto` or a size in 2..=100000.
+pub fn min_cluster_size(text: &str) -> Result<MinClusterSize, String> {
+    match text {
+        "auto" => Ok(MinClusterSize::Auto),
+        _ => usize_in(text, 2, 100000)
+            .map(MinClusterSize::Fixed)
+            .map_err(|_| format!("expected `auto` or a size of 2..=100000, found `{text}`")),
     }
 }
 
@@ -344,11 +399,12 @@ pub fn parse_size(flag: &str, text: &str) -> anyhow::Result<(usize, usize)> {
 }
 
 /// `--estimator` values.
-pub const ESTIMATORS: [&str; 5] = [
+pub const ESTIMATORS: [&str; 6] = [
     "paper",
     "official",
     "centred",
     "chunk-spread",
+    "relative",
     "paper-literal",
 ];
 
@@ -455,7 +511,10 @@ pub fn print(text: &str) -> Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::{entropy_dims, pool_chunks, precision_cut, EntropyDims, PoolChunks, PrecisionCut};
+    use super::{
+        entropy_dims, min_cluster_size, pool_chunks, precision_cut, EntropyDims, MinClusterSize,
+        PoolChunks, PrecisionCut,
+    };
     use demospeedup_core::{Estimator, PrecisionRule};
 
     #[test]
@@ -467,23 +526,34 @@ mod tests {
             assert!(e.contains(&format!("`{bad}`")), "{e}");
         }
         // `auto` moves the paper rule's cut only; a rule's own cut resolves to None.
-        assert_eq!(PrecisionCut::Auto.resolve(PrecisionRule::Paper), Some(0.2));
+        let c = Estimator::Centred;
         assert_eq!(
-            PrecisionCut::Auto.resolve(PrecisionRule::OfficialAloha),
+            PrecisionCut::Auto.resolve(PrecisionRule::Paper, c),
+            Some(0.2)
+        );
+        assert_eq!(
+            PrecisionCut::Auto.resolve(PrecisionRule::OfficialAloha, c),
             None
         );
         assert_eq!(
-            PrecisionCut::Auto.resolve(PrecisionRule::OfficialBigym),
+            PrecisionCut::Auto.resolve(PrecisionRule::OfficialBigym, c),
             None
         );
-        assert_eq!(PrecisionCut::Z(0.0).resolve(PrecisionRule::Paper), None);
+        assert_eq!(PrecisionCut::Z(0.0).resolve(PrecisionRule::Paper, c), None);
         assert_eq!(
-            PrecisionCut::Z(1.0).resolve(PrecisionRule::OfficialBigym),
+            PrecisionCut::Z(1.0).resolve(PrecisionRule::OfficialBigym, c),
             None
         );
         assert_eq!(
-            PrecisionCut::Z(0.5).resolve(PrecisionRule::OfficialBigym),
+            PrecisionCut::Z(0.5).resolve(PrecisionRule::OfficialBigym, c),
             Some(0.5)
+        );
+        // With `relative`, `auto` is the paper's own cut; a number is a number.
+        let r = Estimator::Relative;
+        assert_eq!(PrecisionCut::Auto.resolve(PrecisionRule::Paper, r), None);
+        assert_eq!(
+            PrecisionCut::Z(0.2).resolve(PrecisionRule::Paper, r),
+            Some(0.2)
         );
         // The text a cell passes back resolves to the same cut.
         for (cut, rule) in [
@@ -492,8 +562,23 @@ mod tests {
             (None, PrecisionRule::OfficialBigym),
         ] {
             let back = precision_cut(&PrecisionCut::arg(cut, rule)).unwrap();
-            assert_eq!(back.resolve(rule), cut);
+            assert_eq!(back.resolve(rule, c), cut);
         }
+    }
+
+    #[test]
+    fn min_cluster_size_parse_and_resolve() {
+        assert_eq!(min_cluster_size("auto"), Ok(MinClusterSize::Auto));
+        assert_eq!(min_cluster_size("7"), Ok(MinClusterSize::Fixed(7)));
+        for bad in ["1", "100001", "x", ""] {
+            let e = min_cluster_size(bad).unwrap_err();
+            assert!(e.contains(&format!("`{bad}`")) && e.contains("auto"), "{e}");
+        }
+        assert_eq!(MinClusterSize::Auto.resolve(Estimator::Relative), 10);
+        for e in [Estimator::Centred, Estimator::Paper, Estimator::Official] {
+            assert_eq!(MinClusterSize::Auto.resolve(e), 5, "{e:?}");
+        }
+        assert_eq!(MinClusterSize::Fixed(7).resolve(Estimator::Relative), 7);
     }
 
     #[test]
@@ -507,6 +592,7 @@ mod tests {
         }
         // `auto` windows the default estimator only; the paper's and the code's keep all K.
         assert_eq!(PoolChunks::Auto.resolve(Estimator::Centred), Some(10));
+        assert_eq!(PoolChunks::Auto.resolve(Estimator::Relative), Some(10));
         for e in [
             Estimator::Paper,
             Estimator::Official,

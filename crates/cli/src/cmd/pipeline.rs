@@ -91,12 +91,13 @@ pub struct Stages {
     /// Proxy samples per frame N.
     #[arg(long, default_value_t = 10, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
     pub samples: usize,
-    /// Entropy estimator: `centred` (the default, chosen by `study labels` on selection
-    /// demonstrations), `paper` (the paper's pooled KDE), `official`, `chunk-spread`.
-    #[arg(long, default_value = "centred", value_parser = |s: &str| super::parse_kebab::<Estimator>(s, &super::ESTIMATORS))]
+    /// Entropy estimator: `relative` (the default, chosen by `study labels` on selection
+    /// demonstrations: the centred spread in units of the predicted speed), `centred` (the
+    /// previous default), `paper` (the paper's pooled KDE), `official`, `chunk-spread`.
+    #[arg(long, default_value = "relative", value_parser = |s: &str| super::parse_kebab::<Estimator>(s, &super::ESTIMATORS))]
     pub estimator: Estimator,
-    /// KDE bandwidth: a number (normalised action units; the paper's is 1) or `scott` /
-    /// `silverman` (once for the dataset; the default, with `centred`).
+    /// KDE bandwidth (`centred`, `paper`): a number (normalised action units; the paper's is 1)
+    /// or `scott` / `silverman` (once for the dataset; the default). `relative` uses none.
     #[arg(long, default_value = "scott", allow_hyphen_values = true, value_parser = |s: &str| super::parse_bandwidth(s))]
     pub bandwidth: Bandwidth,
     /// Action dimensions the entropy sees: `auto` (all but the dataset's grippers, the
@@ -104,7 +105,7 @@ pub struct Stages {
     #[arg(long, default_value = "auto", value_parser = super::entropy_dims)]
     pub entropy_dims: super::EntropyDims,
     /// Which chunks a frame's entropy pools: `auto` (the default: the last 10 frames' with
-    /// `centred`, all K with the other estimators), `all` (the paper's pool) or a window W
+    /// `relative` and `centred`, all K with the other estimators), `all` (the paper's pool) or a window W
     /// (`label --pool-chunks`).
     #[arg(long, default_value = "auto", value_parser = super::pool_chunks)]
     pub pool_chunks: super::PoolChunks,
@@ -220,7 +221,8 @@ impl Stages {
             bandwidth: self.bandwidth,
             pool_chunks: self.pool_chunks.resolve(self.estimator),
             rule: self.rule,
-            cut: self.precision_cut.resolve(self.rule),
+            cut: self.precision_cut.resolve(self.rule, self.estimator),
+            min_cluster_size: crate::cmd::MinClusterSize::Auto.resolve(self.estimator),
             anticipation: self.anticipate,
             r_low: self.r_low,
             r_high: self.r_high,
@@ -510,6 +512,9 @@ struct RunToml {
     rule: String,
     #[serde(skip_serializing_if = "Option::is_none")]
     precision_cut: Option<f64>,
+    /// HDBSCAN's, resolved for the estimator (absent at the paper's 5, as every earlier run).
+    #[serde(skip_serializing_if = "crate::cells::is_paper_min_cluster_size")]
+    min_cluster_size: usize,
     #[serde(skip_serializing_if = "crate::cells::is_zero_steps")]
     anticipate: usize,
     r_low: usize,
@@ -549,7 +554,8 @@ impl From<&Args> for RunToml {
             entropy_dims: a.entropy_dims.arg(),
             pool_chunks: a.pool_chunks.resolve(a.estimator),
             rule: super::kebab_name(a.rule),
-            precision_cut: a.precision_cut.resolve(a.rule),
+            precision_cut: a.precision_cut.resolve(a.rule, a.estimator),
+            min_cluster_size: crate::cmd::MinClusterSize::Auto.resolve(a.estimator),
             anticipate: a.anticipate,
             r_low: a.r_low,
             r_high: a.r_high,

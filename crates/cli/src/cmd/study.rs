@@ -384,6 +384,23 @@ pub fn estimator_variants(
                 Some(10),
             )));
         }
+        // The spread in units of the predicted speed (`relative`), on the default window.
+        out.push(with_arms(v(
+            "relative-arms-window10",
+            Estimator::Relative,
+            fixed,
+            n,
+            Some(10),
+        )));
+        if max_samples > n {
+            out.push(with_arms(v(
+                &format!("relative-arms-window10-n{max_samples}"),
+                Estimator::Relative,
+                fixed,
+                max_samples,
+                Some(10),
+            )));
+        }
     }
     out
 }
@@ -635,6 +652,7 @@ fn labels(args: LabelsArgs) -> Result<()> {
                             entropy_dims: super::EntropyDims::All,
                             pool_chunks: None,
                             cut: None,
+                            min_cluster_size: super::PAPER_MIN_CLUSTER_SIZE,
                             anticipation: 0,
                             ..fst.labelling(seed, None)
                         },
