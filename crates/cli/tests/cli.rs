@@ -498,13 +498,16 @@ fn act_train_label_eval_and_run_are_deterministic() {
         default_config.contains("pool_chunks = 10"),
         "{default_config}"
     );
-    // The default precision cut (`--precision-cut auto`: 0.2 with the paper rule) is recorded.
+    // With `relative` the `auto` segmentation is the paper's cut 0 (nothing recorded) and
+    // HDBSCAN clusters of at least 10 frames.
     let segment_config = std::fs::read_to_string(label.join("config/segment.toml")).unwrap();
     assert!(
-        segment_config.contains("precision_cut = 0.2"),
+        !segment_config.contains("precision_cut")
+            && segment_config.contains("min_cluster_size = 10"),
         "{segment_config}"
     );
-    // `--estimator paper` keeps the paper's pool of all K: nothing recorded.
+    // `--estimator paper` keeps the paper's pool of all K (nothing recorded), and `auto` gives
+    // it the cut 0.2 and the paper's min cluster size 5.
     let paper = tmp.path().join("label_paper");
     run_ok(
         &["label", "--samples", "3", "--estimator", "paper"],
@@ -512,6 +515,12 @@ fn act_train_label_eval_and_run_are_deterministic() {
     );
     let paper_config = std::fs::read_to_string(paper.join("config/label.toml")).unwrap();
     assert!(!paper_config.contains("pool_chunks"), "{paper_config}");
+    let paper_segment = std::fs::read_to_string(paper.join("config/segment.toml")).unwrap();
+    assert!(
+        paper_segment.contains("precision_cut = 0.2")
+            && paper_segment.contains("min_cluster_size = 5"),
+        "{paper_segment}"
+    );
     let err = run_err(
         &["label", "--samples", "3", "--pool-chunks", "0"],
         &[
@@ -1316,9 +1325,9 @@ fn study_labels_tiny_scores_every_variant() {
     run_ok(&tiny, &[("--assets", &assets), ("--out", &out)]);
     let study = read_json(&out.join("study.json"));
     let rows = study["rows"].as_array().unwrap();
-    // 4 proxies × 1 checkpoint × 16 estimators (6 + 5 without the grippers at N = 3, 3 + 2
+    // 4 proxies × 1 checkpoint × 18 estimators (6 + 6 without the grippers at N = 3, 3 + 3
     // at N = 5) × 10 segmentations.
-    assert_eq!(rows.len(), 4 * 16 * 10);
+    assert_eq!(rows.len(), 4 * 18 * 10);
     // A pool window of 20 chunks is all K = 8 of them: the same curve, the same labels.
     for r in rows
         .iter()
@@ -1495,8 +1504,8 @@ fn study_labels_tiny_scores_every_variant() {
     dp_only[21] = "3";
     run_ok(&dp_only, &[("--assets", &assets), ("--out", &out)]);
     let merged = read_json(&seed_file);
-    // The ACT rows kept (16 estimators each), dp's re-scored at N = 3 (11); 10 segmentations.
-    assert_eq!(merged["rows"].as_array().unwrap().len(), (3 * 16 + 11) * 10);
+    // The ACT rows kept (18 estimators each), dp's re-scored at N = 3 (12); 10 segmentations.
+    assert_eq!(merged["rows"].as_array().unwrap().len(), (3 * 18 + 12) * 10);
     // The distinct values of `field` over the entries of list `list`.
     let values = |list: &str, field: &str| -> std::collections::BTreeSet<String> {
         merged[list]
@@ -1969,6 +1978,8 @@ fn label_shards_merge_to_the_unsharded_files_byte_for_byte() {
                 "label",
                 "--samples",
                 "3",
+                "--estimator",
+                "centred",
                 "--bandwidth",
                 bandwidth,
                 "--shard",
@@ -1989,6 +2000,8 @@ fn label_shards_merge_to_the_unsharded_files_byte_for_byte() {
                 "label",
                 "--samples",
                 "4",
+                "--estimator",
+                "centred",
                 "--bandwidth",
                 bandwidth,
                 "--merge",

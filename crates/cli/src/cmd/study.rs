@@ -290,8 +290,9 @@ pub struct EstimatorVariant {
 
 /// The estimators the study scores at N = `samples` and, if more were drawn, at N = `max`
 /// (named `…-n<max>`); with `arms` (the action dimensions without the grippers) also the
-/// `…-arms` variants that see only those. `centred-scott-arms-window10` is `label`'s default
-/// today (`--pool-chunks auto`).
+/// `…-arms` variants that see only those. `relative-arms-window10` with the `paper-mcs10`
+/// segmentation is `label`'s default since 2026-12-23 (`centred-scott-arms-window10` with
+/// `paper-cut0.2` before it).
 pub fn estimator_variants(
     samples: usize,
     max_samples: usize,
@@ -419,7 +420,8 @@ pub struct SegmentVariant {
     pub cut: Option<f64>,
 }
 
-/// The segmentations the study scores (`paper` is `label`'s default).
+/// The segmentations the study scores (`paper-mcs10` is `label`'s default with `relative`,
+/// `paper-cut0.2` with the other estimators).
 pub fn segment_variants() -> Vec<SegmentVariant> {
     let v = |name, rule, min_cluster_size, isolation_forest, anticipation| SegmentVariant {
         name,
