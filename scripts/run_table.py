@@ -52,5 +52,6 @@ def main():
         per_seed = " | ".join("–" if e is None else f"{e['success_rate']:.2f}" for e in evals)
         print(f"| {name} | {per_seed} | {sum(ok) / len(ok):.2f} [{lo:.2f}, {hi:.2f}] | {speed:.2f}× | {p} |")
 
+
 if __name__ == "__main__":
     main()

@@ -195,9 +195,9 @@ impl ChunkSamples {
     pub fn centred(&self) -> Self {
         let (n, per) = (self.samples, self.chunk * self.action_dim);
         let mut data = self.data.clone();
-        for frame in data.chunks_exact_mut(n * per) {
+        for (j, frame) in data.chunks_exact_mut(n * per).enumerate() {
             for i in 0..per {
-                let mean = (0..n).map(|s| frame[s * per + i] as f64).sum::<f64>() / n as f64;
+                let mean = self.element_mean(j, i);
                 for s in 0..n {
                     frame[s * per + i] = (frame[s * per + i] as f64 - mean) as f32;
                 }
@@ -206,17 +206,28 @@ impl ChunkSamples {
         Self { data, ..*self }
     }
 
+    /// The N samples of value `i` (= k·A + a) of chunk j.
+    fn element(&self, j: usize, i: usize) -> impl Iterator<Item = f64> + '_ {
+        let (n, per) = (self.samples, self.chunk * self.action_dim);
+        (0..n).map(move |s| self.data[(j * n + s) * per + i] as f64)
+    }
+
+    /// The mean over the N samples of value `i` (= k·A + a) of chunk j.
+    fn element_mean(&self, j: usize, i: usize) -> f64 {
+        self.element(j, i).sum::<f64>() / self.samples as f64
+    }
+
+    /// [`Self::element_mean`] and the sum of the samples' squared deviations from it.
+    fn element_moments(&self, j: usize, i: usize) -> (f64, f64) {
+        let mean = self.element_mean(j, i);
+        let squares = self.element(j, i).map(|x| (x - mean).powi(2)).sum::<f64>();
+        (mean, squares)
+    }
+
     /// Population variance over the N samples of each of chunk t's K·A values.
     fn chunk_variances(&self, t: usize) -> impl Iterator<Item = f64> + '_ {
-        let (n, per) = (self.samples, self.chunk * self.action_dim);
-        let frame = &self.data[t * n * per..(t + 1) * n * per];
-        (0..per).map(move |i| {
-            let mean = (0..n).map(|s| frame[s * per + i] as f64).sum::<f64>() / n as f64;
-            (0..n)
-                .map(|s| (frame[s * per + i] as f64 - mean).powi(2))
-                .sum::<f64>()
-                / n as f64
-        })
+        let n = self.samples as f64;
+        (0..self.chunk * self.action_dim).map(move |i| self.element_moments(t, i).1 / n)
     }
 
     /// Per frame t, the mean over chunk t's K·A values of the standard deviation over its N
@@ -524,12 +535,9 @@ fn relative_curve(samples: &ChunkSamples, window: usize) -> Result<Vec<f64>, Cor
         )));
     }
     let horizon = SPEED_HORIZON.min(k - 1);
-    let mean = |j: usize, kk: usize, d: usize| {
-        (0..n)
-            .map(|s| samples.action(j, s, kk)[d] as f64)
-            .sum::<f64>()
-            / n as f64
-    };
+    // Moments of the N samples of chunk j's action for time j + kk, dimension d.
+    let moments = |j: usize, kk: usize, d: usize| samples.element_moments(j, kk * a + d);
+    let mean = |j: usize, kk: usize, d: usize| samples.element_mean(j, kk * a + d);
     let speed: Vec<f64> = (0..samples.frames)
         .flat_map(|t| {
             (0..a).map(move |d| (mean(t, horizon, d) - mean(t, 0, d)).abs() / horizon as f64)
@@ -549,14 +557,7 @@ fn relative_curve(samples: &ChunkSamples, window: usize) -> Result<Vec<f64>, Cor
             let count = (n * (t + 1 - j0)) as f64;
             let total: f64 = (0..a)
                 .map(|d| {
-                    let sq: f64 = (j0..=t)
-                        .map(|j| {
-                            let m = mean(j, t - j, d);
-                            (0..n)
-                                .map(|s| (samples.action(j, s, t - j)[d] as f64 - m).powi(2))
-                                .sum::<f64>()
-                        })
-                        .sum();
+                    let sq: f64 = (j0..=t).map(|j| moments(j, t - j, d).1).sum();
                     0.5 * (sq / count + SPREAD_FLOOR).ln() - (speed[t * a + d] + floor[d]).ln()
                 })
                 .sum();
