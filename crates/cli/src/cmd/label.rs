@@ -75,9 +75,9 @@ pub struct Args {
     /// HDBSCAN min_samples.
     #[arg(long, default_value_t = 5, value_parser = |s: &str| super::usize_in(s, 1, 100000))]
     pub min_samples: usize,
-    /// The precision rule's z-entropy cut: `auto` (the default: 0.2 with `paper`, chosen by
-    /// `study labels`; the official rules' own) or a number (`segment --precision-cut`; the
-    /// paper's is 0).
+    /// The precision rule's z-entropy cut: `auto` (the default, chosen by `study labels`: with
+    /// the `paper` rule the paper's 0 for `relative` and 0.2 for the other estimators; the
+    /// official rules' own) or a number (`segment --precision-cut`).
     #[arg(long, default_value = "auto", allow_hyphen_values = true, value_parser = super::precision_cut)]
     pub precision_cut: super::PrecisionCut,
     /// Frames before each precision phase also labelled precision (`segment --anticipate`; 0:

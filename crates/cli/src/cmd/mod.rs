@@ -192,12 +192,68 @@ pub fn entropy_view(
     })
 }
 
+/// `--pool-chunks auto`'s window for the `centred` and `relative` estimators (`relative` was
+/// scored on this window only): on the selection seeds the
+/// 10-chunk window ranked insertion's precision frames at AUC 0.83 against 0.71 for all K,
+/// and transfer's at 0.87 against 0.85 (BENCHMARKS.md, the labels study).
+pub const DEFAULT_POOL_CHUNKS: usize = 10;
+
+/// `--precision-cut auto`'s cut for the `paper` rule with every estimator but `relative`: a cluster is precision when its mean
+/// cleaned z-entropy is below 0.2 (the paper: 0). On the selection seeds it raised both
+/// tasks' mean F1, on five seeds of six (BENCHMARKS.md, the labels study).
+pub const DEFAULT_PAPER_CUT: f64 = 0.2;
+
+/// `--min-cluster-size auto`'s size with `relative`: on the selection seeds it raised F1 on both
+/// tasks over 5 (transfer 0.667 → 0.715, insertion 0.700 → 0.710; BENCHMARKS.md, the labels
+/// study). Its curve dips briefly inside casual motion, which size-5 clusters label precision.
+pub const RELATIVE_MIN_CLUSTER_SIZE: usize = 10;
+
+/// The paper's (and the official code's) HDBSCAN min_cluster_size.
+pub const PAPER_MIN_CLUSTER_SIZE: usize = 5;
+
+/// What the `auto` segmentation options resolve to for one estimator. `study labels` chose
+/// each estimator's settings together on selection demonstrations, so they stand in one table;
+/// `paper` and `official` keep the paper's pool and cluster size, so they stay the paper's and
+/// the official code's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AutoDefaults {
+    /// `--pool-chunks auto`: the chunks of the last W frames (None: all K).
+    pub pool_chunks: Option<usize>,
+    /// `--precision-cut auto` with the `paper` rule.
+    pub paper_cut: f64,
+    /// `--min-cluster-size auto`.
+    pub min_cluster_size: usize,
+}
+
+impl AutoDefaults {
+    /// The table.
+    pub fn of(estimator: demospeedup_core::Estimator) -> Self {
+        use demospeedup_core::Estimator as E;
+        match estimator {
+            E::Relative => Self {
+                pool_chunks: Some(DEFAULT_POOL_CHUNKS),
+                // The paper's own cut: with `relative`, 0.2 over-labelled transfer.
+                paper_cut: 0.0,
+                min_cluster_size: RELATIVE_MIN_CLUSTER_SIZE,
+            },
+            E::Centred => Self {
+                pool_chunks: Some(DEFAULT_POOL_CHUNKS),
+                paper_cut: DEFAULT_PAPER_CUT,
+                min_cluster_size: PAPER_MIN_CLUSTER_SIZE,
+            },
+            E::Paper | E::Official | E::PaperLiteral | E::ChunkSpread => Self {
+                pool_chunks: None,
+                paper_cut: DEFAULT_PAPER_CUT,
+                min_cluster_size: PAPER_MIN_CLUSTER_SIZE,
+            },
+        }
+    }
+}
+
 /// Which of the K chunks that cover a frame its entropy pools (`--pool-chunks`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PoolChunks {
-    /// The chunks predicted at the last [`DEFAULT_POOL_CHUNKS`] frames with the `centred` and
-    /// `relative` estimators (chosen by `study labels` on selection demonstrations of both
-    /// tasks); all K with every other, so `paper` and `official` stay the paper's and the code's.
+    /// The estimator's [`AutoDefaults::pool_chunks`].
     Auto,
     /// All K chunks that cover the frame (the paper's pool).
     All,
@@ -205,21 +261,11 @@ pub enum PoolChunks {
     Last(usize),
 }
 
-/// `--pool-chunks auto`'s window for the `centred` and `relative` estimators (`relative` was
-/// scored on this window only): on the selection seeds the
-/// 10-chunk window ranked insertion's precision frames at AUC 0.83 against 0.71 for all K,
-/// and transfer's at 0.87 against 0.85 (BENCHMARKS.md, the labels study).
-pub const DEFAULT_POOL_CHUNKS: usize = 10;
-
 impl PoolChunks {
     /// The window of [`demospeedup_core::entropy::EntropyConfig::pool_chunks`] (None: all K).
     pub fn resolve(self, estimator: demospeedup_core::Estimator) -> Option<usize> {
         match self {
-            Self::Auto => matches!(
-                estimator,
-                demospeedup_core::Estimator::Centred | demospeedup_core::Estimator::Relative
-            )
-            .then_some(DEFAULT_POOL_CHUNKS),
+            Self::Auto => AutoDefaults::of(estimator).pool_chunks,
             Self::All => None,
             Self::Last(w) => Some(w),
         }
@@ -245,18 +291,12 @@ pub fn pool_chunks(text: &str) -> Result<PoolChunks, String> {
 /// The precision rule's z-entropy cut (`--precision-cut`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum PrecisionCut {
-    /// [`DEFAULT_PAPER_CUT`] with the `paper` rule (chosen by `study labels` for `centred`),
-    /// the paper's 0 with the `relative` estimator (chosen by its study); the official rules
+    /// The estimator's [`AutoDefaults::paper_cut`] with the `paper` rule; the official rules
     /// keep their code's cuts.
     Auto,
     /// This cut.
     Z(f64),
 }
-
-/// `--precision-cut auto`'s cut for the `paper` rule: a cluster is precision when its mean
-/// cleaned z-entropy is below 0.2 (the paper: 0). On the selection seeds it raised both
-/// tasks' mean F1, on five seeds of six (BENCHMARKS.md, the labels study).
-pub const DEFAULT_PAPER_CUT: f64 = 0.2;
 
 impl PrecisionCut {
     /// [`demospeedup_core::SegmentConfig::cut`] for `rule` and `estimator` (None: the rule's
@@ -267,11 +307,8 @@ impl PrecisionCut {
         estimator: demospeedup_core::Estimator,
     ) -> Option<f64> {
         let z = match self {
-            Self::Auto
-                if rule == demospeedup_core::PrecisionRule::Paper
-                    && estimator != demospeedup_core::Estimator::Relative =>
-            {
-                DEFAULT_PAPER_CUT
+            Self::Auto if rule == demospeedup_core::PrecisionRule::Paper => {
+                AutoDefaults::of(estimator).paper_cut
             }
             Self::Auto => return None,
             Self::Z(z) => z,
@@ -288,29 +325,17 @@ impl PrecisionCut {
 /// HDBSCAN's min_cluster_size (`--min-cluster-size`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum MinClusterSize {
-    /// [`RELATIVE_MIN_CLUSTER_SIZE`] with the `relative` estimator (chosen by `study labels`),
-    /// the paper's 5 with every other.
+    /// The estimator's [`AutoDefaults::min_cluster_size`].
     Auto,
     /// This size.
     Fixed(usize),
 }
 
-/// `--min-cluster-size auto`'s size with `relative`: on the selection seeds it raised F1 on both
-/// tasks over 5 (transfer 0.667 → 0.715, insertion 0.700 → 0.710; BENCHMARKS.md, the labels
-/// study). Its curve dips briefly inside casual motion, which size-5 clusters label precision.
-pub const RELATIVE_MIN_CLUSTER_SIZE: usize = 10;
-
-/// The paper's (and the official code's) HDBSCAN min_cluster_size.
-pub const PAPER_MIN_CLUSTER_SIZE: usize = 5;
-
 impl MinClusterSize {
     /// The size for `estimator`.
     pub fn resolve(self, estimator: demospeedup_core::Estimator) -> usize {
         match self {
-            Self::Auto if estimator == demospeedup_core::Estimator::Relative => {
-                RELATIVE_MIN_CLUSTER_SIZE
-            }
-            Self::Auto => PAPER_MIN_CLUSTER_SIZE,
+            Self::Auto => AutoDefaults::of(estimator).min_cluster_size,
             Self::Fixed(n) => n,
         }
     }

@@ -112,8 +112,9 @@ pub struct Stages {
     /// Precision rule.
     #[arg(long, default_value = "paper", value_parser = |s: &str| super::parse_kebab::<PrecisionRule>(s, &super::RULES))]
     pub rule: PrecisionRule,
-    /// The precision rule's z-entropy cut: `auto` (0.2 with `paper`, the default) or a number
-    /// (`label --precision-cut`; the paper's is 0).
+    /// The precision rule's z-entropy cut: `auto` (the default: with the `paper` rule the
+    /// paper's 0 for `relative`, 0.2 for the other estimators) or a number (`label
+    /// --precision-cut`).
     #[arg(long, default_value = "auto", allow_hyphen_values = true, value_parser = super::precision_cut)]
     pub precision_cut: super::PrecisionCut,
     /// Frames before each precision phase also labelled precision (`label --anticipate`; 0:
