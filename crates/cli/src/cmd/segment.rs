@@ -120,11 +120,13 @@ pub fn run(args: Args) -> Result<()> {
     let pb = crate::progress::bar(segs.len() as u64, "plots");
     let mut f1s = Vec::new();
     let mut aucs = Vec::new();
+    let mut coverage = crate::stages::TruthCoverage::default();
     for (k, (e, s)) in entropy.episodes.iter().zip(&segs).enumerate() {
         let tr = truth.as_ref().and_then(|t| t[k].as_deref());
         if let Some(t) = tr {
             if t.len() == s.labels.len() {
                 f1s.push(crate::stages::precision_f1(&s.labels, t));
+                coverage.add(&s.labels, t);
                 aucs.extend(crate::stages::precision_auc(&e.entropy, t));
             }
         }
@@ -208,7 +210,7 @@ pub fn run(args: Args) -> Result<()> {
     super::record_metrics(
         &args.run,
         "segment",
-        serde_json::json!({"rule": rule, "precision_cut": args.rule.effective_cut(args.cut), "anticipate": args.anticipate, "frames": frames, "precision_share": precision as f64 / frames.max(1) as f64, "precision_f1_vs_truth": mean_f1, "per_episode_f1": f1s, "entropy_auc_vs_truth": mean_auc}),
+        serde_json::json!({"rule": rule, "precision_cut": args.rule.effective_cut(args.cut), "anticipate": args.anticipate, "frames": frames, "precision_share": precision as f64 / frames.max(1) as f64, "precision_f1_vs_truth": mean_f1, "per_episode_f1": f1s, "entropy_auc_vs_truth": mean_auc, "truth_coverage": (!f1s.is_empty()).then(|| coverage.to_json())}),
     )?;
     print!(
         "segment: {} episodes, precision share {:.1} % ({rule}{}{}{})",
@@ -229,5 +231,8 @@ pub fn run(args: Args) -> Result<()> {
         print!(", entropy AUC {a:.3}");
     }
     println!(" → {}", args.run.join("labels.json").display());
+    if let Some(c) = coverage.summary() {
+        println!("segment: {c}");
+    }
     Ok(())
 }
