@@ -101,6 +101,20 @@ fn demo_writes_the_run_directory_and_is_deterministic() {
         .as_f64()
         .unwrap();
     assert!(f1 > 0.9, "precision F1 {f1}");
+    // Where the labels fall: the synthetic demo's three precision segments are each found
+    // (≥ 90 % of their frames) and no casual frame is labelled precision, so F1 < 1 is the
+    // segments' missed edges.
+    let cov = &metrics["segment"]["truth_coverage"];
+    let segs: Vec<f64> = cov["precision_segments"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(segs.len(), 3, "{cov}");
+    assert!(segs.iter().all(|&s| (0.9..1.0).contains(&s)), "{cov}");
+    assert_eq!(cov["casual_approach"], 0.0);
+    assert_eq!(cov["casual_free"], 0.0);
     let speedup = metrics["plan"]["speedup"].as_f64().unwrap();
     assert!((2.0..=4.0).contains(&speedup), "speed-up {speedup}");
     let plan = read_json(&a.join("plan.json"));
