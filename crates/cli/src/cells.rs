@@ -347,6 +347,10 @@ pub struct Labelling {
     /// paper's 5, what every cell before the option used).
     #[serde(skip_serializing_if = "is_paper_min_cluster_size")]
     pub min_cluster_size: usize,
+    /// `label --smoothing` resolved for the estimator (not part of the name when absent: the
+    /// paper's labels, what every cell before the option used).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub smoothing: Option<demospeedup_core::Smoothing>,
     /// `label --anticipate` (not part of the name at 0, the paper's labels).
     #[serde(skip_serializing_if = "is_zero_steps")]
     pub anticipation: usize,
@@ -473,6 +477,8 @@ impl Label {
             crate::cmd::PrecisionCut::arg(l.cut, l.rule),
             "--min-cluster-size".into(),
             l.min_cluster_size.to_string(),
+            "--smoothing".into(),
+            crate::cmd::SmoothingArg::arg(l.smoothing),
             "--anticipate".into(),
             l.anticipation.to_string(),
             "--r-low".into(),

@@ -45,4 +45,6 @@ pub use plan::{
     plan_episode, replicate_before_downsample, AcceleratedEpisode, EpisodePlan, PlanConfig,
     PlanSummary, Walk,
 };
-pub use segment::{anticipate, segment, Phase, PrecisionRule, SegmentConfig, Segmentation};
+pub use segment::{
+    anticipate, segment, smooth, Phase, PrecisionRule, SegmentConfig, Segmentation, Smoothing,
+};

@@ -2,7 +2,8 @@
 //! "Clustering for precision labeling").
 //!
 //! entropy → z-score → Isolation Forest flags → neighbour replacement → z-score again →
-//! points (z(t), z(H)) → HDBSCAN → precision rule → one [`Phase`] per frame.
+//! points (z(t), z(H)) → HDBSCAN → precision rule → [smoothing] → [anticipation] → one
+//! [`Phase`] per frame.
 
 use serde::{Deserialize, Serialize};
 
@@ -90,6 +91,47 @@ pub struct SegmentConfig {
     /// 0 the paper's rule also takes clusters a little above the episode's mean entropy.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cut: Option<f64>,
+    /// Temporal smoothing of the rule's labels (None: the paper's labels). HDBSCAN clusters
+    /// (time, entropy) points, so one precision phase often comes out as several pieces split
+    /// by a few casual frames, with short precision islands in free motion; see [`smooth`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub smoothing: Option<Smoothing>,
+}
+
+/// [`smooth`]'s two lengths, in frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Smoothing {
+    /// Casual runs of at most this many frames between two precision frames become precision.
+    pub close_gap: usize,
+    /// Then precision runs shorter than this become casual.
+    pub min_precision: usize,
+}
+
+/// Closes casual gaps of at most `close_gap` frames that lie between two precision frames,
+/// then turns precision runs shorter than `min_precision` frames casual. Casual runs at the
+/// episode's ends are never gaps, so a phase is not extended to frame 0 or the last frame.
+pub fn smooth(labels: &mut [Phase], s: Smoothing) {
+    let runs = |labels: &[Phase]| {
+        let mut out = Vec::new();
+        let mut start = 0;
+        for t in 1..=labels.len() {
+            if t == labels.len() || labels[t] != labels[start] {
+                out.push((labels[start], start, t));
+                start = t;
+            }
+        }
+        out
+    };
+    for (p, a, b) in runs(labels) {
+        if p == Phase::Casual && a > 0 && b < labels.len() && b - a <= s.close_gap {
+            labels[a..b].fill(Phase::Precision);
+        }
+    }
+    for (p, a, b) in runs(labels) {
+        if p == Phase::Precision && b - a < s.min_precision {
+            labels[a..b].fill(Phase::Casual);
+        }
+    }
 }
 
 impl Default for SegmentConfig {
@@ -100,6 +142,7 @@ impl Default for SegmentConfig {
             rule: PrecisionRule::Paper,
             anticipation: 0,
             cut: None,
+            smoothing: None,
         }
     }
 }
@@ -162,6 +205,9 @@ pub fn segment(entropy: &[f64], config: &SegmentConfig) -> Result<Segmentation, 
     let mut clusters = hdbscan(&points, 2, &config.hdbscan)?;
     let cut = config.rule.effective_cut(config.cut);
     let mut labels = apply_rule(&mut clusters, &z_entropy, config.rule, cut);
+    if let Some(s) = config.smoothing {
+        smooth(&mut labels, s);
+    }
     anticipate(&mut labels, config.anticipation);
     Ok(Segmentation {
         outliers,
@@ -304,6 +350,43 @@ mod tests {
         let mut l = vec![P, C, C, P];
         anticipate(&mut l, 3);
         assert_eq!(l, vec![P, P, P, P]);
+    }
+
+    #[test]
+    fn smoothing_closes_gaps_then_drops_short_runs() {
+        use Phase::{Casual as C, Precision as P};
+        let s = |close_gap, min_precision| Smoothing {
+            close_gap,
+            min_precision,
+        };
+        // Runs: C×2 | P×3 | C×2 (gap) | P×2 | C×4 | P×1 (island) | C×1.
+        let before = vec![C, C, P, P, P, C, C, P, P, C, C, C, C, P, C];
+        // Gap 2 closes 5–6 (not the 4-frame one, nor the ends); islands < 3 frames go: frame 13.
+        let mut l = before.clone();
+        smooth(&mut l, s(2, 3));
+        assert_eq!(l, vec![C, C, P, P, P, P, P, P, P, C, C, C, C, C, C]);
+        // Without closing, the 2-frame piece is an island too.
+        let mut l = before.clone();
+        smooth(&mut l, s(0, 3));
+        assert_eq!(l, vec![C, C, P, P, P, C, C, C, C, C, C, C, C, C, C]);
+        // Gap 4 merges 2–13 into one phase, which survives min 12 (12 frames) but not 13.
+        let mut l = before.clone();
+        smooth(&mut l, s(4, 12));
+        assert_eq!(&l[2..14], &[P; 12]);
+        assert_eq!((l[1], l[14]), (C, C));
+        let mut l = before.clone();
+        smooth(&mut l, s(4, 13));
+        assert_eq!(l, vec![C; 15]);
+        // (0, 0) and (0, 1) change nothing; an all-casual or empty episode stays as it is.
+        for k in [s(0, 0), s(0, 1)] {
+            let mut l = before.clone();
+            smooth(&mut l, k);
+            assert_eq!(l, before);
+        }
+        let mut l = vec![C; 4];
+        smooth(&mut l, s(10, 10));
+        assert_eq!(l, vec![C; 4]);
+        smooth(&mut [], s(10, 10));
     }
 
     #[test]

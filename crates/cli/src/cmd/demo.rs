@@ -82,6 +82,7 @@ pub fn run(args: Args) -> Result<()> {
         seed: args.seed,
         anticipate: 0,
         cut: None,
+        smoothing: super::SmoothingArg::Off,
         truth: Some(data_dir.clone()),
     })?;
     super::plan::run(super::plan::Args::for_run(

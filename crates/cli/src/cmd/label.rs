@@ -80,6 +80,12 @@ pub struct Args {
     /// official rules' own) or a number (`segment --precision-cut`).
     #[arg(long, default_value = "auto", allow_hyphen_values = true, value_parser = super::precision_cut)]
     pub precision_cut: super::PrecisionCut,
+    /// Temporal smoothing of the labels: `auto` (the default: casual gaps of ≤ 10 frames closed
+    /// and precision runs of < 30 dropped with `relative`, chosen on the selection seeds;
+    /// none with the other estimators), `none` (the paper's labels) or `GAP,MIN`
+    /// (`segment --smoothing`).
+    #[arg(long, default_value = "auto", value_parser = super::smoothing)]
+    pub smoothing: super::SmoothingArg,
     /// Frames before each precision phase also labelled precision (`segment --anticipate`; 0:
     /// the paper's labels).
     #[arg(long, default_value_t = 0, value_parser = super::anticipate)]
@@ -537,6 +543,7 @@ fn finish(args: &Args, setup: &Setup, h: f64, sampled: Sampled) -> Result<()> {
         seed: args.seed,
         anticipate: args.anticipate,
         cut: args.precision_cut.resolve(args.rule, args.estimator),
+        smoothing: args.smoothing.resolve(args.estimator).into(),
         truth: has_truth.then(|| dataset.clone()),
     })?;
     super::plan::run(super::plan::Args {

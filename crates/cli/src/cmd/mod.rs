@@ -211,6 +211,15 @@ pub const RELATIVE_MIN_CLUSTER_SIZE: usize = 10;
 /// The paper's (and the official code's) HDBSCAN min_cluster_size.
 pub const PAPER_MIN_CLUSTER_SIZE: usize = 5;
 
+/// `--smoothing auto` with `relative`: casual gaps of ≤ 10 frames closed, precision runs of
+/// < 30 frames dropped. The labels came in ~6 precision pieces per episode against the
+/// recorder's 2; on the selection seeds this raised F1 from 0.715 to 0.783 (transfer) and 0.710
+/// to 0.732 (insertion) with ~2.0 pieces per episode (`scripts/smoothing_screen.py`, BENCHMARKS.md).
+pub const RELATIVE_SMOOTHING: demospeedup_core::Smoothing = demospeedup_core::Smoothing {
+    close_gap: 10,
+    min_precision: 30,
+};
+
 /// What the `auto` segmentation options resolve to for one estimator. `study labels` chose
 /// each estimator's settings together on selection demonstrations, so they stand in one table;
 /// `paper` and `official` keep the paper's pool and cluster size, so they stay the paper's and
@@ -223,6 +232,8 @@ pub struct AutoDefaults {
     pub paper_cut: f64,
     /// `--min-cluster-size auto`.
     pub min_cluster_size: usize,
+    /// `--smoothing auto` (None: the paper's labels, unsmoothed).
+    pub smoothing: Option<demospeedup_core::Smoothing>,
 }
 
 impl AutoDefaults {
@@ -235,16 +246,19 @@ impl AutoDefaults {
                 // The paper's own cut: with `relative`, 0.2 over-labelled transfer.
                 paper_cut: 0.0,
                 min_cluster_size: RELATIVE_MIN_CLUSTER_SIZE,
+                smoothing: Some(RELATIVE_SMOOTHING),
             },
             E::Centred => Self {
                 pool_chunks: Some(DEFAULT_POOL_CHUNKS),
                 paper_cut: DEFAULT_PAPER_CUT,
                 min_cluster_size: PAPER_MIN_CLUSTER_SIZE,
+                smoothing: None,
             },
             E::Paper | E::Official | E::PaperLiteral | E::ChunkSpread => Self {
                 pool_chunks: None,
                 paper_cut: DEFAULT_PAPER_CUT,
                 min_cluster_size: PAPER_MIN_CLUSTER_SIZE,
+                smoothing: None,
             },
         }
     }
@@ -348,6 +362,64 @@ pub fn min_cluster_size(text: &str) -> Result<MinClusterSize, String> {
         _ => usize_in(text, 2, 100000)
             .map(MinClusterSize::Fixed)
             .map_err(|_| format!("expected `auto` or a size of 2..=100000, found `{text}`")),
+    }
+}
+
+/// Temporal smoothing of the labels (`--smoothing`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SmoothingArg {
+    /// The estimator's [`AutoDefaults::smoothing`].
+    Auto,
+    /// None (the paper's labels).
+    Off,
+    /// These lengths.
+    Fixed(demospeedup_core::Smoothing),
+}
+
+impl SmoothingArg {
+    /// [`demospeedup_core::SegmentConfig::smoothing`] for `estimator`.
+    pub fn resolve(
+        self,
+        estimator: demospeedup_core::Estimator,
+    ) -> Option<demospeedup_core::Smoothing> {
+        match self {
+            Self::Auto => AutoDefaults::of(estimator).smoothing,
+            Self::Off => None,
+            Self::Fixed(s) => Some(s),
+        }
+    }
+
+    /// The flag's text for resolved smoothing (`smoothing` parses it back).
+    pub fn arg(s: Option<demospeedup_core::Smoothing>) -> String {
+        s.map_or("none".into(), |s| {
+            format!("{},{}", s.close_gap, s.min_precision)
+        })
+    }
+}
+
+impl From<Option<demospeedup_core::Smoothing>> for SmoothingArg {
+    /// A resolved smoothing as the flag that names it.
+    fn from(s: Option<demospeedup_core::Smoothing>) -> Self {
+        s.map_or(Self::Off, Self::Fixed)
+    }
+}
+
+/// `--smoothing`: `auto`, `none`, or `GAP,MIN` (close casual gaps of ≤ GAP frames, then drop
+/// precision runs of < MIN frames; each 0–10000).
+pub fn smoothing(text: &str) -> Result<SmoothingArg, String> {
+    let fixed = || {
+        let (g, m) = text.split_once(',')?;
+        Some(demospeedup_core::Smoothing {
+            close_gap: usize_in(g.trim(), 0, 10000).ok()?,
+            min_precision: usize_in(m.trim(), 0, 10000).ok()?,
+        })
+    };
+    match text {
+        "auto" => Ok(SmoothingArg::Auto),
+        "none" => Ok(SmoothingArg::Off),
+        _ => fixed().map(SmoothingArg::Fixed).ok_or_else(|| {
+            format!("expected `auto`, `none` or GAP,MIN frames such as `10,30`, found `{text}`")
+        }),
     }
 }
 
@@ -537,8 +609,8 @@ pub fn print(text: &str) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::{
-        entropy_dims, min_cluster_size, pool_chunks, precision_cut, EntropyDims, MinClusterSize,
-        PoolChunks, PrecisionCut,
+        entropy_dims, min_cluster_size, pool_chunks, precision_cut, smoothing, EntropyDims,
+        MinClusterSize, PoolChunks, PrecisionCut, SmoothingArg,
     };
     use demospeedup_core::{Estimator, PrecisionRule};
 
@@ -604,6 +676,40 @@ mod tests {
             assert_eq!(MinClusterSize::Auto.resolve(e), 5, "{e:?}");
         }
         assert_eq!(MinClusterSize::Fixed(7).resolve(Estimator::Relative), 7);
+    }
+
+    #[test]
+    fn smoothing_parse_and_resolve() {
+        use demospeedup_core::Smoothing;
+        let s = |close_gap, min_precision| Smoothing {
+            close_gap,
+            min_precision,
+        };
+        assert_eq!(smoothing("auto"), Ok(SmoothingArg::Auto));
+        assert_eq!(smoothing("none"), Ok(SmoothingArg::Off));
+        assert_eq!(smoothing("10,30"), Ok(SmoothingArg::Fixed(s(10, 30))));
+        assert_eq!(smoothing("0, 5"), Ok(SmoothingArg::Fixed(s(0, 5))));
+        for bad in ["10", "10,", ",30", "a,b", "10,30,1", "10001,1", "-1,3", ""] {
+            let e = smoothing(bad).unwrap_err();
+            assert!(
+                e.contains(&format!("`{bad}`")) && e.contains("10,30"),
+                "{e}"
+            );
+        }
+        // `auto` smooths the relative labels only: every other estimator keeps the paper's.
+        assert_eq!(
+            SmoothingArg::Auto.resolve(Estimator::Relative),
+            Some(s(10, 30))
+        );
+        for e in [Estimator::Centred, Estimator::Paper, Estimator::Official] {
+            assert_eq!(SmoothingArg::Auto.resolve(e), None, "{e:?}");
+        }
+        assert_eq!(SmoothingArg::Off.resolve(Estimator::Relative), None);
+        // The text a cell passes back parses to the same smoothing.
+        for v in [None, Some(s(3, 7))] {
+            let back = smoothing(&SmoothingArg::arg(v)).unwrap();
+            assert_eq!(back.resolve(Estimator::Centred), v);
+        }
     }
 
     #[test]

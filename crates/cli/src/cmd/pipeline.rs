@@ -117,6 +117,11 @@ pub struct Stages {
     /// --precision-cut`).
     #[arg(long, default_value = "auto", allow_hyphen_values = true, value_parser = super::precision_cut)]
     pub precision_cut: super::PrecisionCut,
+    /// Temporal smoothing of the labels: `auto` (the default: gaps ≤ 10 closed and precision
+    /// runs < 30 dropped with `relative`, none with the other estimators), `none` or `GAP,MIN`
+    /// (`label --smoothing`).
+    #[arg(long, default_value = "auto", value_parser = super::smoothing)]
+    pub smoothing: super::SmoothingArg,
     /// Frames before each precision phase also labelled precision (`label --anticipate`; 0:
     /// the paper's labels).
     #[arg(long, default_value_t = 0, value_parser = super::anticipate)]
@@ -224,6 +229,7 @@ impl Stages {
             rule: self.rule,
             cut: self.precision_cut.resolve(self.rule, self.estimator),
             min_cluster_size: crate::cmd::MinClusterSize::Auto.resolve(self.estimator),
+            smoothing: self.smoothing.resolve(self.estimator),
             anticipation: self.anticipate,
             r_low: self.r_low,
             r_high: self.r_high,
@@ -516,6 +522,9 @@ struct RunToml {
     /// HDBSCAN's, resolved for the estimator (absent at the paper's 5, as every earlier run).
     #[serde(skip_serializing_if = "crate::cells::is_paper_min_cluster_size")]
     min_cluster_size: usize,
+    /// `GAP,MIN` (absent: unsmoothed, as every earlier run).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    smoothing: Option<String>,
     #[serde(skip_serializing_if = "crate::cells::is_zero_steps")]
     anticipate: usize,
     r_low: usize,
@@ -557,6 +566,10 @@ impl From<&Args> for RunToml {
             rule: super::kebab_name(a.rule),
             precision_cut: a.precision_cut.resolve(a.rule, a.estimator),
             min_cluster_size: crate::cmd::MinClusterSize::Auto.resolve(a.estimator),
+            smoothing: a
+                .smoothing
+                .resolve(a.estimator)
+                .map(|s| crate::cmd::SmoothingArg::arg(Some(s))),
             anticipate: a.anticipate,
             r_low: a.r_low,
             r_high: a.r_high,

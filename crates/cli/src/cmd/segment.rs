@@ -45,12 +45,31 @@ pub struct Args {
     /// 0, or 1 for `official-bigym`).
     #[arg(long = "precision-cut", allow_hyphen_values = true, value_parser = super::z_cut)]
     pub cut: Option<f64>,
+    /// Temporal smoothing after the rule: `none` (the paper's labels) or `GAP,MIN` — casual
+    /// gaps of ≤ GAP frames between precision frames closed, then precision runs of < MIN
+    /// frames made casual (`label --smoothing auto` uses 10,30 with `relative`).
+    #[arg(long, default_value = "none", value_parser = smoothing_lengths)]
+    pub smoothing: super::SmoothingArg,
     /// A dataset with ground-truth phases, to score the labels and draw the truth in the plots.
     #[arg(long)]
     pub truth: Option<PathBuf>,
 }
 
+/// `segment --smoothing`: the lengths or `none` (no `auto`: `segment` names its settings).
+fn smoothing_lengths(text: &str) -> Result<super::SmoothingArg, String> {
+    match super::smoothing(text)? {
+        super::SmoothingArg::Auto => {
+            Err("`auto` is `label`'s (it knows the estimator); give `none` or GAP,MIN".into())
+        }
+        s => Ok(s),
+    }
+}
+
 pub fn run(args: Args) -> Result<()> {
+    let smoothing = match args.smoothing {
+        super::SmoothingArg::Fixed(s) => Some(s),
+        super::SmoothingArg::Off | super::SmoothingArg::Auto => None,
+    };
     let entropy: EntropyFile = read_json(&require(&args.run, "entropy.json", "entropy")?)?;
     let use_if = match args.outliers.as_str() {
         "auto" => args.rule.default_outliers(),
@@ -72,6 +91,7 @@ pub fn run(args: Args) -> Result<()> {
         rule: args.rule,
         anticipation: args.anticipate,
         cut: args.cut,
+        smoothing,
     };
     let truth = match &args.truth {
         Some(p) => {
@@ -179,6 +199,8 @@ pub fn run(args: Args) -> Result<()> {
         anticipate: usize,
         #[serde(skip_serializing_if = "Option::is_none")]
         precision_cut: Option<f64>,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        smoothing: Option<String>,
     }
     write_config(
         &args.run,
@@ -193,6 +215,7 @@ pub fn run(args: Args) -> Result<()> {
             seed: args.seed,
             anticipate: args.anticipate,
             precision_cut: args.cut,
+            smoothing: smoothing.map(|s| super::SmoothingArg::arg(Some(s))),
         },
     )?;
     let frames: usize = segs.iter().map(|s| s.labels.len()).sum();
@@ -210,14 +233,18 @@ pub fn run(args: Args) -> Result<()> {
     super::record_metrics(
         &args.run,
         "segment",
-        serde_json::json!({"rule": rule, "precision_cut": args.rule.effective_cut(args.cut), "anticipate": args.anticipate, "frames": frames, "precision_share": precision as f64 / frames.max(1) as f64, "precision_f1_vs_truth": mean_f1, "per_episode_f1": f1s, "entropy_auc_vs_truth": mean_auc, "truth_coverage": (!f1s.is_empty()).then(|| coverage.to_json())}),
+        serde_json::json!({"rule": rule, "precision_cut": args.rule.effective_cut(args.cut), "anticipate": args.anticipate, "smoothing": smoothing.map(|s| super::SmoothingArg::arg(Some(s))), "frames": frames, "precision_share": precision as f64 / frames.max(1) as f64, "precision_f1_vs_truth": mean_f1, "per_episode_f1": f1s, "entropy_auc_vs_truth": mean_auc, "truth_coverage": (!f1s.is_empty()).then(|| coverage.to_json())}),
     )?;
     print!(
-        "segment: {} episodes, precision share {:.1} % ({rule}{}{}{})",
+        "segment: {} episodes, precision share {:.1} % ({rule}{}{}{}{})",
         segs.len(),
         100.0 * precision as f64 / frames.max(1) as f64,
         args.cut.map_or(String::new(), |z| format!(" below z {z}")),
         if use_if { ", isolation forest" } else { "" },
+        smoothing.map_or(String::new(), |s| format!(
+            ", gaps ≤ {} closed, runs < {} dropped",
+            s.close_gap, s.min_precision
+        )),
         if args.anticipate > 0 {
             format!(", {} frames ahead", args.anticipate)
         } else {

@@ -418,10 +418,13 @@ pub struct SegmentVariant {
     /// `segment --precision-cut`: the rule's z-entropy cut (None: the rule's own).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cut: Option<f64>,
+    /// `segment --smoothing` (None: the paper's labels).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub smoothing: Option<demospeedup_core::Smoothing>,
 }
 
-/// The segmentations the study scores (`paper-mcs10` is `label`'s default with `relative`,
-/// `paper-cut0.2` with the other estimators).
+/// The segmentations the study scores (`paper-mcs10-smooth` is `label`'s default with
+/// `relative`, `paper-cut0.2` with the other estimators).
 pub fn segment_variants() -> Vec<SegmentVariant> {
     let v = |name, rule, min_cluster_size, isolation_forest, anticipation| SegmentVariant {
         name,
@@ -430,6 +433,7 @@ pub fn segment_variants() -> Vec<SegmentVariant> {
         isolation_forest,
         anticipation,
         cut: None,
+        smoothing: None,
     };
     let cut = |name, z| SegmentVariant {
         cut: Some(z),
@@ -450,6 +454,13 @@ pub fn segment_variants() -> Vec<SegmentVariant> {
         // them well: clusters up to a little above the mean entropy also become precision.
         cut("paper-cut0.2", 0.2),
         cut("paper-cut0.4", 0.4),
+        // The labels come in several precision pieces per recorded phase: `relative`'s
+        // default, gaps ≤ 10 frames closed and runs < 30 dropped.
+        SegmentVariant {
+            name: "paper-mcs10-smooth",
+            smoothing: Some(super::RELATIVE_SMOOTHING),
+            ..v("paper-mcs10", PrecisionRule::Paper, 10, true, 0)
+        },
     ]
 }
 
@@ -655,6 +666,7 @@ fn labels(args: LabelsArgs) -> Result<()> {
                             pool_chunks: None,
                             cut: None,
                             min_cluster_size: super::PAPER_MIN_CLUSTER_SIZE,
+                            smoothing: None,
                             anticipation: 0,
                             ..fst.labelling(seed, None)
                         },
@@ -935,6 +947,7 @@ fn score_cell(
                 rule: sv.rule,
                 anticipation: sv.anticipation,
                 cut: sv.cut,
+                smoothing: sv.smoothing,
             };
             let labels: Vec<Vec<Phase>> = crate::stages::segment_all(&curves, &sc)?
                 .into_iter()
