@@ -1340,8 +1340,32 @@ fn study_labels_tiny_scores_every_variant() {
     let study = read_json(&out.join("study.json"));
     let rows = study["rows"].as_array().unwrap();
     // 4 proxies × 1 checkpoint × 18 estimators (6 + 6 without the grippers at N = 3, 3 + 3
-    // at N = 5) × 10 segmentations.
-    assert_eq!(rows.len(), 4 * 18 * 10);
+    // at N = 5) × 11 segmentations.
+    assert_eq!(rows.len(), 4 * 18 * 11);
+    // Smoothing only merges and drops whole runs of the unsmoothed labels: with gaps ≤ 10
+    // closed and runs < 30 dropped, it differs from `paper-mcs10` somewhere in the study.
+    let seg_row = |r: &serde_json::Value, seg: &str| {
+        rows.iter()
+            .find(|o| {
+                o["proxy"] == r["proxy"]
+                    && o["estimator"] == r["estimator"]
+                    && o["segmentation"] == seg
+            })
+            .unwrap()
+            .clone()
+    };
+    let smoothed: Vec<_> = rows
+        .iter()
+        .filter(|r| r["segmentation"] == "paper-mcs10")
+        .map(|r| (r.clone(), seg_row(r, "paper-mcs10-smooth")))
+        .collect();
+    assert_eq!(smoothed.len(), 4 * 18);
+    assert!(
+        smoothed
+            .iter()
+            .any(|(a, b)| a["precision_share"] != b["precision_share"]),
+        "smoothing changed no labels"
+    );
     // A pool window of 20 chunks is all K = 8 of them: the same curve, the same labels.
     for r in rows
         .iter()
@@ -1518,8 +1542,8 @@ fn study_labels_tiny_scores_every_variant() {
     dp_only[21] = "3";
     run_ok(&dp_only, &[("--assets", &assets), ("--out", &out)]);
     let merged = read_json(&seed_file);
-    // The ACT rows kept (18 estimators each), dp's re-scored at N = 3 (12); 10 segmentations.
-    assert_eq!(merged["rows"].as_array().unwrap().len(), (3 * 18 + 12) * 10);
+    // The ACT rows kept (18 estimators each), dp's re-scored at N = 3 (12); 11 segmentations.
+    assert_eq!(merged["rows"].as_array().unwrap().len(), (3 * 18 + 12) * 11);
     // The distinct values of `field` over the entries of list `list`.
     let values = |list: &str, field: &str| -> std::collections::BTreeSet<String> {
         merged[list]
