@@ -132,8 +132,8 @@ impl TruthCoverage {
         let precise = |t: usize| truth[t] == Phase::Precision;
         let mut segment = 0;
         let mut next_start = (0..truth.len()).find(|&t| precise(t));
-        for t in 0..truth.len() {
-            let hit = usize::from(pred[t] == Phase::Precision);
+        for (t, &p) in pred.iter().enumerate() {
+            let hit = usize::from(p == Phase::Precision);
             let cell = if precise(t) {
                 if self.segments.len() <= segment {
                     self.segments.push((0, 0));
