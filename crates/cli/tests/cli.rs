@@ -512,12 +512,13 @@ fn act_train_label_eval_and_run_are_deterministic() {
         default_config.contains("pool_chunks = 10"),
         "{default_config}"
     );
-    // With `relative` the `auto` segmentation is the paper's cut 0 (nothing recorded) and
-    // HDBSCAN clusters of at least 10 frames.
+    // With `relative` the `auto` segmentation is the paper's cut 0 (nothing recorded),
+    // HDBSCAN clusters of at least 10 frames and the labels smoothed (gaps ≤ 10, runs ≥ 30).
     let segment_config = std::fs::read_to_string(label.join("config/segment.toml")).unwrap();
     assert!(
         !segment_config.contains("precision_cut")
-            && segment_config.contains("min_cluster_size = 10"),
+            && segment_config.contains("min_cluster_size = 10")
+            && segment_config.contains("smoothing = \"10,30\""),
         "{segment_config}"
     );
     // `--estimator paper` keeps the paper's pool of all K (nothing recorded), and `auto` gives
@@ -532,7 +533,8 @@ fn act_train_label_eval_and_run_are_deterministic() {
     let paper_segment = std::fs::read_to_string(paper.join("config/segment.toml")).unwrap();
     assert!(
         paper_segment.contains("precision_cut = 0.2")
-            && paper_segment.contains("min_cluster_size = 5"),
+            && paper_segment.contains("min_cluster_size = 5")
+            && !paper_segment.contains("smoothing"),
         "{paper_segment}"
     );
     let err = run_err(
