@@ -202,6 +202,8 @@ pub fn run(args: Args) -> Result<()> {
         #[serde(skip_serializing_if = "Option::is_none")]
         smoothing: Option<String>,
     }
+    // `GAP,MIN` as the flag takes it, for the config and the metrics (absent when off).
+    let smoothing_text = smoothing.map(|s| super::SmoothingArg::arg(Some(s)));
     write_config(
         &args.run,
         "segment",
@@ -215,7 +217,7 @@ pub fn run(args: Args) -> Result<()> {
             seed: args.seed,
             anticipate: args.anticipate,
             precision_cut: args.cut,
-            smoothing: smoothing.map(|s| super::SmoothingArg::arg(Some(s))),
+            smoothing: smoothing_text.clone(),
         },
     )?;
     let frames: usize = segs.iter().map(|s| s.labels.len()).sum();
@@ -233,7 +235,7 @@ pub fn run(args: Args) -> Result<()> {
     super::record_metrics(
         &args.run,
         "segment",
-        serde_json::json!({"rule": rule, "precision_cut": args.rule.effective_cut(args.cut), "anticipate": args.anticipate, "smoothing": smoothing.map(|s| super::SmoothingArg::arg(Some(s))), "frames": frames, "precision_share": precision as f64 / frames.max(1) as f64, "precision_f1_vs_truth": mean_f1, "per_episode_f1": f1s, "entropy_auc_vs_truth": mean_auc, "truth_coverage": (!f1s.is_empty()).then(|| coverage.to_json())}),
+        serde_json::json!({"rule": rule, "precision_cut": args.rule.effective_cut(args.cut), "anticipate": args.anticipate, "smoothing": smoothing_text, "frames": frames, "precision_share": precision as f64 / frames.max(1) as f64, "precision_f1_vs_truth": mean_f1, "per_episode_f1": f1s, "entropy_auc_vs_truth": mean_auc, "truth_coverage": (!f1s.is_empty()).then(|| coverage.to_json())}),
     )?;
     print!(
         "segment: {} episodes, precision share {:.1} % ({rule}{}{}{}{})",
