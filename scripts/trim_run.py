@@ -6,6 +6,10 @@
 Keeps the run's metrics.json with each evaluation's per-episode rollouts replaced by their
 maximum reward and steps to success, the label stage's segment / plan / auto scores, and the
 proxy's and fast policy's training metrics.
+
+RUN may instead be a folder holding `label/` (a plan), `fast/` (`train --plan`) and `eval/`
+(`eval --policy RUN/fast`): a fast policy trained on its own, such as the phase oracle. Its file
+has no Origin row; scripts/run_table.py pairs it with the first arm's Origin of the same seed.
 """
 import argparse
 import datetime
@@ -34,14 +38,14 @@ def main() -> None:
     p.add_argument("--note", default="")
     a = p.parse_args()
     m = read(a.run / "metrics.json")
+    if not m and (a.run / "eval" / "metrics.json").is_file():
+        write(a, own_fast_policy(a))
+        return
     if "origin" not in m or "demospeedup" not in m:
         raise SystemExit(f"{a.run / 'metrics.json'}: field `origin`/`demospeedup`: expected a finished `demospeedup run`")
     label = read(a.run / "label" / "metrics.json")
     out = {
-        "command": a.command,
-        "commit": a.commit,
-        "date": datetime.date.today().isoformat(),
-        "note": a.note,
+        **header(a),
         "origin": trim_eval(m["origin"]),
         "demospeedup": trim_eval(m["demospeedup"]),
         **{k: m.get(k) for k in ("speedup", "plan_speedup", "fast_chunk", "seconds", "total_seconds")},
@@ -52,6 +56,28 @@ def main() -> None:
     auto = a.run / "label" / "auto.json"
     if auto.is_file():
         out["auto"] = json.loads(auto.read_text())
+    write(a, out)
+
+
+def header(a) -> dict:
+    return {"command": a.command, "commit": a.commit, "date": datetime.date.today().isoformat(), "note": a.note}
+
+
+def own_fast_policy(a) -> dict:
+    """A `label/` + `fast/` + `eval/` folder: the fast policy's row alone."""
+    ev = read(a.run / "eval" / "metrics.json")
+    if "per_episode" not in ev:
+        raise SystemExit(f"{a.run / 'eval' / 'metrics.json'}: field `per_episode`: expected `demospeedup eval` metrics")
+    label = read(a.run / "label" / "metrics.json")
+    return {
+        **header(a),
+        "demospeedup": trim_eval(ev),
+        "label": {k: label[k] for k in ("segment", "plan") if k in label},
+        "fast_train": read(a.run / "fast" / "metrics.json"),
+    }
+
+
+def write(a, out: dict) -> None:
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps(out, indent=1) + "\n")
 
