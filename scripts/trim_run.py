@@ -43,13 +43,12 @@ def main() -> None:
         return
     if "origin" not in m or "demospeedup" not in m:
         raise SystemExit(f"{a.run / 'metrics.json'}: field `origin`/`demospeedup`: expected a finished `demospeedup run`")
-    label = read(a.run / "label" / "metrics.json")
     out = {
         **header(a),
         "origin": trim_eval(m["origin"]),
         "demospeedup": trim_eval(m["demospeedup"]),
         **{k: m.get(k) for k in ("speedup", "plan_speedup", "fast_chunk", "seconds", "total_seconds")},
-        "label": {k: label[k] for k in ("segment", "plan") if k in label},
+        "label": label_scores(a.run),
         "proxy_train": read(a.run / "proxy" / "metrics.json"),
         "fast_train": read(a.run / "fast" / "metrics.json"),
     }
@@ -68,13 +67,18 @@ def own_fast_policy(a) -> dict:
     ev = read(a.run / "eval" / "metrics.json")
     if "per_episode" not in ev:
         raise SystemExit(f"{a.run / 'eval' / 'metrics.json'}: field `per_episode`: expected `demospeedup eval` metrics")
-    label = read(a.run / "label" / "metrics.json")
     return {
         **header(a),
         "demospeedup": trim_eval(ev),
-        "label": {k: label[k] for k in ("segment", "plan") if k in label},
+        "label": label_scores(a.run),
         "fast_train": read(a.run / "fast" / "metrics.json"),
     }
+
+
+def label_scores(run: pathlib.Path) -> dict:
+    """The label stage's segment and plan scores."""
+    label = read(run / "label" / "metrics.json")
+    return {k: label[k] for k in ("segment", "plan") if k in label}
 
 
 def write(a, out: dict) -> None:
