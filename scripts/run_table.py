@@ -1,12 +1,12 @@
 #!/usr/bin/env python3
 """Pooled tables of `demospeedup run` arms from the small files under results/run/.
 
-    python3 scripts/run_table.py results/run/servo-lag/transfer_cube ARM [ARM …]
+    python3 scripts/run_table.py results/run/servo-lag/transfer_cube ARM [ARM …] [--vs ARM]
 
 Each ARM is a folder of seed<s>.json files (scripts/trim_run.py). Per arm: the success per
 seed, the pooled success with its Wilson 95 % interval, the speed-up (Origin's pooled mean
 successful length over the arm's), and the exact McNemar p against Origin on the same poses
-(each file's own Origin row, else the first arm's of that seed). Origin is taken from the first arm's files, whose seeds the table covers; an arm without one of them shows "–" there, and its pooled numbers cover the seeds it has. Standard library only.
+(each file's own Origin row, else the first arm's of that seed). Origin is taken from the first arm's files, whose seeds the table covers; an arm without one of them shows "–" there, and its pooled numbers cover the seeds it has. `--vs ARM` adds a column pairing each arm with ARM (successes and the exact McNemar p) on the seeds both have, which must share their evaluation poses. Standard library only.
 """
 import json
 import pathlib
@@ -25,14 +25,22 @@ def lengths(e):
 
 def main():
     root, arms = pathlib.Path(sys.argv[1]), sys.argv[2:]
-    files = {a: {f.stem[4:]: f for f in (root / a).glob("seed*.json")} for a in arms}
+    vs = None
+    if "--vs" in arms:
+        i = arms.index("--vs")
+        if i + 1 >= len(arms):
+            raise SystemExit("--vs: expected an arm folder after it")
+        vs = arms[i + 1]
+        arms = arms[:i] + arms[i + 2 :]
+    files = {a: {f.stem[4:]: f for f in (root / a).glob("seed*.json")} for a in arms + ([vs] if vs else [])}
     seeds = sorted(files[arms[0]], key=int)
     # Per arm and seed its file, or None where the arm lacks that seed ("–" in the table; its
     # pooled numbers then cover, and pair with Origin on, the seeds it has).
     data = {a: [json.loads(fs[s].read_text()) if s in fs else None for s in seeds] for a, fs in files.items()}
     origin = [d["origin"] for d in data[arms[0]]]
-    print("| arm | " + " | ".join(f"seed {s}" for s in seeds) + " | pooled success [95 % CI] | speed-up (pooled lengths) | McNemar p vs Origin |")
-    print("|---|" + "---|" * len(seeds) + "---|---|---|")
+    extra = f" McNemar vs {vs} |" if vs else ""
+    print("| arm | " + " | ".join(f"seed {s}" for s in seeds) + " | pooled success [95 % CI] | speed-up (pooled lengths) | McNemar p vs Origin |" + extra)
+    print("|---|" + "---|" * len(seeds) + "---|---|---|" + ("---|" if vs else ""))
     rows = [("Origin", data[arms[0]], None)] + [(a, data[a], a) for a in arms]
     for name, ds, arm in rows:
         evals = [None if d is None else (d["origin"] if arm is None else d["demospeedup"]) for d in ds]
@@ -50,7 +58,21 @@ def main():
             own_origin = [x for d, o in zip(ds, origin) if d for x in outcomes(d.get("origin", o))]
             p = f"{mcnemar(own_origin, ok):.2g}"
         per_seed = " | ".join("–" if e is None else f"{e['success_rate']:.2f}" for e in evals)
-        print(f"| {name} | {per_seed} | {sum(ok) / len(ok):.2f} [{lo:.2f}, {hi:.2f}] | {speed:.2f}× | {p} |")
+        row = f"| {name} | {per_seed} | {sum(ok) / len(ok):.2f} [{lo:.2f}, {hi:.2f}] | {speed:.2f}× | {p} |"
+        if vs:
+            row += f" {paired(evals, data[vs])} |"
+        print(row)
+
+
+def paired(evals, other):
+    """`k vs m, p …` of one row's evaluations against another arm's, on the seeds both have."""
+    if not any(o is not None for o in other):
+        return "–"
+    mine = [x for e, o in zip(evals, other) if e and o for x in outcomes(e)]
+    theirs = [x for e, o in zip(evals, other) if e and o for x in outcomes(o["demospeedup"])]
+    if not mine:
+        return "–"
+    return f"{sum(mine)} vs {sum(theirs)}, p {mcnemar(mine, theirs):.2g}"
 
 
 if __name__ == "__main__":
