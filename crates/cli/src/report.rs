@@ -36,6 +36,23 @@ pub fn write(run: &Path, task: &Task, table: &str, metrics: &Value, plan: &PlanF
             if key == "origin" { "1.00×".to_string() } else { format!("{}×", num(&metrics["speedup"], 2)) },
         ));
     }
+    // Several trainings (`--fast-seeds`): the row above is their pool; each follows.
+    for t in metrics["demospeedup_trainings"]
+        .as_array()
+        .into_iter()
+        .flatten()
+    {
+        let ci = &t["success_ci95"];
+        rows.push_str(&format!(
+            "<tr><td>&nbsp;&nbsp;training seed {}</td><td>{}</td><td>[{}, {}]</td><td>{}</td><td>–</td><td>{}×</td></tr>\n",
+            t["seed"],
+            num(&t["success_rate"], 2),
+            num(&ci[0], 2),
+            num(&ci[1], 2),
+            num(&t["mean_success_len"], 1),
+            num(&t["speedup"], 2),
+        ));
+    }
     let mut plots = String::new();
     for (title, file) in [
         ("Proxy training loss", "proxy/plots/loss.png"),

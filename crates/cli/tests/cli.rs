@@ -691,6 +691,70 @@ fn act_train_label_eval_and_run_are_deterministic() {
     );
     let after = std::fs::read_to_string(tmp.path().join("run_a/config/run.toml")).unwrap();
     assert_eq!(before, after);
+
+    // A second training of the fast policy (`--fast-seeds`): the re-run keeps every stage it
+    // has, trains and evaluates seed 7 beside seed 0 on the same plan and poses, and pools them.
+    let run_a = tmp.path().join("run_a");
+    let two = run_ok(
+        &[&tiny_run[..], &["--fast-seeds", "0,7"]].concat(),
+        &[("--assets", &assets), ("--out", &run_a)],
+    );
+    let stdout = String::from_utf8_lossy(&two.stdout);
+    assert!(
+        stdout.contains("run: train fast (seed 0): kept from an earlier run"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("2 trainings of the same plan pooled, 4 rollouts"),
+        "{stdout}"
+    );
+    let seeds: Vec<&str> = stdout
+        .lines()
+        .filter(|l| l.starts_with("  seed "))
+        .map(|l| l.split_whitespace().nth(1).unwrap())
+        .collect();
+    assert_eq!(seeds, ["0", "7"], "{stdout}");
+    let m = read_json(&run_a.join("metrics.json"));
+    let each: Vec<serde_json::Value> = ["eval_demospeedup", "eval_demospeedup-seed7"]
+        .iter()
+        .map(|d| read_json(&run_a.join(d).join("metrics.json")))
+        .collect();
+    let trainings = m["demospeedup_trainings"].as_array().unwrap();
+    assert_eq!(trainings.len(), 2);
+    assert_eq!(trainings[1]["seed"], 7);
+    assert_eq!(trainings[1]["eval"], "eval_demospeedup-seed7");
+    for (t, e) in trainings.iter().zip(&each) {
+        assert_eq!(t["success_rate"], e["success_rate"]);
+    }
+    // The pool: both evaluations' rollouts in seed order, rated over all four.
+    let pooled = &m["demospeedup"];
+    assert_eq!(pooled["episodes"], 4);
+    let rollouts: Vec<serde_json::Value> = each
+        .iter()
+        .flat_map(|e| e["per_episode"].as_array().unwrap().clone())
+        .collect();
+    assert_eq!(pooled["per_episode"].as_array().unwrap(), &rollouts);
+    let k = rollouts.iter().filter(|r| r["success"] == true).count();
+    assert_eq!(pooled["success_rate"].as_f64().unwrap(), k as f64 / 4.0);
+    // Seed 7's policy is another training of the same plan: the same K, other weights.
+    let policy = |d: &str| read_json(&run_a.join(d).join("policy.json"));
+    assert_eq!(
+        policy("fast")["config"]["chunk_size"],
+        policy("fast-seed7")["config"]["chunk_size"]
+    );
+    let weights =
+        |d: &str| std::fs::read(run_a.join(d).join("checkpoints/last/model.safetensors")).unwrap();
+    assert_ne!(weights("fast"), weights("fast-seed7"));
+    let toml = std::fs::read_to_string(run_a.join("config/run.toml")).unwrap();
+    let flat: String = toml.split_whitespace().collect();
+    assert!(flat.contains("fast_seeds=[0,7,]"), "{toml}");
+    // A seed given twice is refused before anything is written.
+    let err = run_err(
+        &[&tiny_run[..], &["--fast-seeds", "3,3"]].concat(),
+        &[("--assets", &assets), ("--out", &tmp.path().join("run_c"))],
+    );
+    assert!(err.contains("--fast-seeds: seed 3 is given twice"), "{err}");
+    assert!(!tmp.path().join("run_c").exists());
 }
 
 /// The main job with Diffusion Policy as proxy and fast policy, tiny: its table, its fast

@@ -6,14 +6,14 @@ use demospeedup_data::Episode;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::env::{AlohaModel, Observation};
 use crate::error::SimError;
 use crate::task::{sample_object_pose, Task};
 
-/// One rollout's outcome.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// One rollout's outcome (read back from `metrics.json` to pool several evaluations).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeResult {
     /// Rollout index.
     pub episode: usize,

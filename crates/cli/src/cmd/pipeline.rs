@@ -33,6 +33,13 @@ pub struct Args {
     /// Seed of everything else (demonstrations, initialisation, batches, samples).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Training seeds of the DemoSpeedup policy, comma-separated (default: `--seed`): one fast
+    /// policy trained and evaluated per seed on the same plan and poses, the table pooling
+    /// them. Two trainings of one plan can differ by 0.26 in success (BENCHMARKS "Training
+    /// variance"), so one training does not rank two labellings. A re-run may add seeds: the
+    /// stages it has are kept.
+    #[arg(long, value_delimiter = ',')]
+    pub fast_seeds: Vec<u64>,
     /// Choose DemoSpeedup's r_low / r_high and precision lead automatically (`plan --auto`:
     /// every candidate's accelerated demonstrations replayed in the simulator) instead of
     /// `--r-low/--r-high`.
@@ -348,6 +355,62 @@ impl Stages {
     }
 }
 
+impl Args {
+    /// The DemoSpeedup policy's training seeds: `--fast-seeds`, or `--seed` alone.
+    pub fn fast_seeds(&self) -> Vec<u64> {
+        if self.fast_seeds.is_empty() {
+            vec![self.seed]
+        } else {
+            self.fast_seeds.clone()
+        }
+    }
+}
+
+/// The folders of the fast policy trained with `fast_seed` and of its evaluation: `fast/` and
+/// `eval_demospeedup/` for the run's own seed (as every run before `--fast-seeds`), else
+/// `fast-seed<S>/` and `eval_demospeedup-seed<S>/`.
+fn fast_dirs(out: &Path, seed: u64, fast_seed: u64) -> (PathBuf, PathBuf) {
+    let tail = if fast_seed == seed {
+        String::new()
+    } else {
+        format!("-seed{fast_seed}")
+    };
+    (
+        out.join(format!("fast{tail}")),
+        out.join(format!("eval_demospeedup{tail}")),
+    )
+}
+
+/// The evaluations of several trainings as one: every rollout of each, in order (the same
+/// poses once per training), through the evaluation's own aggregation.
+fn pooled_eval(task: Task, evals: &[Value]) -> Result<Value> {
+    let mut rollouts = Vec::new();
+    for m in evals {
+        let per: Vec<demospeedup_sim::rollout::EpisodeResult> =
+            serde_json::from_value(m["per_episode"].clone())
+                .context("an evaluation's metrics.json: field `per_episode`")?;
+        rollouts.extend(per);
+    }
+    let policy = evals
+        .first()
+        .and_then(|m| m["policy"].as_str())
+        .unwrap_or("act (accelerated)");
+    Ok(serde_json::to_value(demospeedup_sim::rollout::metrics(
+        task, policy, rollouts,
+    ))?)
+}
+
+/// Origin's mean successful length over a policy's (None without successes).
+fn speedup_of(origin: &Value, ours: &Value) -> Option<f64> {
+    match (
+        origin["mean_success_len"].as_f64(),
+        ours["mean_success_len"].as_f64(),
+    ) {
+        (Some(a), Some(b)) if b > 0.0 => Some(a / b),
+        _ => None,
+    }
+}
+
 pub fn run(args: Args) -> Result<()> {
     let started = Instant::now();
     let out = &args.out;
@@ -359,9 +422,8 @@ pub fn run(args: Args) -> Result<()> {
     let demos = out.join("demos");
     let proxy = out.join("proxy");
     let label = out.join("label");
-    let fast = out.join("fast");
     let eval_origin = out.join("eval_origin");
-    let eval_fast = out.join("eval_demospeedup");
+    let fast_seeds = args.fast_seeds();
     let mut timings = serde_json::Map::new();
     let mut lap = |name: &str, t: Instant| {
         timings.insert(name.into(), Value::from(t.elapsed().as_secs_f64()));
@@ -390,28 +452,56 @@ pub fn run(args: Args) -> Result<()> {
     lap("label", t);
 
     let t = Instant::now();
-    st.fast(&demos, &label, args.seed, false)?
-        .ensure(&fast, "run: train fast")?;
+    for &s in &fast_seeds {
+        let (fast, _) = fast_dirs(out, args.seed, s);
+        let what = if fast_seeds.len() == 1 {
+            "run: train fast".to_string()
+        } else {
+            format!("run: train fast (seed {s})")
+        };
+        st.fast(&demos, &label, s, false)?.ensure(&fast, &what)?;
+    }
     lap("train_fast", t);
 
     let t = Instant::now();
     st.eval(args.task, &proxy, Which::Last, false)
         .ensure(&eval_origin, "run: eval origin")?;
-    st.eval(args.task, &fast, Which::Last, args.high_gain_gripper)
-        .ensure(&eval_fast, "run: eval demospeedup")?;
+    let mut evals = Vec::new();
+    for &s in &fast_seeds {
+        let (fast, eval_fast) = fast_dirs(out, args.seed, s);
+        st.eval(args.task, &fast, Which::Last, args.high_gain_gripper)
+            .ensure(&eval_fast, "run: eval demospeedup")?;
+        evals.push(read_json::<Value>(&eval_fast.join("metrics.json"))?);
+    }
     lap("eval", t);
 
     let origin: Value = read_json(&eval_origin.join("metrics.json"))?;
-    let ours: Value = read_json(&eval_fast.join("metrics.json"))?;
     let plan: PlanFile = read_json(&label.join("plan.json"))?;
-    let speedup = match (
-        origin["mean_success_len"].as_f64(),
-        ours["mean_success_len"].as_f64(),
-    ) {
-        (Some(a), Some(b)) if b > 0.0 => Some(a / b),
-        _ => None,
+    // One training: its evaluation as it is (every earlier run's metrics.json); several: their
+    // pool, and each beside it.
+    let (ours, trainings) = if let [one] = &evals[..] {
+        (one.clone(), Vec::new())
+    } else {
+        let each = fast_seeds
+            .iter()
+            .zip(&evals)
+            .map(|(&s, m)| Training {
+                seed: s,
+                eval: fast_dirs(out, args.seed, s)
+                    .1
+                    .file_name()
+                    .map_or(String::new(), |n| n.to_string_lossy().into()),
+                success_rate: m["success_rate"].as_f64().unwrap_or(0.0),
+                success_ci95: serde_json::from_value(m["success_ci95"].clone())
+                    .unwrap_or([0.0, 1.0]),
+                mean_success_len: m["mean_success_len"].as_f64(),
+                speedup: speedup_of(&origin, m),
+            })
+            .collect();
+        (pooled_eval(args.task, &evals)?, each)
     };
-    let metrics = serde_json::json!({
+    let speedup = speedup_of(&origin, &ours);
+    let mut metrics = serde_json::json!({
         "origin": origin,
         "demospeedup": ours,
         "speedup": speedup,
@@ -420,8 +510,11 @@ pub fn run(args: Args) -> Result<()> {
         "seconds": timings,
         "total_seconds": started.elapsed().as_secs_f64(),
     });
+    if !trainings.is_empty() {
+        metrics["demospeedup_trainings"] = serde_json::to_value(&trainings)?;
+    }
     write_json(&out.join("metrics.json"), &metrics)?;
-    let table = table(&args, &origin, &ours, speedup, &plan);
+    let table = table(&args, &origin, &ours, speedup, &plan, &trainings);
     crate::report::write(out, &args.task, &table, &metrics, &plan)
         .context("writing report.html")?;
     super::print(&format!(
@@ -433,25 +526,47 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
-/// The result table (plain text).
+/// One of several trainings of the DemoSpeedup policy (`--fast-seeds`), as metrics.json lists
+/// it beside their pool.
+#[derive(Serialize)]
+pub struct Training {
+    pub seed: u64,
+    /// Its evaluation's folder in the run.
+    pub eval: String,
+    pub success_rate: f64,
+    pub success_ci95: [f64; 2],
+    pub mean_success_len: Option<f64>,
+    /// Origin's mean successful length over this training's.
+    pub speedup: Option<f64>,
+}
+
+/// The result table (plain text); with several trainings DemoSpeedup's row is their pool and
+/// one indented row per training follows.
 pub fn table(
     args: &Args,
     origin: &Value,
     ours: &Value,
     speedup: Option<f64>,
     plan: &PlanFile,
+    trainings: &[Training],
 ) -> String {
+    let line = |name: &str, rate: f64, ci: [f64; 2], len: Option<f64>, sp: Option<f64>| {
+        format!(
+            "{name:<12} {rate:>5.2} [{:.2}, {:.2}]   {:>8}   {:>7}\n",
+            ci[0],
+            ci[1],
+            len.map_or("-".into(), |v| format!("{v:.1}")),
+            sp.map_or("-".into(), |v| format!("{v:.2}×")),
+        )
+    };
     let row = |name: &str, m: &Value, sp: Option<f64>| {
         let ci = &m["success_ci95"];
-        format!(
-            "{name:<12} {:>5.2} [{:.2}, {:.2}]   {:>8}   {:>7}\n",
+        line(
+            name,
             m["success_rate"].as_f64().unwrap_or(0.0),
-            ci[0].as_f64().unwrap_or(0.0),
-            ci[1].as_f64().unwrap_or(0.0),
-            m["mean_success_len"]
-                .as_f64()
-                .map_or("-".into(), |v| format!("{v:.1}")),
-            sp.map_or("-".into(), |v| format!("{v:.2}×")),
+            [ci[0].as_f64().unwrap_or(0.0), ci[1].as_f64().unwrap_or(0.0)],
+            m["mean_success_len"].as_f64(),
+            sp,
         )
     };
     let mut t = format!(
@@ -477,6 +592,22 @@ pub fn table(
     ));
     t.push_str(&row("Origin", origin, Some(1.0)));
     t.push_str(&row("DemoSpeedup", ours, speedup));
+    for r in trainings {
+        t.push_str(&line(
+            &format!("  seed {}", r.seed),
+            r.success_rate,
+            r.success_ci95,
+            r.mean_success_len,
+            r.speedup,
+        ));
+    }
+    if !trainings.is_empty() {
+        t.push_str(&format!(
+            "DemoSpeedup: {} trainings of the same plan pooled, {} rollouts\n",
+            trainings.len(),
+            ours["episodes"].as_u64().unwrap_or(0)
+        ));
+    }
     t.push_str(&format!(
         "plan: r_low {} r_high {}{}, K {} → {}, planned speed-up {:.2}×, precision share {:.0} %\n",
         plan.r_low,
@@ -540,6 +671,10 @@ struct RunToml {
     seed: u64,
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     auto_rates: bool,
+    /// The fast policy's training seeds (absent: `seed` alone, as every earlier run). Not part
+    /// of [`same_request`]'s check: another list only adds or leaves out trainings.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    fast_seeds: Option<Vec<u64>>,
 }
 
 impl From<&Args> for RunToml {
@@ -582,6 +717,7 @@ impl From<&Args> for RunToml {
             benchmark: super::kebab_name(a.benchmark),
             seed: args.seed,
             auto_rates: args.auto_rates,
+            fast_seeds: Some(args.fast_seeds()).filter(|f| f[..] != [args.seed]),
         }
     }
 }
@@ -601,7 +737,11 @@ fn same_request(out: &Path, now: &RunToml) -> Result<()> {
     let now = now
         .as_table()
         .context("run settings serialise as a table")?;
-    let keys: std::collections::BTreeSet<&String> = before.keys().chain(now.keys()).collect();
+    let keys: std::collections::BTreeSet<&String> = before
+        .keys()
+        .chain(now.keys())
+        .filter(|k| *k != "fast_seeds")
+        .collect();
     let show = |v: Option<&toml::Value>| v.map_or("(unset)".to_string(), |v| v.to_string());
     let differ: Vec<String> = keys
         .into_iter()
@@ -621,5 +761,12 @@ fn same_request(out: &Path, now: &RunToml) -> Result<()> {
 
 /// Refuses flags that cannot work before any stage starts.
 pub fn check(args: &Args) -> Result<()> {
+    let seeds = args.fast_seeds();
+    if let Some(s) = seeds
+        .iter()
+        .find(|s| seeds.iter().filter(|t| t == s).count() > 1)
+    {
+        bail!("--fast-seeds: seed {s} is given twice (each seed trains one fast policy)");
+    }
     args.stages.check()
 }
