@@ -696,7 +696,7 @@ fn act_train_label_eval_and_run_are_deterministic() {
     // has, trains and evaluates seed 7 beside seed 0 on the same plan and poses, and pools them.
     let run_a = tmp.path().join("run_a");
     let two = run_ok(
-        &[&tiny_run[..], &["--fast-seeds", "0,7"]].concat(),
+        &[&tiny_run[..], &["--fast-seeds", "seed,7"]].concat(),
         &[("--assets", &assets), ("--out", &run_a)],
     );
     let stdout = String::from_utf8_lossy(&two.stdout);
@@ -748,12 +748,15 @@ fn act_train_label_eval_and_run_are_deterministic() {
     let toml = std::fs::read_to_string(run_a.join("config/run.toml")).unwrap();
     let flat: String = toml.split_whitespace().collect();
     assert!(flat.contains("fast_seeds=[0,7,]"), "{toml}");
-    // A seed given twice is refused before anything is written.
+    // A seed given twice (`seed` is 0 here) is refused before anything is written.
     let err = run_err(
-        &[&tiny_run[..], &["--fast-seeds", "3,3"]].concat(),
+        &[&tiny_run[..], &["--fast-seeds", "0,seed"]].concat(),
         &[("--assets", &assets), ("--out", &tmp.path().join("run_c"))],
     );
-    assert!(err.contains("--fast-seeds: seed 3 is given twice"), "{err}");
+    assert!(
+        err.contains("--fast-seeds: training seed 0 comes twice beside seed 0"),
+        "{err}"
+    );
     assert!(!tmp.path().join("run_c").exists());
 }
 
@@ -1296,6 +1299,65 @@ fn compare_every_arm_tiny_resumes_and_reports() {
     let plan = read_json(&Path::new(row["plan_dir"].as_str().unwrap()).join("plan.json"));
     assert_eq!(plan["auto"]["by"], "sim");
     assert_eq!(plan["r_low"], plan["auto"]["r_low"]);
+    // Two trainings of every fast policy (`--fast-seeds`): the seed's own is the cell made
+    // above, training seed 5 adds one per arm with a plan, and each arm's row pools both.
+    let twice = [
+        &tiny[..],
+        &[
+            "--arms",
+            "origin,phase-oracle,demospeedup",
+            "--fast-seeds",
+            "seed,5",
+        ],
+    ]
+    .concat();
+    let o = run_ok(&twice, &[("--assets", &assets), ("--out", &out)]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("train demospeedup seed 0 (done)")
+            && stdout.contains("train demospeedup seed 0 (training seed 5) ·"),
+        "{stdout}"
+    );
+    let t = read_json(&out.join("table.json"));
+    let rows2 = t["rows"].as_array().unwrap();
+    let count = |arm: &str| rows2.iter().filter(|r| r["arm"] == arm).count();
+    assert_eq!(
+        (count("origin"), count("phase-oracle"), count("demospeedup")),
+        (2, 2, 4)
+    );
+    let own = rows2
+        .iter()
+        .find(|r| r["arm"] == "demospeedup" && r.get("fast_seed").is_none())
+        .unwrap();
+    assert_eq!(own["policy_dir"], dir_of("demospeedup"));
+    let other = read_json(
+        &out.join("results/servo-lag/transfer_cube/act/demospeedup/seed0-training5-last.json"),
+    );
+    assert_eq!(other["row"]["fast_seed"], 5);
+    assert_ne!(other["row"]["policy_dir"], dir_of("demospeedup"));
+    let pooled = t["pooled"].as_array().unwrap();
+    let fast = pooled
+        .iter()
+        .find(|p| p["arm"] == "demospeedup" && p["checkpoint"] == "last")
+        .unwrap();
+    assert_eq!(
+        (fast["trainings"].as_u64(), fast["rollouts"].as_u64()),
+        (Some(2), Some(4))
+    );
+    let md = std::fs::read_to_string(out.join("table.md")).unwrap();
+    assert!(md.contains("| demospeedup (2 trainings) | last |"), "{md}");
+    let err = run_err(
+        &[&tiny[..], &["--fast-seeds", "0,seed"]].concat(),
+        &[
+            ("--assets", &assets),
+            ("--out", &tmp.path().join("bad-seeds")),
+        ],
+    );
+    assert!(
+        err.contains("training seed 0 comes twice beside seed 0"),
+        "{err}"
+    );
+    assert!(!tmp.path().join("bad-seeds").exists());
     for (arms, msg) in [
         ("origin,nope", "unknown arm `nope`"),
         ("diffusion", "unknown arm `diffusion`"),

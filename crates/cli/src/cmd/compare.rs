@@ -88,6 +88,12 @@ pub struct Args {
     /// Comma-separated training seeds (each records its own demonstrations).
     #[arg(long, value_delimiter = ',', default_value = "0")]
     pub seeds: Vec<u64>,
+    /// Training seeds of every fast policy beside each of `--seeds`, comma-separated numbers
+    /// or `seed` (that seed itself; the default): each arm with a plan trains and evaluates one
+    /// fast policy per training seed, and its row pools them. Two trainings of one plan can
+    /// differ by 0.26 in success (BENCHMARKS "Training variance"). Origin is trained once.
+    #[arg(long, value_delimiter = ',', value_parser = super::fast_seed)]
+    pub fast_seeds: Vec<super::FastSeed>,
     /// GIFs of the first rollouts of origin, constant-3x and demospeedup (first seed) for the
     /// report (0: none; needs EGL rendering).
     #[arg(long, default_value_t = 2)]
@@ -265,10 +271,13 @@ fn request_of(g: &Graph, dir: &Path) -> Value {
     })
 }
 
-/// An arm × seed × checkpoint: the evaluation cell that gives its row, and what made it.
+/// An arm × seed × training × checkpoint: the evaluation cell that gives its row, and what
+/// made it.
 struct Planned {
     arm: String,
     seed: u64,
+    /// The fast policy's training seed where it is not `seed`.
+    fast_seed: Option<u64>,
     checkpoint: Which,
     eval: PathBuf,
     policy: PathBuf,
@@ -410,18 +419,26 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                     Some(add_plan(&mut g, req, 20.0))
                 }
             };
-            let policy = match &plan {
-                None => origin.clone(),
+            // Origin's arms: its one policy; an arm with a plan: one fast policy per training
+            // seed (the seed itself first, the cell every earlier comparison made).
+            let policies: Vec<(Option<u64>, PathBuf)> = match &plan {
+                None => vec![(None, origin.clone())],
                 Some(p) => {
-                    let req = st.fast(&demos, p, seed, spec.no_rbd)?;
-                    g.add(
-                        "train",
-                        &req,
-                        Job::Train(req.clone()),
-                        format!("train {arm} seed {seed}"),
-                        // A fast policy's chunk is ~2.5× shorter: ~2.5× faster steps.
-                        0.4 * st.fast_steps as f64,
-                    )
+                    let mut each = Vec::new();
+                    for f in super::FastSeed::all(&args.fast_seeds, seed)? {
+                        let req = st.fast(&demos, p, f, spec.no_rbd)?;
+                        let fast_seed = (f != seed).then_some(f);
+                        let dir = g.add(
+                            "train",
+                            &req,
+                            Job::Train(req.clone()),
+                            format!("train {arm} seed {seed}{}", training(fast_seed)),
+                            // A fast policy's chunk is ~2.5× shorter: ~2.5× faster steps.
+                            0.4 * st.fast_steps as f64,
+                        );
+                        each.push((fast_seed, dir));
+                    }
+                    each
                 }
             };
             // The table uses `last` (the official choice); Origin and DemoSpeedup also `best`.
@@ -430,36 +447,44 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
             } else {
                 &[Which::Last]
             };
-            for &checkpoint in checkpoints {
-                let mut req = st.eval(args.task, &policy, checkpoint, spec.high_gain);
-                req.test_time_stride = spec.stride;
-                let eval = g.add(
-                    "eval",
-                    &req,
-                    Job::Eval(req.clone()),
-                    format!("eval {arm} ({}) seed {seed}", super::kebab_name(checkpoint)),
-                    eval_cost,
-                );
-                // Every request on the way, each under its cell's name.
-                let config = serde_json::json!({
-                    "record": record,
-                    "origin": origin_req,
-                    "plan": plan.as_ref().map(|p| request_of(&g, p)),
-                    "fast": plan.as_ref().map(|_| request_of(&g, &policy)),
-                    "eval": request_of(&g, &eval),
-                });
-                planned.push(Planned {
-                    arm: arm.clone(),
-                    seed,
-                    checkpoint,
-                    eval,
-                    policy: policy.clone(),
-                    plan: plan.clone(),
-                    config,
-                });
+            for (fast_seed, policy) in &policies {
+                for &checkpoint in checkpoints {
+                    let mut req = st.eval(args.task, policy, checkpoint, spec.high_gain);
+                    req.test_time_stride = spec.stride;
+                    let eval = g.add(
+                        "eval",
+                        &req,
+                        Job::Eval(req.clone()),
+                        format!(
+                            "eval {arm} ({}) seed {seed}{}",
+                            super::kebab_name(checkpoint),
+                            training(*fast_seed)
+                        ),
+                        eval_cost,
+                    );
+                    // Every request on the way, each under its cell's name.
+                    let config = serde_json::json!({
+                        "record": record,
+                        "origin": origin_req,
+                        "plan": plan.as_ref().map(|p| request_of(&g, p)),
+                        "fast": plan.as_ref().map(|_| request_of(&g, policy)),
+                        "eval": request_of(&g, &eval),
+                    });
+                    planned.push(Planned {
+                        arm: arm.clone(),
+                        seed,
+                        fast_seed: *fast_seed,
+                        checkpoint,
+                        eval,
+                        policy: policy.clone(),
+                        plan: plan.clone(),
+                        config,
+                    });
+                }
             }
+            let policy = &policies[0].1;
             if args.videos > 0 && seed == args.seeds[0] && FILMED.contains(&arm.as_str()) {
-                let mut req = st.eval(args.task, &policy, Which::Last, spec.high_gain);
+                let mut req = st.eval(args.task, policy, Which::Last, spec.high_gain);
                 req.episodes = args.videos;
                 req.video = args.videos;
                 films.push((arm.clone(), req));
@@ -473,6 +498,12 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
     })
 }
 
+/// `" (training seed F)"` for a fast policy trained with another seed than its
+/// demonstrations'.
+fn training(fast_seed: Option<u64>) -> String {
+    fast_seed.map_or(String::new(), |f| format!(" (training seed {f})"))
+}
+
 /// One row of the table: an arm, a training seed and a checkpoint on the evaluation poses.
 #[derive(Serialize, Deserialize, Clone)]
 pub struct Row {
@@ -481,6 +512,10 @@ pub struct Row {
     pub benchmark: String,
     pub arm: String,
     pub seed: u64,
+    /// The fast policy's training seed where it is not `seed` (`compare --fast-seeds`; absent
+    /// in every row before the option).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fast_seed: Option<u64>,
     /// `last` (what the table uses) or `best` (minimum validation loss).
     pub checkpoint: String,
     pub success_rate: f64,
@@ -512,13 +547,17 @@ pub struct Pooled {
     pub arm: String,
     pub checkpoint: String,
     pub seeds: Vec<u64>,
+    /// Its rows: one per seed, or several where a seed's fast policy was trained more than once
+    /// (absent in files written before `--fast-seeds`: one per seed).
+    #[serde(default)]
+    pub trainings: usize,
     pub rollouts: usize,
     pub success_rate: f64,
     pub success_ci95: [f64; 2],
     pub mean_success_len: Option<f64>,
     /// Origin's pooled mean successful length over this arm's.
     pub speedup_ratio_of_means: Option<f64>,
-    /// The per-seed speed-ups' range.
+    /// The per-row (seed and training) speed-ups' range.
     pub speedup_seed_range: Option<[f64; 2]>,
     /// Origin's mean length over this arm's on the poses where both succeeded.
     pub paired_speedup: Option<f64>,
@@ -540,8 +579,10 @@ fn ratio(a: Option<f64>, b: Option<f64>) -> Option<f64> {
     }
 }
 
-/// Paired over (seed, pose) on the seeds both have: the discordant counts and the lengths where
-/// both succeeded.
+/// Paired over (seed, training, pose) on the seeds both have: the discordant counts and the
+/// lengths where both succeeded. A row pairs with the reference's row of its seed and training,
+/// or with the reference's only row of its seed (Origin, trained once): then each training of
+/// the arm meets the same reference rollouts, which the exact test takes as independent.
 struct Pairing {
     only_reference: usize,
     only_arm: usize,
@@ -557,8 +598,11 @@ fn pair(reference: &[&Row], arm: &[&Row]) -> Option<Pairing> {
     let mut common = 0;
     for r in arm {
         // A seed the reference has not run yet pairs with nothing.
-        let Some(o) = reference.iter().find(|o| o.seed == r.seed) else {
-            continue;
+        let same_seed: Vec<&&Row> = reference.iter().filter(|o| o.seed == r.seed).collect();
+        let o = match same_seed.iter().find(|o| o.fast_seed == r.fast_seed) {
+            Some(o) => o,
+            None if same_seed.len() == 1 => same_seed[0],
+            None => continue,
         };
         if o.lengths.len() != r.lengths.len() {
             return None;
@@ -643,7 +687,13 @@ pub fn pool(rows: &[Row]) -> Vec<Pooled> {
                 benchmark: rs[0].benchmark.clone(),
                 arm: arm.clone(),
                 checkpoint: ckpt.clone(),
-                seeds: rs.iter().map(|r| r.seed).collect(),
+                seeds: rs
+                    .iter()
+                    .map(|r| r.seed)
+                    .collect::<BTreeSet<_>>()
+                    .into_iter()
+                    .collect(),
+                trainings: rs.len(),
                 rollouts: n,
                 success_rate: if n == 0 { 0.0 } else { k as f64 / n as f64 },
                 success_ci95: wilson_ci95(k, n),
@@ -723,7 +773,7 @@ pub fn markdown(pooled: &[Pooled]) -> String {
         } else {
             ""
         },
-        first.rollouts / first.seeds.len().max(1)
+        first.rollouts / first.trainings.max(first.seeds.len()).max(1)
     );
     if let Some(p) = premise(pooled) {
         t.push_str(&p);
@@ -731,11 +781,14 @@ pub fn markdown(pooled: &[Pooled]) -> String {
     }
     t.push_str("| arm | checkpoint | success [95 % CI] | mean successful length | speed-up (ratio of means) [seed range] | paired speed-up (n) | McNemar p vs origin | vs phase-oracle |\n|---|---|---|---|---|---|---|---|\n");
     for p in pooled {
-        let arm = if uneven {
+        let mut arm = if uneven {
             format!("{} (seeds {})", p.arm, seeds(p))
         } else {
             p.arm.clone()
         };
+        if p.trainings > p.seeds.len() {
+            arm.push_str(&format!(" ({} trainings)", p.trainings));
+        }
         let range = p
             .speedup_seed_range
             .map_or(String::new(), |[a, b]| format!(" [{a:.2}, {b:.2}]"));
@@ -793,6 +846,9 @@ pub fn run(args: Args) -> Result<()> {
     }
     if args.seeds.is_empty() {
         bail!("--seeds: expected at least one seed");
+    }
+    for &seed in &args.seeds {
+        super::FastSeed::all(&args.fast_seeds, seed)?;
     }
     crate::outdir::prepare(&args.out, crate::outdir::Kind::Compare, &[])?;
     let started = Instant::now();
@@ -854,6 +910,7 @@ pub fn run(args: Args) -> Result<()> {
             benchmark: benchmark.clone(),
             arm: p.arm.clone(),
             seed: p.seed,
+            fast_seed: p.fast_seed,
             checkpoint: super::kebab_name(p.checkpoint),
             success_rate: m["success_rate"].as_f64().unwrap_or(0.0),
             success_ci95: serde_json::from_value(m["success_ci95"].clone())?,
@@ -889,7 +946,13 @@ pub fn run(args: Args) -> Result<()> {
             .join(&r.task)
             .join(&r.policy)
             .join(&r.arm)
-            .join(format!("seed{}-{}.json", r.seed, r.checkpoint));
+            .join(format!(
+                "seed{}-{}{}.json",
+                r.seed,
+                r.fast_seed
+                    .map_or(String::new(), |f| format!("training{f}-")),
+                r.checkpoint
+            ));
         write_json(
             &path,
             &ResultFile {
@@ -988,7 +1051,14 @@ fn report(dir: &Path, update: Option<&Path>) -> Result<()> {
     let mut md = String::new();
     for (rows, machines) in groups.values_mut() {
         // Contract order of the arms, then seed and checkpoint (last first).
-        rows.sort_by_key(|r| (arm_rank(&r.arm), r.checkpoint != "last", r.seed));
+        rows.sort_by_key(|r| {
+            (
+                arm_rank(&r.arm),
+                r.checkpoint != "last",
+                r.seed,
+                r.fast_seed,
+            )
+        });
         set_speedups(rows);
         md.push_str(&markdown(&pool(rows)));
         md.push_str(&mixed_machines(machines));
@@ -1062,6 +1132,7 @@ mod tests {
             benchmark: "servo-lag".into(),
             arm: arm.into(),
             seed,
+            fast_seed: None,
             checkpoint: "last".into(),
             success_rate: n_success as f64 / lengths.len() as f64,
             success_ci95: wilson_ci95(n_success, lengths.len()),
@@ -1106,6 +1177,41 @@ mod tests {
         assert_eq!(fast.mcnemar_p_vs_phase_oracle, None);
         let [lo, hi] = fast.speedup_seed_range.unwrap();
         assert!((lo - 250.0 / 95.0).abs() < 1e-12 && (hi - 1200.0 / 350.0).abs() < 1e-12);
+    }
+
+    /// Two trainings of one seed (`--fast-seeds`): each pairs with the phase oracle's training
+    /// of the same seed, and with Origin's one row; the row pools both. Worked by hand.
+    #[test]
+    fn trainings_pair_training_by_training() {
+        let mut origin = row("origin", 0, &[Some(100), None, Some(100)]);
+        origin.arm = "origin".into();
+        let oracle = row("phase-oracle", 0, &[Some(50), Some(50), None]);
+        let mut oracle5 = row("phase-oracle", 0, &[None, Some(50), Some(50)]);
+        oracle5.fast_seed = Some(5);
+        let fast = row("demospeedup", 0, &[Some(40), None, None]);
+        let mut fast5 = row("demospeedup", 0, &[None, Some(40), Some(40)]);
+        fast5.fast_seed = Some(5);
+        // Against the oracle, training by training: pose 1 of the first training is the
+        // oracle's alone; the rest agree (3 both). Pairing by seed alone would give 2 / 1 / 2.
+        let p = pair(&[&oracle, &oracle5], &[&fast, &fast5]).unwrap();
+        assert_eq!((p.only_reference, p.only_arm, p.both.len()), (1, 0, 3));
+        // Against Origin's one row: 1 + 1 poses Origin's alone, 1 the arm's, 2 both.
+        let p = pair(&[&origin], &[&fast, &fast5]).unwrap();
+        assert_eq!((p.only_reference, p.only_arm, p.both.len()), (2, 1, 2));
+        let mut rows = vec![origin, oracle, oracle5, fast, fast5];
+        set_speedups(&mut rows);
+        let pooled = pool(&rows);
+        let d = pooled.iter().find(|p| p.arm == "demospeedup").unwrap();
+        assert_eq!((d.seeds.clone(), d.trainings, d.rollouts), (vec![0], 2, 6));
+        assert_eq!(d.success_rate, 0.5);
+        // Paired lengths: Origin 100, 100 against 40, 40.
+        assert_eq!((d.paired_speedup, d.paired_n), (Some(2.5), 2));
+        let md = markdown(&pooled);
+        assert!(
+            md.contains("| demospeedup (2 trainings) | last | 0.50"),
+            "{md}"
+        );
+        assert!(md.contains("· 3 rollouts per seed"), "{md}");
     }
 
     /// An arm that has run on fewer seeds than Origin is compared with Origin on its seeds.

@@ -302,6 +302,55 @@ pub fn pool_chunks(text: &str) -> Result<PoolChunks, String> {
     }
 }
 
+/// One of `--fast-seeds`: the training seed of one fast policy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FastSeed {
+    /// The demonstrations' seed (`--seed`, or each of `compare --seeds`): one training as
+    /// before the option, in the same cell.
+    Own,
+    /// This seed.
+    Fixed(u64),
+}
+
+impl FastSeed {
+    /// The training seed beside demonstrations of `seed`.
+    pub fn resolve(self, seed: u64) -> u64 {
+        match self {
+            Self::Own => seed,
+            Self::Fixed(s) => s,
+        }
+    }
+
+    /// The training seeds beside demonstrations of `seed` (`[seed]` when none are asked),
+    /// refusing one that comes twice.
+    pub fn all(list: &[FastSeed], seed: u64) -> Result<Vec<u64>> {
+        let seeds: Vec<u64> = if list.is_empty() {
+            vec![seed]
+        } else {
+            list.iter().map(|f| f.resolve(seed)).collect()
+        };
+        if let Some(s) = seeds
+            .iter()
+            .find(|s| seeds.iter().filter(|t| t == s).count() > 1)
+        {
+            anyhow::bail!(
+                "--fast-seeds: training seed {s} comes twice beside seed {seed} (each trains one fast policy)"
+            );
+        }
+        Ok(seeds)
+    }
+}
+
+/// `--fast-seeds`: `seed` (the demonstrations' seed) or a number.
+pub fn fast_seed(text: &str) -> Result<FastSeed, String> {
+    match text {
+        "seed" => Ok(FastSeed::Own),
+        _ => text.parse().map(FastSeed::Fixed).map_err(|_| {
+            format!("expected `seed` (the demonstrations' seed) or a seed number, found `{text}`")
+        }),
+    }
+}
+
 /// The precision rule's z-entropy cut (`--precision-cut`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum PrecisionCut {

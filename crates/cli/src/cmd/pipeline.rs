@@ -33,13 +33,13 @@ pub struct Args {
     /// Seed of everything else (demonstrations, initialisation, batches, samples).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Training seeds of the DemoSpeedup policy, comma-separated (default: `--seed`): one fast
-    /// policy trained and evaluated per seed on the same plan and poses, the table pooling
-    /// them. Two trainings of one plan can differ by 0.26 in success (BENCHMARKS "Training
-    /// variance"), so one training does not rank two labellings. A re-run may add seeds: the
-    /// stages it has are kept.
-    #[arg(long, value_delimiter = ',')]
-    pub fast_seeds: Vec<u64>,
+    /// Training seeds of the DemoSpeedup policy, comma-separated numbers or `seed` (`--seed`;
+    /// the default): one fast policy trained and evaluated per seed on the same plan and poses,
+    /// the table pooling them. Two trainings of one plan can differ by 0.26 in success
+    /// (BENCHMARKS "Training variance"), so one training does not rank two labellings. A
+    /// re-run may add seeds: the stages it has are kept.
+    #[arg(long, value_delimiter = ',', value_parser = super::fast_seed)]
+    pub fast_seeds: Vec<super::FastSeed>,
     /// Choose DemoSpeedup's r_low / r_high and precision lead automatically (`plan --auto`:
     /// every candidate's accelerated demonstrations replayed in the simulator) instead of
     /// `--r-low/--r-high`.
@@ -357,12 +357,8 @@ impl Stages {
 
 impl Args {
     /// The DemoSpeedup policy's training seeds: `--fast-seeds`, or `--seed` alone.
-    pub fn fast_seeds(&self) -> Vec<u64> {
-        if self.fast_seeds.is_empty() {
-            vec![self.seed]
-        } else {
-            self.fast_seeds.clone()
-        }
+    pub fn fast_seeds(&self) -> Result<Vec<u64>> {
+        super::FastSeed::all(&self.fast_seeds, self.seed)
     }
 }
 
@@ -416,14 +412,14 @@ pub fn run(args: Args) -> Result<()> {
     let out = &args.out;
     let st = &args.stages;
     crate::outdir::prepare(out, crate::outdir::Kind::Pipeline, &[])?;
-    let request = RunToml::from(&args);
+    let request = RunToml::try_from(&args)?;
     same_request(out, &request)?;
     crate::run::write_config(out, "run", &request)?;
     let demos = out.join("demos");
     let proxy = out.join("proxy");
     let label = out.join("label");
     let eval_origin = out.join("eval_origin");
-    let fast_seeds = args.fast_seeds();
+    let fast_seeds = args.fast_seeds()?;
     let mut timings = serde_json::Map::new();
     let mut lap = |name: &str, t: Instant| {
         timings.insert(name.into(), Value::from(t.elapsed().as_secs_f64()));
@@ -677,10 +673,13 @@ struct RunToml {
     fast_seeds: Option<Vec<u64>>,
 }
 
-impl From<&Args> for RunToml {
-    fn from(args: &Args) -> Self {
+impl TryFrom<&Args> for RunToml {
+    type Error = anyhow::Error;
+
+    fn try_from(args: &Args) -> Result<Self> {
         let a = &args.stages;
-        Self {
+        let fast_seeds = args.fast_seeds()?;
+        Ok(Self {
             policy: (a.policy != Family::Act).then(|| super::kebab_name(a.policy)),
             task: args.task.name().into(),
             style: super::kebab_name(a.style),
@@ -717,8 +716,8 @@ impl From<&Args> for RunToml {
             benchmark: super::kebab_name(a.benchmark),
             seed: args.seed,
             auto_rates: args.auto_rates,
-            fast_seeds: Some(args.fast_seeds()).filter(|f| f[..] != [args.seed]),
-        }
+            fast_seeds: Some(fast_seeds).filter(|f| f[..] != [args.seed]),
+        })
     }
 }
 
@@ -761,12 +760,6 @@ fn same_request(out: &Path, now: &RunToml) -> Result<()> {
 
 /// Refuses flags that cannot work before any stage starts.
 pub fn check(args: &Args) -> Result<()> {
-    let seeds = args.fast_seeds();
-    if let Some(s) = seeds
-        .iter()
-        .find(|s| seeds.iter().filter(|t| t == s).count() > 1)
-    {
-        bail!("--fast-seeds: seed {s} is given twice (each seed trains one fast policy)");
-    }
+    args.fast_seeds()?;
     args.stages.check()
 }
