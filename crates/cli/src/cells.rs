@@ -354,6 +354,9 @@ pub struct Labelling {
     /// `label --anticipate` (not part of the name at 0, the paper's labels).
     #[serde(skip_serializing_if = "is_zero_steps")]
     pub anticipation: usize,
+    /// `label --gripper-guard` (not part of the name at 0, the paper's labels).
+    #[serde(skip_serializing_if = "is_zero_steps")]
+    pub gripper_guard: usize,
     pub r_low: usize,
     pub r_high: usize,
     /// The plan's precision lead (not part of the name at 0, Algorithm 1's).
@@ -481,6 +484,8 @@ impl Label {
             crate::cmd::SmoothingArg::arg(l.smoothing),
             "--anticipate".into(),
             l.anticipation.to_string(),
+            "--gripper-guard".into(),
+            l.gripper_guard.to_string(),
             "--r-low".into(),
             l.r_low.to_string(),
             "--r-high".into(),

@@ -590,6 +590,62 @@ fn act_train_label_eval_and_run_are_deterministic() {
             assert_eq!(a[t] == 0, soon, "frame {t}");
         }
     }
+    // `--gripper-guard 5`: the same labels, and precision from 5 frames before each closing of
+    // a gripper (its command falling by > 1e-3 a frame; ALOHA's dimensions 6 and 13) to its end.
+    let guarded = tmp.path().join("label_guard");
+    run_ok(
+        &["label", "--samples", "3", "--gripper-guard", "5"],
+        &[("--proxy", &proxy), ("--out", &guarded)],
+    );
+    let ds = demospeedup_data::read_any(&data).unwrap();
+    let guard_labels = read_json(&guarded.join("labels.json"));
+    let mut closings = 0;
+    for (i, (a, b)) in guard_labels["episodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(labels["episodes"].as_array().unwrap())
+        .enumerate()
+    {
+        let (a, b) = (
+            a["labels"].as_array().unwrap(),
+            b["labels"].as_array().unwrap(),
+        );
+        let actions = &ds.episodes[i].action;
+        let mut want: Vec<bool> = b.iter().map(|p| p == 0).collect();
+        for dim in [6, 13] {
+            let c = |t: usize| f64::from(actions.row(t)[dim]);
+            let falls = |t: usize| c(t + 1) - c(t) < -1e-3;
+            let mut t = 0;
+            while t + 1 < actions.rows {
+                if falls(t) {
+                    let mut u = t;
+                    while u + 1 < actions.rows && falls(u) {
+                        u += 1;
+                    }
+                    for w in want.iter_mut().take(u + 1).skip(t.saturating_sub(5)) {
+                        *w = true;
+                    }
+                    closings += 1;
+                    t = u;
+                } else {
+                    t += 1;
+                }
+            }
+        }
+        let got: Vec<bool> = a.iter().map(|p| p == 0).collect();
+        assert_eq!(got, want, "episode {i}");
+    }
+    assert!(
+        closings >= 3,
+        "the scripted demonstrations close their grippers"
+    );
+    assert_ne!(guard_labels["episodes"], labels["episodes"]);
+    let segment_config = std::fs::read_to_string(guarded.join("config/segment.toml")).unwrap();
+    assert!(
+        segment_config.contains("gripper_guard = 5"),
+        "{segment_config}"
+    );
     let err = run_err(
         &["label", "--samples", "3", "--entropy-dims", "0-14"],
         &[

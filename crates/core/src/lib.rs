@@ -46,5 +46,6 @@ pub use plan::{
     PlanSummary, Walk,
 };
 pub use segment::{
-    anticipate, segment, smooth, Phase, PrecisionRule, SegmentConfig, Segmentation, Smoothing,
+    anticipate, gripper_closings, guard_closings, segment, smooth, GripperCloses, Phase,
+    PrecisionRule, SegmentConfig, Segmentation, Smoothing,
 };

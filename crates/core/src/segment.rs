@@ -165,6 +165,58 @@ pub fn anticipate(labels: &mut [Phase], frames: usize) {
     }
 }
 
+/// Which way a gripper's command moves as the gripper closes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GripperCloses {
+    /// ALOHA's normalised command (1 open, 0 closed), LeRobot's ALOHA sets.
+    Falls,
+    /// robosuite's (−1 open, +1 closed), robomimic's.
+    Rises,
+}
+
+/// A command step smaller than this does not count as moving: holding still, or the
+/// rounding of a recorded command.
+pub const GRIPPER_STEP: f64 = 1e-3;
+
+/// The closings of one gripper: maximal `[first, end)` frame ranges over which its command
+/// moves the closing way by more than [`GRIPPER_STEP`] every frame (`end` is the frame after
+/// the last that moved, so a closing of steps t → t+1 … u−1 → u spans t..=u).
+pub fn gripper_closings(command: &[f64], closes: GripperCloses) -> Vec<(usize, usize)> {
+    let sign = match closes {
+        GripperCloses::Falls => -1.0,
+        GripperCloses::Rises => 1.0,
+    };
+    let moving = |t: usize| sign * (command[t + 1] - command[t]) > GRIPPER_STEP;
+    let mut out = Vec::new();
+    let mut t = 0;
+    while t + 1 < command.len() {
+        if moving(t) {
+            let mut u = t;
+            while u + 1 < command.len() && moving(u) {
+                u += 1;
+            }
+            out.push((t, u + 1));
+            t = u;
+        } else {
+            t += 1;
+        }
+    }
+    out
+}
+
+/// The gripper guard: every frame from `window` frames before each closing of a gripper to
+/// its last frame becomes precision (the other labels stay). A grasp is the canonical
+/// precision phase, and the entropy labels miss some outright (transfer's reported seed 2
+/// left 20 of 50 grasps almost unlabelled); the gripper's command says where they are
+/// without a simulator.
+pub fn guard_closings(labels: &mut [Phase], closings: &[(usize, usize)], window: usize) {
+    for &(first, end) in closings {
+        let end = end.min(labels.len());
+        labels[first.saturating_sub(window).min(end)..end].fill(Phase::Precision);
+    }
+}
+
 /// Everything segmentation derives for one episode (kept for plots and inspection).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Segmentation {
@@ -350,6 +402,34 @@ mod tests {
         let mut l = vec![P, C, C, P];
         anticipate(&mut l, 3);
         assert_eq!(l, vec![P, P, P, P]);
+    }
+
+    #[test]
+    fn gripper_guard_by_hand() {
+        use Phase::{Casual as C, Precision as P};
+        // Opens 0 → 1 (frames 0–2), holds, closes 1 → 0 over steps 5→6→7, holds; a step of
+        // 5e-4 (frame 8 → 9) is rounding, not a closing.
+        let cmd = [
+            0.0, 0.5, 1.0, 1.0, 1.0, 1.0, 0.5, 0.0, 0.0, -0.0005, -0.0005,
+        ];
+        assert_eq!(gripper_closings(&cmd, GripperCloses::Falls), vec![(5, 8)]);
+        assert_eq!(gripper_closings(&cmd, GripperCloses::Rises), vec![(0, 3)]);
+        let mut l = vec![C; cmd.len()];
+        guard_closings(&mut l, &[(5, 8)], 2);
+        // Frames 3–4 (the window) and 5–7 (the closing).
+        assert_eq!(l, vec![C, C, C, P, P, P, P, P, C, C, C]);
+        // Clipped at frame 0 and at the end; precision elsewhere stays.
+        let mut l = vec![C, C, C, P];
+        guard_closings(&mut l, &[(1, 9)], 5);
+        assert_eq!(l, vec![P, P, P, P]);
+        let mut l = vec![P, C, C, C];
+        guard_closings(&mut l, &[], 5);
+        assert_eq!(l, vec![P, C, C, C]);
+        // A closing still moving at the last frame ends there.
+        assert_eq!(
+            gripper_closings(&[1.0, 1.0, 0.6, 0.2], GripperCloses::Falls),
+            vec![(1, 4)]
+        );
     }
 
     #[test]

@@ -84,6 +84,8 @@ pub fn run(args: Args) -> Result<()> {
         cut: None,
         smoothing: super::SmoothingArg::Off,
         truth: Some(data_dir.clone()),
+        gripper_guard: 0,
+        dataset: None,
     })?;
     super::plan::run(super::plan::Args::for_run(
         args.out.clone(),

@@ -86,6 +86,10 @@ pub struct Args {
     /// (`segment --smoothing`).
     #[arg(long, default_value = "auto", value_parser = super::smoothing)]
     pub smoothing: super::SmoothingArg,
+    /// The gripper guard (`segment --gripper-guard`): frames from W before each closing of a
+    /// gripper to its end labelled precision (0: off, the paper's labels).
+    #[arg(long, default_value_t = 0, value_parser = super::anticipate)]
+    pub gripper_guard: usize,
     /// Frames before each precision phase also labelled precision (`segment --anticipate`; 0:
     /// the paper's labels).
     #[arg(long, default_value_t = 0, value_parser = super::anticipate)]
@@ -545,6 +549,8 @@ fn finish(args: &Args, setup: &Setup, h: f64, sampled: Sampled) -> Result<()> {
         cut: args.precision_cut.resolve(args.rule, args.estimator),
         smoothing: args.smoothing.resolve(args.estimator).into(),
         truth: has_truth.then(|| dataset.clone()),
+        gripper_guard: args.gripper_guard,
+        dataset: (args.gripper_guard > 0).then(|| dataset.clone()),
     })?;
     super::plan::run(super::plan::Args {
         auto: args.auto_rates,

@@ -129,6 +129,10 @@ pub struct Stages {
     /// (`label --smoothing`).
     #[arg(long, default_value = "auto", value_parser = super::smoothing)]
     pub smoothing: super::SmoothingArg,
+    /// The gripper guard (`label --gripper-guard`): frames from W before each closing of a
+    /// gripper to its end labelled precision (0: off, the default and the paper's labels).
+    #[arg(long, default_value_t = 0, value_parser = super::anticipate)]
+    pub gripper_guard: usize,
     /// Frames before each precision phase also labelled precision (`label --anticipate`; 0:
     /// the paper's labels).
     #[arg(long, default_value_t = 0, value_parser = super::anticipate)]
@@ -238,6 +242,7 @@ impl Stages {
             min_cluster_size: crate::cmd::MinClusterSize::Auto.resolve(self.estimator),
             smoothing: self.smoothing.resolve(self.estimator),
             anticipation: self.anticipate,
+            gripper_guard: self.gripper_guard,
             r_low: self.r_low,
             r_high: self.r_high,
             lead: self.lead,
@@ -654,6 +659,8 @@ struct RunToml {
     smoothing: Option<String>,
     #[serde(skip_serializing_if = "crate::cells::is_zero_steps")]
     anticipate: usize,
+    #[serde(skip_serializing_if = "crate::cells::is_zero_steps")]
+    gripper_guard: usize,
     r_low: usize,
     r_high: usize,
     #[serde(skip_serializing_if = "crate::cells::is_zero_steps")]
@@ -705,6 +712,7 @@ impl TryFrom<&Args> for RunToml {
                 .resolve(a.estimator)
                 .map(|s| crate::cmd::SmoothingArg::arg(Some(s))),
             anticipate: a.anticipate,
+            gripper_guard: a.gripper_guard,
             r_low: a.r_low,
             r_high: a.r_high,
             lead: a.lead,

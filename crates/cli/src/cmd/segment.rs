@@ -1,7 +1,10 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use demospeedup_core::{HdbscanConfig, IsolationForestConfig, PrecisionRule, SegmentConfig};
+use demospeedup_core::{
+    gripper_closings, guard_closings, GripperCloses, HdbscanConfig, IsolationForestConfig,
+    PrecisionRule, SegmentConfig,
+};
 use demospeedup_data::read_any;
 use serde::Serialize;
 
@@ -53,6 +56,64 @@ pub struct Args {
     /// A dataset with ground-truth phases, to score the labels and draw the truth in the plots.
     #[arg(long)]
     pub truth: Option<PathBuf>,
+    /// The gripper guard, last: every frame from W frames before each closing of a gripper (its
+    /// command moving the closing way, from `--dataset`) to the closing's end becomes precision
+    /// (0: off, the paper's labels).
+    #[arg(long, default_value_t = 0, value_parser = super::anticipate)]
+    pub gripper_guard: usize,
+    /// With `--gripper-guard`: the demonstrations whose gripper commands it reads (the labelled
+    /// ones; `label` passes its own).
+    #[arg(long)]
+    pub dataset: Option<PathBuf>,
+}
+
+/// Per labelled episode, its grippers' closings (`--gripper-guard`): the dataset's gripper
+/// dimensions (`Dataset::gripper_dims`), closing the way its format's commands do (robomimic's
+/// rise, the others' fall).
+fn closings(path: &std::path::Path, entropy: &EntropyFile) -> Result<Vec<Vec<(usize, usize)>>> {
+    let ds = read_any(path)?;
+    let dims = ds.gripper_dims().with_context(|| {
+        format!(
+            "{}: --gripper-guard: the dataset does not say which action dimensions command a gripper (no action names with `gripper`, not ALOHA's or robomimic's layout)",
+            path.display()
+        )
+    })?;
+    let closes = match ds.format {
+        demospeedup_data::Format::Robomimic => GripperCloses::Rises,
+        _ => GripperCloses::Falls,
+    };
+    let by_id: std::collections::HashMap<usize, &demospeedup_data::Episode> =
+        ds.episodes.iter().map(|e| (e.index, e)).collect();
+    entropy
+        .episodes
+        .iter()
+        .map(|e| {
+            let d = by_id.get(&e.episode).with_context(|| {
+                format!(
+                    "{}: no episode {} (entropy.json has it)",
+                    path.display(),
+                    e.episode
+                )
+            })?;
+            if d.action.rows != e.entropy.len() {
+                bail!(
+                    "{}: episode {}: {} frames, but entropy.json has {} for it",
+                    path.display(),
+                    e.episode,
+                    d.action.rows,
+                    e.entropy.len()
+                );
+            }
+            let mut all = Vec::new();
+            for &dim in &dims {
+                let command: Vec<f64> = (0..d.action.rows)
+                    .map(|t| f64::from(d.action.row(t)[dim]))
+                    .collect();
+                all.extend(gripper_closings(&command, closes));
+            }
+            Ok(all)
+        })
+        .collect()
 }
 
 /// `segment --smoothing`: the lengths or `none` (no `auto`: `segment` names its settings).
@@ -132,8 +193,20 @@ pub fn run(args: Args) -> Result<()> {
         }
         None => None,
     };
+    let guard = match (args.gripper_guard, &args.dataset) {
+        (0, _) => None,
+        (_, None) => bail!(
+            "--gripper-guard: needs --dataset (the demonstrations whose gripper commands it reads)"
+        ),
+        (_, Some(d)) => Some(closings(d, &entropy)?),
+    };
     let curves: Vec<Vec<f64>> = entropy.episodes.iter().map(|e| e.entropy.clone()).collect();
-    let segs = crate::stages::segment_all(&curves, &config)?;
+    let mut segs = crate::stages::segment_all(&curves, &config)?;
+    if let Some(guard) = &guard {
+        for (s, c) in segs.iter_mut().zip(guard) {
+            guard_closings(&mut s.labels, c, args.gripper_guard);
+        }
+    }
     let rule = super::kebab_name(args.rule);
     crate::run::clear_after(&args.run, crate::run::Stage::Segment)?;
     std::fs::create_dir_all(args.run.join("plots"))?;
@@ -201,6 +274,8 @@ pub fn run(args: Args) -> Result<()> {
         precision_cut: Option<f64>,
         #[serde(skip_serializing_if = "Option::is_none")]
         smoothing: Option<String>,
+        #[serde(skip_serializing_if = "crate::cells::is_zero_steps")]
+        gripper_guard: usize,
     }
     // `GAP,MIN` as the flag takes it, for the config and the metrics (absent when off).
     let smoothing_text = smoothing.map(|s| super::SmoothingArg::arg(Some(s)));
@@ -218,6 +293,7 @@ pub fn run(args: Args) -> Result<()> {
             anticipate: args.anticipate,
             precision_cut: args.cut,
             smoothing: smoothing_text.clone(),
+            gripper_guard: args.gripper_guard,
         },
     )?;
     let frames: usize = segs.iter().map(|s| s.labels.len()).sum();
@@ -235,10 +311,10 @@ pub fn run(args: Args) -> Result<()> {
     super::record_metrics(
         &args.run,
         "segment",
-        serde_json::json!({"rule": rule, "precision_cut": args.rule.effective_cut(args.cut), "anticipate": args.anticipate, "smoothing": smoothing_text, "frames": frames, "precision_share": precision as f64 / frames.max(1) as f64, "precision_f1_vs_truth": mean_f1, "per_episode_f1": f1s, "entropy_auc_vs_truth": mean_auc, "truth_coverage": (!f1s.is_empty()).then(|| coverage.to_json())}),
+        serde_json::json!({"rule": rule, "precision_cut": args.rule.effective_cut(args.cut), "anticipate": args.anticipate, "smoothing": smoothing_text, "gripper_guard": (args.gripper_guard > 0).then_some(args.gripper_guard), "frames": frames, "precision_share": precision as f64 / frames.max(1) as f64, "precision_f1_vs_truth": mean_f1, "per_episode_f1": f1s, "entropy_auc_vs_truth": mean_auc, "truth_coverage": (!f1s.is_empty()).then(|| coverage.to_json())}),
     )?;
     print!(
-        "segment: {} episodes, precision share {:.1} % ({rule}{}{}{}{})",
+        "segment: {} episodes, precision share {:.1} % ({rule}{}{}{}{}{})",
         segs.len(),
         100.0 * precision as f64 / frames.max(1) as f64,
         args.cut.map_or(String::new(), |z| format!(" below z {z}")),
@@ -249,6 +325,11 @@ pub fn run(args: Args) -> Result<()> {
         )),
         if args.anticipate > 0 {
             format!(", {} frames ahead", args.anticipate)
+        } else {
+            String::new()
+        },
+        if args.gripper_guard > 0 {
+            format!(", gripper guard {} frames", args.gripper_guard)
         } else {
             String::new()
         }

@@ -668,6 +668,7 @@ fn labels(args: LabelsArgs) -> Result<()> {
                             min_cluster_size: super::PAPER_MIN_CLUSTER_SIZE,
                             smoothing: None,
                             anticipation: 0,
+                            gripper_guard: 0,
                             ..fst.labelling(seed, None)
                         },
                         &st.assets,
