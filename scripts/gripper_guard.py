@@ -1,6 +1,9 @@
 #!/usr/bin/env python3
-"""The gripper guard, an offline experiment (BENCHMARKS.md "Training variance, and the gripper
-guard"): a labelled run's precision labels OR'ed with a window before every gripper closing.
+"""The gripper guard's screen and first experiment (BENCHMARKS.md "Training variance, and the
+gripper guard"): a labelled run's precision labels OR'ed with a window before every gripper
+closing. The tool has it as `label --gripper-guard W` (and `segment`, `run`, `compare`), whose
+labels equal `write`'s (checked on transfer seed 2's run); this script screens windows on
+existing runs without re-labelling, and made the experiment's label folders.
 
     python3 scripts/gripper_guard.py screen RUN [RUN …] [--windows 0,10,20,30,40]
     python3 scripts/gripper_guard.py write RUN OUT [--window 30]
