@@ -24,6 +24,13 @@ def lengths(e):
     return [s for s in e["steps_to_success"] if s is not None]
 
 
+def speedup(origin_lengths, lengths):
+    """Origin's mean successful length over an arm's (nan without successes)."""
+    if not lengths:
+        return float("nan")
+    return (sum(origin_lengths) / len(origin_lengths)) / (sum(lengths) / len(lengths))
+
+
 def main():
     root, arms = pathlib.Path(sys.argv[1]), sys.argv[2:]
     vs = None
@@ -62,7 +69,7 @@ def main():
         lo, hi = wilson(sum(ok), len(ok))
         ln = [x for e in evals if e for x in lengths(e)]
         o_len = [x for o, h in zip(origin, has) if h for x in lengths(o)]
-        speed = (sum(o_len) / len(o_len)) / (sum(ln) / len(ln)) if ln else float("nan")
+        speed = speedup(o_len, ln)
         if arm is None:
             p = "–"
         else:
@@ -101,7 +108,7 @@ def pooled_row(name, trainings, origin, vs, column):
         ok += seed_ok
         per_seed.append(f"{sum(seed_ok) / len(seed_ok):.2f}" if seed_ok else "–")
     lo, hi = wilson(sum(ok), len(ok))
-    speed = (sum(o_len) / len(o_len)) / (sum(ln) / len(ln)) if ln else float("nan")
+    speed = speedup(o_len, ln)
     row = f"| {name} ({len(trainings)} trainings) | {' | '.join(per_seed)} | {sum(ok) / len(ok):.2f} [{lo:.2f}, {hi:.2f}] ({sum(ok)} of {len(ok)}) | {speed:.2f}× | – |"
     if column:
         row += f" {paired([e for e, _ in pairs], [v for _, v in pairs]) if vs is not None else '–'} |"

@@ -572,7 +572,8 @@ fn mean(v: impl Iterator<Item = f64>) -> Option<f64> {
     (n > 0).then(|| s / n as f64)
 }
 
-fn ratio(a: Option<f64>, b: Option<f64>) -> Option<f64> {
+/// a / b where both are known and b is positive (a speed-up: Origin's length over an arm's).
+pub fn ratio(a: Option<f64>, b: Option<f64>) -> Option<f64> {
     match (a, b) {
         (Some(a), Some(b)) if b > 0.0 => Some(a / b),
         _ => None,

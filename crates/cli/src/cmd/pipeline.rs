@@ -403,13 +403,10 @@ fn pooled_eval(task: Task, evals: &[Value]) -> Result<Value> {
 
 /// Origin's mean successful length over a policy's (None without successes).
 fn speedup_of(origin: &Value, ours: &Value) -> Option<f64> {
-    match (
+    super::compare::ratio(
         origin["mean_success_len"].as_f64(),
         ours["mean_success_len"].as_f64(),
-    ) {
-        (Some(a), Some(b)) if b > 0.0 => Some(a / b),
-        _ => None,
-    }
+    )
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -424,7 +421,15 @@ pub fn run(args: Args) -> Result<()> {
     let proxy = out.join("proxy");
     let label = out.join("label");
     let eval_origin = out.join("eval_origin");
-    let fast_seeds = args.fast_seeds()?;
+    // Per training seed: its fast policy's folder and its evaluation's.
+    let trained: Vec<(u64, PathBuf, PathBuf)> = args
+        .fast_seeds()?
+        .into_iter()
+        .map(|s| {
+            let (fast, eval) = fast_dirs(out, args.seed, s);
+            (s, fast, eval)
+        })
+        .collect();
     let mut timings = serde_json::Map::new();
     let mut lap = |name: &str, t: Instant| {
         timings.insert(name.into(), Value::from(t.elapsed().as_secs_f64()));
@@ -453,14 +458,13 @@ pub fn run(args: Args) -> Result<()> {
     lap("label", t);
 
     let t = Instant::now();
-    for &s in &fast_seeds {
-        let (fast, _) = fast_dirs(out, args.seed, s);
-        let what = if fast_seeds.len() == 1 {
+    for (s, fast, _) in &trained {
+        let what = if trained.len() == 1 {
             "run: train fast".to_string()
         } else {
             format!("run: train fast (seed {s})")
         };
-        st.fast(&demos, &label, s, false)?.ensure(&fast, &what)?;
+        st.fast(&demos, &label, *s, false)?.ensure(fast, &what)?;
     }
     lap("train_fast", t);
 
@@ -468,10 +472,9 @@ pub fn run(args: Args) -> Result<()> {
     st.eval(args.task, &proxy, Which::Last, false)
         .ensure(&eval_origin, "run: eval origin")?;
     let mut evals = Vec::new();
-    for &s in &fast_seeds {
-        let (fast, eval_fast) = fast_dirs(out, args.seed, s);
-        st.eval(args.task, &fast, Which::Last, args.high_gain_gripper)
-            .ensure(&eval_fast, "run: eval demospeedup")?;
+    for (_, fast, eval_fast) in &trained {
+        st.eval(args.task, fast, Which::Last, args.high_gain_gripper)
+            .ensure(eval_fast, "run: eval demospeedup")?;
         evals.push(read_json::<Value>(&eval_fast.join("metrics.json"))?);
     }
     lap("eval", t);
@@ -483,13 +486,12 @@ pub fn run(args: Args) -> Result<()> {
     let (ours, trainings) = if let [one] = &evals[..] {
         (one.clone(), Vec::new())
     } else {
-        let each = fast_seeds
+        let each = trained
             .iter()
             .zip(&evals)
-            .map(|(&s, m)| Training {
-                seed: s,
-                eval: fast_dirs(out, args.seed, s)
-                    .1
+            .map(|((s, _, eval), m)| Training {
+                seed: *s,
+                eval: eval
                     .file_name()
                     .map_or(String::new(), |n| n.to_string_lossy().into()),
                 success_rate: m["success_rate"].as_f64().unwrap_or(0.0),

@@ -1,11 +1,11 @@
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use demospeedup_core::{
     gripper_closings, guard_closings, GripperCloses, HdbscanConfig, IsolationForestConfig,
     PrecisionRule, SegmentConfig,
 };
-use demospeedup_data::read_any;
+use demospeedup_data::{read_any, Dataset};
 use serde::Serialize;
 
 use crate::run::{
@@ -67,11 +67,45 @@ pub struct Args {
     pub dataset: Option<PathBuf>,
 }
 
+/// The dataset at `path`, and per episode of entropy.json (in its order) the index of the
+/// dataset's episode with that id: every labelled episode matched, each once, with as many
+/// frames as its entropy curve. A dataset with more episodes (a shard or a subset labelled) is
+/// fine. One reading serves `--truth` and `--dataset` when they name the same folder.
+fn matched(path: &Path, entropy: &EntropyFile) -> Result<(Dataset, Vec<usize>)> {
+    let ds = read_any(path)?;
+    let mut by_id: std::collections::HashMap<usize, usize> = ds
+        .episodes
+        .iter()
+        .enumerate()
+        .map(|(i, e)| (e.index, i))
+        .collect();
+    let mut index = Vec::with_capacity(entropy.episodes.len());
+    for e in &entropy.episodes {
+        let i = by_id.remove(&e.episode).with_context(|| {
+            format!(
+                "{}: no episode {} (entropy.json has it)",
+                path.display(),
+                e.episode
+            )
+        })?;
+        let frames = ds.episodes[i].len();
+        if frames != e.entropy.len() {
+            bail!(
+                "{}: episode {}: {frames} frames, but entropy.json has {} for it",
+                path.display(),
+                e.episode,
+                e.entropy.len()
+            );
+        }
+        index.push(i);
+    }
+    Ok((ds, index))
+}
+
 /// Per labelled episode, its grippers' closings (`--gripper-guard`): the dataset's gripper
 /// dimensions (`Dataset::gripper_dims`), closing the way its format's commands do (robomimic's
 /// rise, the others' fall).
-fn closings(path: &std::path::Path, entropy: &EntropyFile) -> Result<Vec<Vec<(usize, usize)>>> {
-    let ds = read_any(path)?;
+fn closings(path: &Path, ds: &Dataset, index: &[usize]) -> Result<Vec<Vec<(usize, usize)>>> {
     let dims = ds.gripper_dims().with_context(|| {
         format!(
             "{}: --gripper-guard: the dataset does not say which action dimensions command a gripper (no action names with `gripper`, not ALOHA's or robomimic's layout)",
@@ -82,38 +116,20 @@ fn closings(path: &std::path::Path, entropy: &EntropyFile) -> Result<Vec<Vec<(us
         demospeedup_data::Format::Robomimic => GripperCloses::Rises,
         _ => GripperCloses::Falls,
     };
-    let by_id: std::collections::HashMap<usize, &demospeedup_data::Episode> =
-        ds.episodes.iter().map(|e| (e.index, e)).collect();
-    entropy
-        .episodes
+    Ok(index
         .iter()
-        .map(|e| {
-            let d = by_id.get(&e.episode).with_context(|| {
-                format!(
-                    "{}: no episode {} (entropy.json has it)",
-                    path.display(),
-                    e.episode
-                )
-            })?;
-            if d.action.rows != e.entropy.len() {
-                bail!(
-                    "{}: episode {}: {} frames, but entropy.json has {} for it",
-                    path.display(),
-                    e.episode,
-                    d.action.rows,
-                    e.entropy.len()
-                );
-            }
+        .map(|&i| {
+            let action = &ds.episodes[i].action;
             let mut all = Vec::new();
             for &dim in &dims {
-                let command: Vec<f64> = (0..d.action.rows)
-                    .map(|t| f64::from(d.action.row(t)[dim]))
+                let command: Vec<f64> = (0..action.rows)
+                    .map(|t| f64::from(action.row(t)[dim]))
                     .collect();
                 all.extend(gripper_closings(&command, closes));
             }
-            Ok(all)
+            all
         })
-        .collect()
+        .collect())
 }
 
 /// `segment --smoothing`: the lengths or `none` (no `auto`: `segment` names its settings).
@@ -154,51 +170,45 @@ pub fn run(args: Args) -> Result<()> {
         cut: args.cut,
         smoothing,
     };
-    let truth = match &args.truth {
-        Some(p) => {
-            let ds = read_any(p)?;
-            // Matched by episode id, and every labelled episode scored: a truth that does not
-            // cover the labelled frames is an error, not a missing score. A truth with more
-            // episodes (a shard or a subset scored against the whole dataset) is fine.
-            let mut by_id: std::collections::HashMap<usize, _> =
-                ds.episodes.into_iter().map(|e| (e.index, e)).collect();
-            let mut phases = Vec::with_capacity(entropy.episodes.len());
-            for e in &entropy.episodes {
-                let d = by_id.remove(&e.episode).with_context(|| {
-                    format!(
-                        "{}: no episode {} (entropy.json has it)",
-                        p.display(),
-                        e.episode
-                    )
-                })?;
-                let ph = d.phases.with_context(|| {
-                    format!(
-                        "{}: episode {}: field `phase`: expected recorded phases, found none",
-                        p.display(),
-                        e.episode
-                    )
-                })?;
-                if ph.len() != e.entropy.len() {
-                    bail!(
-                        "{}: episode {}: {} frames, but entropy.json has {} for it",
-                        p.display(),
-                        e.episode,
-                        ph.len(),
-                        e.entropy.len()
-                    );
-                }
-                phases.push(Some(ph));
-            }
-            Some(phases)
-        }
-        None => None,
+    // Matched by episode id, and every labelled episode scored: a truth that does not cover
+    // the labelled frames is an error, not a missing score.
+    let truth_ds = args
+        .truth
+        .as_ref()
+        .map(|p| matched(p, &entropy))
+        .transpose()?;
+    let truth = match (&args.truth, &truth_ds) {
+        (Some(p), Some((ds, index))) => Some(
+            index
+                .iter()
+                .zip(&entropy.episodes)
+                .map(|(&i, e)| {
+                    let ph = ds.episodes[i].phases.clone().with_context(|| {
+                        format!(
+                            "{}: episode {}: field `phase`: expected recorded phases, found none",
+                            p.display(),
+                            e.episode
+                        )
+                    })?;
+                    Ok(Some(ph))
+                })
+                .collect::<Result<Vec<_>>>()?,
+        ),
+        _ => None,
     };
     let guard = match (args.gripper_guard, &args.dataset) {
         (0, _) => None,
         (_, None) => bail!(
             "--gripper-guard: needs --dataset (the demonstrations whose gripper commands it reads)"
         ),
-        (_, Some(d)) => Some(closings(d, &entropy)?),
+        (_, Some(d)) if args.truth.as_ref() == Some(d) => {
+            let (ds, index) = truth_ds.as_ref().context("--truth was read")?;
+            Some(closings(d, ds, index)?)
+        }
+        (_, Some(d)) => {
+            let (ds, index) = matched(d, &entropy)?;
+            Some(closings(d, &ds, &index)?)
+        }
     };
     let curves: Vec<Vec<f64>> = entropy.episodes.iter().map(|e| e.entropy.clone()).collect();
     let mut segs = crate::stages::segment_all(&curves, &config)?;
