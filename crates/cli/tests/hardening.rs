@@ -781,3 +781,40 @@ fn mutated_run_files_give_errors_not_panics() {
     );
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+/// The gripper guard on a dataset that does not say which action dimensions command a gripper
+/// (LeRobot names `a0`…`a13`) is refused before anything is sampled or written; without it the
+/// same dataset labels.
+#[test]
+fn the_gripper_guard_needs_a_dataset_that_names_its_grippers() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/lerobot_v30");
+    let p = tmp.path().join("p");
+    ok(&bin()
+        .args(["train", "--steps", "2", "--chunk", "4", "--val-every", "1"])
+        .args(["--checkpoint-every", "1", "--dataset"])
+        .arg(&data)
+        .arg("--out")
+        .arg(&p)
+        .output()
+        .unwrap());
+    let label = |out: &Path, extra: &[&str]| {
+        bin()
+            .args(["label", "--samples", "2", "--proxy"])
+            .arg(&p)
+            .arg("--out")
+            .arg(out)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let l5 = tmp.path().join("l5");
+    fails_with(
+        &label(&l5, &["--gripper-guard", "5"]),
+        &["lerobot_v30", "--gripper-guard 5", "command a gripper"],
+    );
+    assert!(!l5.join("entropy.json").exists() && !l5.join("labels.json").exists());
+    let l = tmp.path().join("l");
+    ok(&label(&l, &[]));
+    assert!(l.join("labels.json").is_file());
+}

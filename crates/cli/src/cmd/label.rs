@@ -190,6 +190,14 @@ impl Setup {
         };
         let k = proxy.file.family.chunk_size();
         let dims = args.entropy_dims.resolve(Some(&ds), ds.action_dim())?;
+        // Before any sampling, so a guard the dataset cannot serve writes nothing.
+        if args.gripper_guard > 0 && ds.gripper_dims().is_none() {
+            bail!(
+                "{}: --gripper-guard {}: the dataset does not say which action dimensions command a gripper (no action names with `gripper`, not ALOHA's or robomimic's layout)",
+                dataset.display(),
+                args.gripper_guard
+            );
+        }
         Ok(Self {
             proxy,
             dataset,
