@@ -109,7 +109,8 @@ def pooled_row(name, trainings, origin, vs, column):
         per_seed.append(f"{sum(seed_ok) / len(seed_ok):.2f}" if seed_ok else "–")
     lo, hi = wilson(sum(ok), len(ok))
     speed = speedup(o_len, ln)
-    row = f"| {name} ({len(trainings)} trainings) | {' | '.join(per_seed)} | {sum(ok) / len(ok):.2f} [{lo:.2f}, {hi:.2f}] ({sum(ok)} of {len(ok)}) | {speed:.2f}× | – |"
+    count = f"{len(trainings)} training{'s' if len(trainings) > 1 else ''}"
+    row = f"| {name} ({count}) | {' | '.join(per_seed)} | {sum(ok) / len(ok):.2f} [{lo:.2f}, {hi:.2f}] ({sum(ok)} of {len(ok)}) | {speed:.2f}× | – |"
     if column:
         row += f" {paired([e for e, _ in pairs], [v for _, v in pairs]) if vs is not None else '–'} |"
     return row
