@@ -600,6 +600,8 @@ fn act_train_label_eval_and_run_are_deterministic() {
     let ds = demospeedup_data::read_any(&data).unwrap();
     let guard_labels = read_json(&guarded.join("labels.json"));
     let mut closings = 0;
+    // Per closing, the share of its frames t..=u the unguarded labels mark precision.
+    let mut shares: Vec<f64> = Vec::new();
     for (i, (a, b)) in guard_labels["episodes"]
         .as_array()
         .unwrap()
@@ -627,6 +629,9 @@ fn act_train_label_eval_and_run_are_deterministic() {
                         *w = true;
                     }
                     closings += 1;
+                    shares.push(
+                        b[t..=u].iter().filter(|p| **p == 0).count() as f64 / (u + 1 - t) as f64,
+                    );
                     t = u;
                 } else {
                     t += 1;
@@ -641,6 +646,16 @@ fn act_train_label_eval_and_run_are_deterministic() {
         "the scripted demonstrations close their grippers"
     );
     assert_ne!(guard_labels["episodes"], labels["episodes"]);
+    // Both labellings' metrics say how much of the closings the labels (before the guard) mark.
+    let missed = shares.iter().filter(|&&c| c < 0.2).count();
+    let labelled = shares.iter().sum::<f64>() / shares.len() as f64;
+    for run in [&label, &guarded] {
+        let found = &read_json(&run.join("metrics.json"))["segment"]["gripper_closings"];
+        assert_eq!(found["closings"], closings, "{}", run.display());
+        assert_eq!(found["missed_before_guard"], missed);
+        let got = found["labelled_before_guard"].as_f64().unwrap();
+        assert!((got - labelled).abs() < 1e-12, "{got} vs {labelled}");
+    }
     let segment_config = std::fs::read_to_string(guarded.join("config/segment.toml")).unwrap();
     assert!(
         segment_config.contains("gripper_guard = 5"),

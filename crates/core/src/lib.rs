@@ -46,6 +46,6 @@ pub use plan::{
     PlanSummary, Walk,
 };
 pub use segment::{
-    anticipate, gripper_closings, guard_closings, segment, smooth, GripperCloses, Phase,
-    PrecisionRule, SegmentConfig, Segmentation, Smoothing,
+    anticipate, closing_coverage, gripper_closings, guard_closings, segment, smooth, GripperCloses,
+    Phase, PrecisionRule, SegmentConfig, Segmentation, Smoothing, MISSED_CLOSING,
 };

@@ -217,6 +217,25 @@ pub fn guard_closings(labels: &mut [Phase], closings: &[(usize, usize)], window:
     }
 }
 
+/// A closing whose frames are labelled precision less often than this is one the labels miss.
+pub const MISSED_CLOSING: f64 = 0.2;
+
+/// The share of each closing's frames labelled precision. It says whether the labels find the
+/// grasps without any recorded phase: on our benchmark the closed loop lost most where many
+/// closings were missed (BENCHMARKS.md, "The gripper guard's selection closed loop").
+pub fn closing_coverage(labels: &[Phase], closings: &[(usize, usize)]) -> Vec<f64> {
+    closings
+        .iter()
+        .filter_map(|&(first, end)| {
+            let frames = labels.get(first..end.min(labels.len()))?;
+            (!frames.is_empty()).then(|| {
+                frames.iter().filter(|&&p| p == Phase::Precision).count() as f64
+                    / frames.len() as f64
+            })
+        })
+        .collect()
+}
+
 /// Everything segmentation derives for one episode (kept for plots and inspection).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Segmentation {
@@ -430,6 +449,14 @@ mod tests {
             gripper_closings(&[1.0, 1.0, 0.6, 0.2], GripperCloses::Falls),
             vec![(1, 4)]
         );
+        // Coverage: 2 of closing 1's 4 frames, none of closing 2's, clipped at the end; a
+        // closing past the labels counts nothing.
+        let l = vec![C, P, P, C, C, C, C, C, P];
+        assert_eq!(
+            closing_coverage(&l, &[(0, 4), (4, 6), (7, 20), (12, 14)]),
+            vec![0.5, 0.0, 0.5]
+        );
+        assert!(closing_coverage(&l, &[]).is_empty());
     }
 
     #[test]

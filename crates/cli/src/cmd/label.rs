@@ -558,7 +558,7 @@ fn finish(args: &Args, setup: &Setup, h: f64, sampled: Sampled) -> Result<()> {
         smoothing: args.smoothing.resolve(args.estimator).into(),
         truth: has_truth.then(|| dataset.clone()),
         gripper_guard: args.gripper_guard,
-        dataset: (args.gripper_guard > 0).then(|| dataset.clone()),
+        dataset: ds.gripper_dims().is_some().then(|| dataset.clone()),
     })?;
     super::plan::run(super::plan::Args {
         auto: args.auto_rates,

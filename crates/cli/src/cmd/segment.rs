@@ -2,8 +2,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use demospeedup_core::{
-    gripper_closings, guard_closings, GripperCloses, HdbscanConfig, IsolationForestConfig,
-    PrecisionRule, SegmentConfig,
+    closing_coverage, gripper_closings, guard_closings, GripperCloses, HdbscanConfig,
+    IsolationForestConfig, PrecisionRule, SegmentConfig, MISSED_CLOSING,
 };
 use demospeedup_data::{read_any, Dataset};
 use serde::Serialize;
@@ -61,8 +61,9 @@ pub struct Args {
     /// (0: off, the paper's labels).
     #[arg(long, default_value_t = 0, value_parser = super::anticipate)]
     pub gripper_guard: usize,
-    /// With `--gripper-guard`: the demonstrations whose gripper commands it reads (the labelled
-    /// ones; `label` passes its own).
+    /// The labelled demonstrations, whose gripper commands the guard reads; with or without it,
+    /// the metrics then say how much of each closing the labels mark precision (`label` passes
+    /// its own dataset when it names its grippers).
     #[arg(long)]
     pub dataset: Option<PathBuf>,
 }
@@ -196,24 +197,38 @@ pub fn run(args: Args) -> Result<()> {
         ),
         _ => None,
     };
-    let guard = match (args.gripper_guard, &args.dataset) {
-        (0, _) => None,
-        (_, None) => bail!(
+    // The grippers' closings, from `--dataset`: for the guard, and to say how many of them the
+    // labels find. Without the guard, a dataset that names no gripper only goes unreported.
+    let closings = match &args.dataset {
+        None if args.gripper_guard > 0 => bail!(
             "--gripper-guard: needs --dataset (the demonstrations whose gripper commands it reads)"
         ),
-        (_, Some(d)) if args.truth.as_ref() == Some(d) => {
-            let (ds, index) = truth_ds.as_ref().context("--truth was read")?;
-            Some(closings(d, ds, index)?)
-        }
-        (_, Some(d)) => {
-            let (ds, index) = matched(d, &entropy)?;
-            Some(closings(d, &ds, &index)?)
+        None => None,
+        Some(d) => {
+            let read;
+            let (ds, index) = if args.truth.as_ref() == Some(d) {
+                truth_ds.as_ref().context("--truth was read")?
+            } else {
+                read = matched(d, &entropy)?;
+                &read
+            };
+            match closings(d, ds, index) {
+                Err(_) if args.gripper_guard == 0 => None,
+                c => Some(c?),
+            }
         }
     };
     let curves: Vec<Vec<f64>> = entropy.episodes.iter().map(|e| e.entropy.clone()).collect();
     let mut segs = crate::stages::segment_all(&curves, &config)?;
-    if let Some(guard) = &guard {
-        for (s, c) in segs.iter_mut().zip(guard) {
+    // Measured before the guard, which labels every closing.
+    let closing_shares: Option<Vec<f64>> = closings.as_ref().map(|all| {
+        segs.iter()
+            .zip(all)
+            .flat_map(|(s, c)| closing_coverage(&s.labels, c))
+            .collect()
+    });
+    if let (Some(all), true) = (&closings, args.gripper_guard > 0) {
+        for (s, c) in segs.iter_mut().zip(all) {
             guard_closings(&mut s.labels, c, args.gripper_guard);
         }
     }
@@ -316,12 +331,17 @@ pub fn run(args: Args) -> Result<()> {
                 .count()
         })
         .sum();
+    let closings_found = closing_shares.as_ref().map(|v| {
+        let missed = v.iter().filter(|&&c| c < MISSED_CLOSING).count();
+        let labelled = v.iter().sum::<f64>() / v.len().max(1) as f64;
+        (v.len(), labelled, missed)
+    });
     let mean_f1 = (!f1s.is_empty()).then(|| f1s.iter().sum::<f64>() / f1s.len() as f64);
     let mean_auc = (!aucs.is_empty()).then(|| aucs.iter().sum::<f64>() / aucs.len() as f64);
     super::record_metrics(
         &args.run,
         "segment",
-        serde_json::json!({"rule": rule, "precision_cut": args.rule.effective_cut(args.cut), "anticipate": args.anticipate, "smoothing": smoothing_text, "gripper_guard": (args.gripper_guard > 0).then_some(args.gripper_guard), "frames": frames, "precision_share": precision as f64 / frames.max(1) as f64, "precision_f1_vs_truth": mean_f1, "per_episode_f1": f1s, "entropy_auc_vs_truth": mean_auc, "truth_coverage": (!f1s.is_empty()).then(|| coverage.to_json())}),
+        serde_json::json!({"rule": rule, "precision_cut": args.rule.effective_cut(args.cut), "anticipate": args.anticipate, "smoothing": smoothing_text, "gripper_guard": (args.gripper_guard > 0).then_some(args.gripper_guard), "frames": frames, "precision_share": precision as f64 / frames.max(1) as f64, "precision_f1_vs_truth": mean_f1, "per_episode_f1": f1s, "entropy_auc_vs_truth": mean_auc, "truth_coverage": (!f1s.is_empty()).then(|| coverage.to_json()), "gripper_closings": closings_found.map(|(n, labelled, missed)| serde_json::json!({"closings": n, "labelled_before_guard": labelled, "missed_before_guard": missed}))}),
     )?;
     print!(
         "segment: {} episodes, precision share {:.1} % ({rule}{}{}{}{}{})",
@@ -353,6 +373,19 @@ pub fn run(args: Args) -> Result<()> {
     println!(" → {}", args.run.join("labels.json").display());
     if let Some(c) = coverage.summary() {
         println!("segment: {c}");
+    }
+    if let Some((n, labelled, missed)) = closings_found {
+        println!(
+            "segment: {n} gripper closings, {:.0} % of their frames labelled precision{}, {missed} missed (< {:.0} %){}",
+            100.0 * labelled,
+            if args.gripper_guard > 0 { " before the guard" } else { "" },
+            100.0 * MISSED_CLOSING,
+            if missed > 0 && args.gripper_guard == 0 {
+                "; `--gripper-guard 30` labels them"
+            } else {
+                ""
+            }
+        );
     }
     Ok(())
 }
