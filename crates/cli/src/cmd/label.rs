@@ -193,9 +193,10 @@ impl Setup {
         // Before any sampling, so a guard the dataset cannot serve writes nothing.
         if args.gripper_guard > 0 && ds.gripper_dims().is_none() {
             bail!(
-                "{}: --gripper-guard {}: the dataset does not say which action dimensions command a gripper (no action names with `gripper`, not ALOHA's or robomimic's layout)",
+                "{}: --gripper-guard {}: {}",
                 dataset.display(),
-                args.gripper_guard
+                args.gripper_guard,
+                super::segment::NO_GRIPPER
             );
         }
         Ok(Self {

@@ -103,16 +103,16 @@ fn matched(path: &Path, entropy: &EntropyFile) -> Result<(Dataset, Vec<usize>)> 
     Ok((ds, index))
 }
 
-/// Per labelled episode, its grippers' closings (`--gripper-guard`): the dataset's gripper
-/// dimensions (`Dataset::gripper_dims`), closing the way its format's commands do (robomimic's
-/// rise, the others' fall).
+/// Why a dataset cannot serve the gripper guard (`segment` and `label` say it alike).
+pub const NO_GRIPPER: &str = "the dataset does not say which action dimensions command a gripper (no action names with `gripper`, not ALOHA's or robomimic's layout)";
+
+/// Per labelled episode, its grippers' closings (the guard, and how many the labels find): the
+/// dataset's gripper dimensions (`Dataset::gripper_dims`), closing the way its format's
+/// commands do (robomimic's rise, the others' fall).
 fn closings(path: &Path, ds: &Dataset, index: &[usize]) -> Result<Vec<Vec<(usize, usize)>>> {
-    let dims = ds.gripper_dims().with_context(|| {
-        format!(
-            "{}: --gripper-guard: the dataset does not say which action dimensions command a gripper (no action names with `gripper`, not ALOHA's or robomimic's layout)",
-            path.display()
-        )
-    })?;
+    let dims = ds
+        .gripper_dims()
+        .with_context(|| format!("{}: --gripper-guard: {NO_GRIPPER}", path.display()))?;
     let closes = match ds.format {
         demospeedup_data::Format::Robomimic => GripperCloses::Rises,
         _ => GripperCloses::Falls,
@@ -381,7 +381,7 @@ pub fn run(args: Args) -> Result<()> {
             if args.gripper_guard > 0 { " before the guard" } else { "" },
             100.0 * MISSED_CLOSING,
             if missed > 0 && args.gripper_guard == 0 {
-                "; `--gripper-guard 30` labels them"
+                "; `--gripper-guard 30` would label them"
             } else {
                 ""
             }
