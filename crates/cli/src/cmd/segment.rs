@@ -107,30 +107,30 @@ fn matched(path: &Path, entropy: &EntropyFile) -> Result<(Dataset, Vec<usize>)> 
 pub const NO_GRIPPER: &str = "the dataset does not say which action dimensions command a gripper (no action names with `gripper`, not ALOHA's or robomimic's layout)";
 
 /// Per labelled episode, its grippers' closings (the guard, and how many the labels find): the
-/// dataset's gripper dimensions (`Dataset::gripper_dims`), closing the way its format's
-/// commands do (robomimic's rise, the others' fall).
-fn closings(path: &Path, ds: &Dataset, index: &[usize]) -> Result<Vec<Vec<(usize, usize)>>> {
-    let dims = ds
-        .gripper_dims()
-        .with_context(|| format!("{}: --gripper-guard: {NO_GRIPPER}", path.display()))?;
+/// dataset's gripper dimensions (`Dataset::gripper_dims`; None when it names none), closing
+/// the way its format's commands do (robomimic's rise, the others' fall).
+fn closings(ds: &Dataset, index: &[usize]) -> Option<Vec<Vec<(usize, usize)>>> {
+    let dims = ds.gripper_dims()?;
     let closes = match ds.format {
         demospeedup_data::Format::Robomimic => GripperCloses::Rises,
         _ => GripperCloses::Falls,
     };
-    Ok(index
-        .iter()
-        .map(|&i| {
-            let action = &ds.episodes[i].action;
-            let mut all = Vec::new();
-            for &dim in &dims {
-                let command: Vec<f64> = (0..action.rows)
-                    .map(|t| f64::from(action.row(t)[dim]))
-                    .collect();
-                all.extend(gripper_closings(&command, closes));
-            }
-            all
-        })
-        .collect())
+    Some(
+        index
+            .iter()
+            .map(|&i| {
+                let action = &ds.episodes[i].action;
+                let mut all = Vec::new();
+                for &dim in &dims {
+                    let command: Vec<f64> = (0..action.rows)
+                        .map(|t| f64::from(action.row(t)[dim]))
+                        .collect();
+                    all.extend(gripper_closings(&command, closes));
+                }
+                all
+            })
+            .collect(),
+    )
 }
 
 /// `segment --smoothing`: the lengths or `none` (no `auto`: `segment` names its settings).
@@ -212,9 +212,11 @@ pub fn run(args: Args) -> Result<()> {
                 read = matched(d, &entropy)?;
                 &read
             };
-            match closings(d, ds, index) {
-                Err(_) if args.gripper_guard == 0 => None,
-                c => Some(c?),
+            match closings(ds, index) {
+                None if args.gripper_guard > 0 => {
+                    bail!("{}: --gripper-guard: {NO_GRIPPER}", d.display())
+                }
+                c => c,
             }
         }
     };
