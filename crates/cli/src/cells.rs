@@ -221,10 +221,10 @@ pub struct ProxyOptions {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub kl_weight: Option<f64>,
     /// Free bits λ per latent dimension (0 = off).
-    #[serde(skip_serializing_if = "is_zero")]
+    #[serde(skip_serializing_if = "demospeedup_core::is_default")]
     pub kl_free_bits: f64,
     /// KL warm-up steps (0 = off).
-    #[serde(skip_serializing_if = "is_zero_steps")]
+    #[serde(skip_serializing_if = "demospeedup_core::is_default")]
     pub kl_anneal_steps: usize,
     /// Without the object state.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
@@ -252,16 +252,6 @@ impl ProxyOptions {
         }
         v
     }
-}
-
-/// serde `skip_serializing_if`: an option that is off at 0.
-pub fn is_zero(v: &f64) -> bool {
-    *v == 0.0
-}
-
-/// serde `skip_serializing_if`: a count (steps, frames) that is off at 0.
-pub fn is_zero_steps(v: &usize) -> bool {
-    *v == 0
 }
 
 impl Train {
@@ -352,15 +342,15 @@ pub struct Labelling {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub smoothing: Option<demospeedup_core::Smoothing>,
     /// `label --anticipate` (not part of the name at 0, the paper's labels).
-    #[serde(skip_serializing_if = "is_zero_steps")]
+    #[serde(skip_serializing_if = "demospeedup_core::is_default")]
     pub anticipation: usize,
     /// `label --gripper-guard` (not part of the name at 0, the paper's labels).
-    #[serde(skip_serializing_if = "is_zero_steps")]
+    #[serde(skip_serializing_if = "demospeedup_core::is_default")]
     pub gripper_guard: usize,
     pub r_low: usize,
     pub r_high: usize,
     /// The plan's precision lead (not part of the name at 0, Algorithm 1's).
-    #[serde(skip_serializing_if = "is_zero_steps")]
+    #[serde(skip_serializing_if = "demospeedup_core::is_default")]
     pub lead: usize,
     /// K of the fast policy (None: geometric consistency).
     pub chunk: Option<usize>,

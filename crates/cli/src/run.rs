@@ -74,17 +74,13 @@ pub struct PlanFile {
     pub suggested_chunk: usize,
     pub walk: String,
     /// Frames before each precision phase also walked at r_low (`plan --lead`; absent: 0).
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "demospeedup_core::is_default")]
     pub lead: usize,
     /// `plan --auto`'s candidates and pick (absent when the rates were given).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub auto: Option<crate::cmd::plan::AutoRates>,
     pub summary: PlanTotals,
     pub episodes: Vec<EpisodePlanJson>,
-}
-
-fn is_zero(v: &usize) -> bool {
-    *v == 0
 }
 
 #[derive(Debug, Serialize, Deserialize)]

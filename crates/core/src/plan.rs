@@ -47,14 +47,8 @@ pub struct PlanConfig {
     /// walk takes an r_high stride only when the next r_high + `lead` frames are all casual.
     /// Labels from the proxy's entropy start a precision phase late (~25 frames at 50 Hz on our
     /// demonstrations), and an arm that lags its commands must slow down before it arrives.
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "crate::is_default")]
     pub lead: usize,
-}
-
-/// Serde's skip for zero-valued options (`lead`, `SegmentConfig::anticipation`), so files
-/// written before an option existed read and write as before.
-pub(crate) fn is_zero(v: &usize) -> bool {
-    *v == 0
 }
 
 impl PlanConfig {

@@ -85,7 +85,7 @@ pub struct SegmentConfig {
     /// Frames before each precision phase also labelled precision (0: the paper). The proxy's
     /// spread falls only once the gripper is near its target, so its precision phases start
     /// later than the slow-down that precedes a grasp; see [`anticipate`].
-    #[serde(default, skip_serializing_if = "crate::plan::is_zero")]
+    #[serde(default, skip_serializing_if = "crate::is_default")]
     pub anticipation: usize,
     /// The rule's z-entropy cut (None: the rule's own, [`PrecisionRule::default_cut`]). Above
     /// 0 the paper's rule also takes clusters a little above the episode's mean entropy.

@@ -53,7 +53,7 @@ pub struct TrainConfig {
     /// KL warm-up: the KL weight rises linearly from 0 to its value over this many steps
     /// (Bowman et al. 2016), so the decoder learns to read z before the penalty closes it.
     /// 0 = off (ACT). Validation always uses the full weight.
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "demospeedup_core::is_default")]
     pub kl_anneal_steps: usize,
     /// AdamW's (β₁, β₂) (ACT: PyTorch's 0.9 / 0.999; Diffusion Policy: 0.95 / 0.999).
     #[serde(default = "adam_betas", skip_serializing_if = "is_adam_betas")]
@@ -65,10 +65,6 @@ pub struct TrainConfig {
     /// (Diffusion Policy, Chi et al.); none: the trained weights themselves (ACT).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ema: Option<EmaConfig>,
-}
-
-fn is_zero(v: &usize) -> bool {
-    *v == 0
 }
 
 /// PyTorch's AdamW default (β₁, β₂).

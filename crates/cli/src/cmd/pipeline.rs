@@ -659,13 +659,13 @@ struct RunToml {
     /// `GAP,MIN` (absent: unsmoothed, as every earlier run).
     #[serde(skip_serializing_if = "Option::is_none")]
     smoothing: Option<String>,
-    #[serde(skip_serializing_if = "crate::cells::is_zero_steps")]
+    #[serde(skip_serializing_if = "demospeedup_core::is_default")]
     anticipate: usize,
-    #[serde(skip_serializing_if = "crate::cells::is_zero_steps")]
+    #[serde(skip_serializing_if = "demospeedup_core::is_default")]
     gripper_guard: usize,
     r_low: usize,
     r_high: usize,
-    #[serde(skip_serializing_if = "crate::cells::is_zero_steps")]
+    #[serde(skip_serializing_if = "demospeedup_core::is_default")]
     lead: usize,
     eval_episodes: usize,
     eval_seed: u64,

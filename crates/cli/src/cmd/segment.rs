@@ -135,11 +135,14 @@ fn closings(ds: &Dataset, index: &[usize]) -> Option<Vec<Vec<(usize, usize)>>> {
 
 /// `segment --smoothing`: the lengths or `none` (no `auto`: `segment` names its settings).
 fn smoothing_lengths(text: &str) -> Result<super::SmoothingArg, String> {
-    match super::smoothing(text)? {
-        super::SmoothingArg::Auto => {
+    match super::smoothing(text) {
+        Ok(super::SmoothingArg::Auto) => {
             Err("`auto` is `label`'s (it knows the estimator); give `none` or GAP,MIN".into())
         }
-        s => Ok(s),
+        Ok(s) => Ok(s),
+        Err(_) => Err(format!(
+            "expected `none` or GAP,MIN frames such as `10,30`, found `{text}`"
+        )),
     }
 }
 
@@ -295,13 +298,13 @@ pub fn run(args: Args) -> Result<()> {
         min_cluster_size: usize,
         min_samples: usize,
         seed: u64,
-        #[serde(skip_serializing_if = "crate::cells::is_zero_steps")]
+        #[serde(skip_serializing_if = "demospeedup_core::is_default")]
         anticipate: usize,
         #[serde(skip_serializing_if = "Option::is_none")]
         precision_cut: Option<f64>,
         #[serde(skip_serializing_if = "Option::is_none")]
         smoothing: Option<String>,
-        #[serde(skip_serializing_if = "crate::cells::is_zero_steps")]
+        #[serde(skip_serializing_if = "demospeedup_core::is_default")]
         gripper_guard: usize,
     }
     // `GAP,MIN` as the flag takes it, for the config and the metrics (absent when off).
@@ -390,4 +393,28 @@ pub fn run(args: Args) -> Result<()> {
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::smoothing_lengths;
+    use crate::cmd::SmoothingArg;
+
+    #[test]
+    fn segment_smoothing_takes_lengths_or_none_and_never_offers_auto() {
+        assert_eq!(smoothing_lengths("none"), Ok(SmoothingArg::Off));
+        assert!(matches!(
+            smoothing_lengths("10,30"),
+            Ok(SmoothingArg::Fixed(_))
+        ));
+        assert!(smoothing_lengths("auto").unwrap_err().contains("`label`'s"));
+        for bad in ["10", "a,b", ""] {
+            let e = smoothing_lengths(bad).unwrap_err();
+            assert!(
+                e.contains(&format!("`{bad}`")) && e.contains("10,30"),
+                "{e}"
+            );
+            assert!(!e.contains("`auto`"), "{e}");
+        }
+    }
 }

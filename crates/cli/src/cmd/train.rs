@@ -454,9 +454,9 @@ struct TrainToml {
     preset: String,
     chunk: Option<usize>,
     kl_weight: Option<f64>,
-    #[serde(skip_serializing_if = "crate::cells::is_zero")]
+    #[serde(skip_serializing_if = "demospeedup_core::is_default")]
     kl_free_bits: f64,
-    #[serde(skip_serializing_if = "crate::cells::is_zero_steps")]
+    #[serde(skip_serializing_if = "demospeedup_core::is_default")]
     kl_anneal_steps: usize,
     steps: usize,
     batch_size: usize,

@@ -48,7 +48,7 @@ pub struct ActConfig {
     /// Free bits λ (nats per latent dimension, Kingma et al. 2016): the loss's KL term is
     /// `Σ_d max(λ, KL_d)` with KL_d the batch mean of dimension d, so the first λ nats a
     /// dimension carries cost nothing and the latent is not pushed to collapse. 0 = off (ACT).
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "demospeedup_core::is_default")]
     pub kl_free_bits: f64,
     /// Image backbone (only `resnet18` is built).
     #[serde(default = "resnet18")]
@@ -61,10 +61,6 @@ pub struct ActConfig {
     /// scratch. Read once when training starts; the checkpoint holds the trained weights.
     #[serde(default)]
     pub pretrained_backbone_weights: Option<std::path::PathBuf>,
-}
-
-fn is_zero(v: &f64) -> bool {
-    *v == 0.0
 }
 
 fn resnet18() -> String {
