@@ -2310,6 +2310,11 @@ fn diffusion_policy_trains_from_the_command_line() {
     );
     assert_eq!(policy["train"]["ema"]["power"], 0.75);
     assert_eq!(policy["config"]["clip_sample_range"], 1.0);
+    // DDIM's 10 steps with fresh noise at each (η = 1), the family's default sampler.
+    assert_eq!(
+        policy["config"]["sampler"],
+        serde_json::json!({"kind": "ddim", "steps": 10, "eta": 1.0})
+    );
     let norm = read_json(&tmp.path().join("dp/normalization.json"));
     assert_eq!(norm["action_norm"], "min-max");
     assert!(tmp

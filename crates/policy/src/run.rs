@@ -303,6 +303,24 @@ pub struct LoadedModel {
 }
 
 impl LoadedModel {
+    /// A Diffusion Policy sampling with `sampler` instead of its own (recorded in `file` too);
+    /// an error for ACT, which has no sampler.
+    pub fn with_sampler(mut self, sampler: crate::diffusion::Sampler) -> Result<Self, PolicyError> {
+        match (&mut self.model, &mut self.file.family) {
+            (Model::Diffusion(dp), FamilyConfig::Diffusion(c)) => {
+                dp.set_sampler(sampler)?;
+                c.sampler = sampler;
+                Ok(self)
+            }
+            _ => Err(PolicyError::Config {
+                field: "sampler".into(),
+                value: format!("a policy of family `{}`", self.file.family.name()),
+                expected: "a Diffusion Policy (ACT draws its chunk in one pass, no noise chain)"
+                    .into(),
+            }),
+        }
+    }
+
     /// The controller `eval` deploys: the family's policy executing chunks by `execution`
     /// with test-time `stride` (1: as trained); `seed` seeds Diffusion Policy's sampling noise
     /// (ACT's deployment draws none).

@@ -65,7 +65,10 @@ fn our_divisor(lerobot: &Tensor, pad: &Tensor) -> Tensor {
 
 #[test]
 fn parameter_names_and_shapes_are_lerobots() {
-    let (vs, _dp) = lerobot_model(Sampler::Ddim { steps: 10 });
+    let (vs, _dp) = lerobot_model(Sampler::Ddim {
+        steps: 10,
+        eta: 0.0,
+    });
     common::assert_names_and_shapes_match(&vs, &fixture("model.safetensors"));
 }
 
@@ -78,7 +81,10 @@ fn network_loss_and_samplers_match_lerobot() {
         let d = max_diff(ours, theirs);
         assert!(d < tol, "{what}: max |ours − LeRobot| = {d}");
     };
-    let (_vs, dp) = lerobot_model(Sampler::Ddim { steps: 10 });
+    let (_vs, dp) = lerobot_model(Sampler::Ddim {
+        steps: 10,
+        eta: 0.0,
+    });
     let cond = dp.condition(&t("state"), Some(&t("env_state")), None, Crop::Centre);
     let ab: Vec<f32> = dp.alphas_cumprod().iter().map(|&v| v as f32).collect();
     close("ᾱ", &Tensor::from_slice(&ab), &t("alphas_cumprod"), 1e-6);
@@ -115,7 +121,10 @@ fn two_observation_steps_match_lerobot() {
     let t = |k: &str| io[k].shallow_clone();
     let c = DiffusionConfig {
         n_obs_steps: 2,
-        ..lerobot_config(Sampler::Ddim { steps: 10 })
+        ..lerobot_config(Sampler::Ddim {
+            steps: 10,
+            eta: 0.0,
+        })
     };
     assert_eq!((c.history(), c.chunk()), (1, 7));
     let mut vs = VarStore::new(Device::Cpu);
@@ -164,7 +173,10 @@ fn lerobot_image_model(scratch: &Path) -> (VarStore, Diffusion) {
             crop_is_random: true,
             spatial_softmax_num_keypoints: 4,
         },
-        ..lerobot_config(Sampler::Ddim { steps: 10 })
+        ..lerobot_config(Sampler::Ddim {
+            steps: 10,
+            eta: 0.0,
+        })
     };
     let spec = ActSpec {
         n_cameras: 2,
@@ -286,7 +298,7 @@ fn trains_through_the_shared_loop() {
     let mut vs = VarStore::new(Device::Cpu);
     let dp = Diffusion::new(
         vs.root() / "diffusion",
-        &tiny(Sampler::Ddim { steps: 5 }),
+        &tiny(Sampler::Ddim { steps: 5, eta: 0.0 }),
         ActSpec::of(&norm),
     )
     .unwrap();
@@ -307,7 +319,7 @@ fn trains_through_the_shared_loop() {
 #[test]
 fn samples_follow_their_noise_for_every_sampler() {
     let _rng = torch_rng();
-    for sampler in [Sampler::Ddim { steps: 4 }, Sampler::Ddpm] {
+    for sampler in [Sampler::Ddim { steps: 4, eta: 0.0 }, Sampler::Ddpm] {
         tch::manual_seed(1);
         let vs = VarStore::new(Device::Cpu);
         let dp = Diffusion::new(
@@ -352,7 +364,13 @@ fn settings_the_network_cannot_run_are_refused() {
             },
             "down_dims",
         ),
-        (tiny(Sampler::Ddim { steps: 50 }), "sampler.steps"),
+        (
+            tiny(Sampler::Ddim {
+                steps: 50,
+                eta: 0.0,
+            }),
+            "sampler.steps",
+        ),
     ] {
         let e = Diffusion::new(vs.root() / "d", &c, ActSpec::state(5, 0, 2))
             .unwrap_err()
@@ -403,7 +421,7 @@ fn tiny_dp_run(
     let mut vs = VarStore::new(Device::Cpu);
     let dp = Diffusion::new(
         vs.root() / "diffusion",
-        &tiny(Sampler::Ddim { steps: 4 }),
+        &tiny(Sampler::Ddim { steps: 4, eta: 0.0 }),
         ActSpec::of(&norm),
     )
     .unwrap();
@@ -519,7 +537,7 @@ fn samples_do_not_depend_on_the_batching() {
     let vs = VarStore::new(Device::Cpu);
     let dp = Diffusion::new(
         vs.root() / "diffusion",
-        &tiny(Sampler::Ddim { steps: 4 }),
+        &tiny(Sampler::Ddim { steps: 4, eta: 0.0 }),
         ActSpec::of(&norm),
     )
     .unwrap();
@@ -616,7 +634,7 @@ fn two_observation_steps_train_and_label() {
 
     let config = DiffusionConfig {
         n_obs_steps: 2,
-        ..tiny(Sampler::Ddim { steps: 4 })
+        ..tiny(Sampler::Ddim { steps: 4, eta: 0.0 })
     };
     let mut vs = VarStore::new(Device::Cpu);
     let dp = Diffusion::new(vs.root() / "diffusion", &config, ActSpec::of(&norm)).unwrap();
@@ -666,7 +684,7 @@ fn trains_and_samples_on_images() {
             spatial_softmax_num_keypoints: 4,
             ..VisionConfig::default()
         },
-        ..tiny(Sampler::Ddim { steps: 3 })
+        ..tiny(Sampler::Ddim { steps: 3, eta: 0.0 })
     };
     assert_eq!(c.vision.crop_shape, Some((43, 57)));
     let mut vs = VarStore::new(Device::Cpu);

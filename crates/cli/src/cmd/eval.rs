@@ -37,6 +37,10 @@ pub struct Args {
     /// Actions executed per query with `--execution chunk` (default: the whole chunk).
     #[arg(long, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
     pub n_action_steps: Option<usize>,
+    /// Diffusion Policy: sample with `ddpm`, `ddim:S` or `ddim:S:η` (`train --sampler`)
+    /// instead of the policy's own.
+    #[arg(long, value_parser = super::sampler)]
+    pub sampler: Option<demospeedup_policy::diffusion::Sampler>,
     /// Trained policies: execute every N-th action of each predicted chunk (the test-time
     /// speed-up baseline, `chunk[0::N]`, one action per control step; no retraining).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=16))]
@@ -88,6 +92,12 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let trained = !matches!(args.policy.as_str(), "replay" | "scripted");
+    if !trained && args.sampler.is_some() {
+        bail!(
+            "--sampler: for a trained Diffusion Policy (`{}` samples nothing)",
+            args.policy
+        );
+    }
     let mut sources: Vec<&Path> = args.dataset.iter().map(PathBuf::as_path).collect();
     if trained {
         sources.push(Path::new(&args.policy));
@@ -191,8 +201,16 @@ pub fn run(args: Args) -> Result<()> {
                 },
                 Some(o) => bail!("--execution: expected `ensemble` or `chunk`, found `{o}`"),
             };
-            // Load once up front so a broken checkpoint is one error, not one per rollout.
-            let loaded = load_model(Path::new(dir), args.checkpoint, args.device)?;
+            // Load once up front so a broken checkpoint (or a sampler it cannot take) is one
+            // error, not one per rollout.
+            let load = || -> Result<_> {
+                let l = load_model(Path::new(dir), args.checkpoint, args.device)?;
+                Ok(match args.sampler {
+                    Some(s) => l.with_sampler(s).context("--sampler")?,
+                    None => l,
+                })
+            };
+            let loaded = load()?;
             // A policy trained on resized frames sees renders at the dataset's size, resized
             // the same way (`Normalizer::observation`).
             let render_size = loaded.norm.images.as_ref().map(|i| i.stored_size());
@@ -207,8 +225,7 @@ pub fn run(args: Args) -> Result<()> {
                 (false, k) => format!("{family} (test-time {k}×)"),
             };
             let make = |_: usize| -> Result<Box<dyn Policy>, String> {
-                let l = load_model(Path::new(dir), args.checkpoint, args.device)
-                    .map_err(|e| e.to_string())?;
+                let l = load().map_err(|e| format!("{e:#}"))?;
                 Ok(l.into_policy(execution, stride, name.clone(), args.seed))
             };
             let spec = file.spec;
@@ -246,6 +263,7 @@ pub fn run(args: Args) -> Result<()> {
             quality: super::kebab_name(args.quality),
             benchmark: super::kebab_name(benchmark),
             test_time_stride: args.test_time_stride,
+            sampler: args.sampler.map(super::sampler_text),
         },
     )?;
     let mut file = serde_json::to_value(&m)?;
@@ -338,6 +356,9 @@ struct EvalToml<'a> {
     benchmark: String,
     /// Test-time stride of each predicted chunk (1: as trained).
     test_time_stride: u64,
+    /// A Diffusion Policy's sampler where `--sampler` replaced its own.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    sampler: Option<String>,
 }
 
 /// Refuses `--task` where the demonstrations (replayed, or a policy's training set) were

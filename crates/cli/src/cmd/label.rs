@@ -27,6 +27,10 @@ pub struct Args {
     /// Samples per frame N (z ~ N(0, I)).
     #[arg(long, default_value_t = 10, value_parser = |s: &str| super::usize_in(s, 1, 1000))]
     pub samples: usize,
+    /// A Diffusion Policy proxy: draw its samples with `ddpm`, `ddim:S` or `ddim:S:η`
+    /// (`train --sampler`) instead of its own sampler.
+    #[arg(long, value_parser = super::sampler)]
+    pub sampler: Option<demospeedup_policy::diffusion::Sampler>,
     /// Run directory for entropy.json, labels.json, plan.json and the plots.
     #[arg(long)]
     pub out: PathBuf,
@@ -149,6 +153,9 @@ struct Setup {
 impl Setup {
     fn new(args: &Args) -> Result<Self> {
         let mut proxy = load_model(&args.proxy, args.checkpoint, args.device)?;
+        if let Some(s) = args.sampler {
+            proxy = proxy.with_sampler(s).context("--sampler")?;
+        }
         if args.precision == "bf16" {
             if !matches!(proxy.model, Model::Act(_)) {
                 bail!(
@@ -240,6 +247,9 @@ impl Setup {
         // Only when set, so shards written before the option still merge.
         if let Some(w) = args.pool_window() {
             settings["pool_chunks"] = w.into();
+        }
+        if let Some(s) = args.sampler {
+            settings["sampler"] = super::sampler_text(s).into();
         }
         let settings = settings.to_string();
         Ok(Manifest {
@@ -530,6 +540,11 @@ fn finish(args: &Args, setup: &Setup, h: f64, sampled: Sampled) -> Result<()> {
             "precision": args.precision,
             // The entropy's units: the proxy's normalised actions.
             "proxy_policy": setup.proxy.file.family.name(),
+            // A Diffusion Policy proxy's sampler (its own, or --sampler's).
+            "sampler": match &setup.proxy.file.family {
+                demospeedup_policy::run::FamilyConfig::Diffusion(c) => Some(super::sampler_text(c.sampler)),
+                _ => None,
+            },
             "action_units": super::kebab_name(setup.proxy.norm.action_norm),
             "sampling_seconds": sample_s, "entropy_seconds": entropy_s,
             "frames_per_second": frames as f64 / (sample_s + entropy_s).max(1e-9),
@@ -589,6 +604,8 @@ struct LabelToml<'a> {
     dims: Option<&'a [usize]>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pool_chunks: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    sampler: Option<String>,
 }
 
 impl<'a> LabelToml<'a> {
@@ -614,6 +631,7 @@ impl<'a> LabelToml<'a> {
             entropy_dims: &a.entropy_dims,
             dims,
             pool_chunks: a.pool_window(),
+            sampler: a.sampler.map(super::sampler_text),
         }
     }
 }

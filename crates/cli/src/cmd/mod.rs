@@ -73,6 +73,38 @@ pub fn usize_in(text: &str, lo: usize, hi: usize) -> Result<usize, String> {
         .ok_or_else(|| format!("expected an integer in {lo}..={hi}, found `{text}`"))
 }
 
+/// `--sampler` of `train`, `eval` and `label` (Diffusion Policy): `ddpm` (all T steps, the
+/// official code's), `ddim:S` (S deterministic steps, the paper's S = 10) or `ddim:S:η` (η of
+/// fresh noise per step, 0 ≤ η ≤ 1; the default `ddim:10:1`).
+pub fn sampler(text: &str) -> Result<demospeedup_policy::diffusion::Sampler, String> {
+    use demospeedup_policy::diffusion::Sampler;
+    let bad = || {
+        format!("expected `ddpm`, `ddim:S` or `ddim:S:η` (S steps, 0 ≤ η ≤ 1) such as `ddim:10:1`, found `{text}`")
+    };
+    if text == "ddpm" {
+        return Ok(Sampler::Ddpm);
+    }
+    let rest = text.strip_prefix("ddim:").ok_or_else(bad)?;
+    let (steps, eta) = match rest.split_once(':') {
+        Some((s, e)) => (s, e.parse::<f64>().ok().filter(|e| (0.0..=1.0).contains(e))),
+        None => (rest, Some(0.0)),
+    };
+    match (usize_in(steps, 1, 1000), eta) {
+        (Ok(steps), Some(eta)) => Ok(Sampler::Ddim { steps, eta }),
+        _ => Err(bad()),
+    }
+}
+
+/// The text `sampler` reads back to `s`.
+pub fn sampler_text(s: demospeedup_policy::diffusion::Sampler) -> String {
+    use demospeedup_policy::diffusion::Sampler;
+    match s {
+        Sampler::Ddpm => "ddpm".into(),
+        Sampler::Ddim { steps, eta: 0.0 } => format!("ddim:{steps}"),
+        Sampler::Ddim { steps, eta } => format!("ddim:{steps}:{eta}"),
+    }
+}
+
 /// `--anticipate` of `segment`, `label`, `run` and `compare`: one bound for all four, so a
 /// value one accepts is never refused by another.
 pub fn anticipate(text: &str) -> Result<usize, String> {
@@ -658,8 +690,8 @@ pub fn print(text: &str) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::{
-        entropy_dims, min_cluster_size, pool_chunks, precision_cut, smoothing, EntropyDims,
-        MinClusterSize, PoolChunks, PrecisionCut, SmoothingArg,
+        entropy_dims, min_cluster_size, pool_chunks, precision_cut, sampler, sampler_text,
+        smoothing, EntropyDims, MinClusterSize, PoolChunks, PrecisionCut, SmoothingArg,
     };
     use demospeedup_core::{Estimator, PrecisionRule};
 
@@ -725,6 +757,48 @@ mod tests {
             assert_eq!(MinClusterSize::Auto.resolve(e), 5, "{e:?}");
         }
         assert_eq!(MinClusterSize::Fixed(7).resolve(Estimator::Relative), 7);
+    }
+
+    #[test]
+    fn samplers_parse_and_print_back() {
+        use demospeedup_policy::diffusion::Sampler;
+        assert_eq!(sampler("ddpm"), Ok(Sampler::Ddpm));
+        assert_eq!(
+            sampler("ddim:10"),
+            Ok(Sampler::Ddim {
+                steps: 10,
+                eta: 0.0
+            })
+        );
+        assert_eq!(
+            sampler("ddim:10:1"),
+            Ok(Sampler::Ddim {
+                steps: 10,
+                eta: 1.0
+            })
+        );
+        assert_eq!(
+            sampler("ddim:4:0.5"),
+            Ok(Sampler::Ddim { steps: 4, eta: 0.5 })
+        );
+        for bad in [
+            "ddim",
+            "ddim:0",
+            "ddim:10:1.5",
+            "ddim:10:-1",
+            "ddim:x",
+            "ddim:10:",
+            "dpm",
+        ] {
+            let e = sampler(bad).unwrap_err();
+            assert!(
+                e.contains(&format!("`{bad}`")) && e.contains("ddim:10:1"),
+                "{e}"
+            );
+        }
+        for s in ["ddpm", "ddim:10", "ddim:10:1", "ddim:4:0.5"] {
+            assert_eq!(sampler_text(sampler(s).unwrap()), s);
+        }
     }
 
     #[test]

@@ -112,6 +112,12 @@ pub struct Args {
     /// `--chunk` actions then starts To − 1 steps back, and `--chunk` − To + 1 are executed.
     #[arg(long, default_value_t = 1, value_parser = |s: &str| super::usize_in(s, 1, 16))]
     pub n_obs_steps: usize,
+    /// Diffusion Policy: the sampler `eval` and `label` use, `ddpm` (all 100 steps, the
+    /// official code's), `ddim:S` (deterministic, the paper's S = 10) or `ddim:S:η`. Default
+    /// `ddim:10:1`: deterministic DDIM fails in closed loop here where the same weights succeed
+    /// with noise (BENCHMARKS.md "Diffusion Policy's sampler").
+    #[arg(long, value_parser = super::sampler)]
+    pub sampler: Option<demospeedup_policy::diffusion::Sampler>,
     /// Start the backbone from these torchvision `resnet18` weights (safetensors of its state
     /// dict); default: from scratch.
     #[arg(long)]
@@ -149,6 +155,9 @@ pub fn run(args: Args) -> Result<()> {
     }
     if !diffusion && args.n_obs_steps != 1 {
         bail!("--n-obs-steps: a Diffusion Policy setting (ACT sees the current observation only)");
+    }
+    if !diffusion && args.sampler.is_some() {
+        bail!("--sampler: a Diffusion Policy setting (ACT's chunk is one pass of its decoder)");
     }
     if diffusion {
         if args.backbone_weights.is_some() {
@@ -283,6 +292,9 @@ pub fn run(args: Args) -> Result<()> {
                 ..VisionConfig::default()
             },
             n_obs_steps: args.n_obs_steps,
+            sampler: args
+                .sampler
+                .unwrap_or(DiffusionConfig::preset(args.preset).sampler),
             ..DiffusionConfig::preset(args.preset)
         };
         dp.validate()?;
@@ -480,6 +492,8 @@ struct TrainToml {
     crop_ratio: Option<f64>,
     #[serde(skip_serializing_if = "crate::cells::is_one")]
     n_obs_steps: usize,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    sampler: Option<String>,
     backbone_weights: Option<PathBuf>,
     lr_backbone: Option<f64>,
     no_rbd: bool,
@@ -514,6 +528,7 @@ impl From<&Args> for TrainToml {
             image_size: a.image_size.clone(),
             crop_ratio: a.crop_ratio,
             n_obs_steps: a.n_obs_steps,
+            sampler: a.sampler.map(super::sampler_text),
             backbone_weights: a.backbone_weights.clone(),
             lr_backbone: a.lr_backbone,
             no_rbd: a.no_rbd,

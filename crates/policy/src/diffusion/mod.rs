@@ -33,15 +33,19 @@ use unet::{Unet, UnetConfig};
 use vision::RgbEncoder;
 
 /// Which sampler predicts chunks.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case", tag = "kind")]
 pub enum Sampler {
     /// Every training timestep, stochastic (the official ALOHA code).
     Ddpm,
-    /// Deterministic DDIM over this many steps (the paper: 10).
+    /// DDIM over this many steps (the paper: 10).
     Ddim {
         /// Sampling steps S.
         steps: usize,
+        /// Noise scale η: 0 deterministic given the initial noise (absent from files where 0),
+        /// 1 the posterior's variance at each step.
+        #[serde(default, skip_serializing_if = "demospeedup_core::is_default")]
+        eta: f64,
     },
 }
 
@@ -122,7 +126,7 @@ impl VisionConfig {
 }
 
 impl DiffusionConfig {
-    /// A small network for this machine's 2 cores (widths 64/128/256, K 32, DDIM 10).
+    /// A small network for this machine's 2 cores (widths 64/128/256, K 32, DDIM 10 at η = 1).
     pub fn cpu() -> Self {
         Self {
             horizon: 32,
@@ -132,7 +136,13 @@ impl DiffusionConfig {
             diffusion_step_embed_dim: 128,
             use_film_scale_modulation: true,
             num_train_timesteps: 100,
-            sampler: Sampler::Ddim { steps: 10 },
+            // η = 1: deterministic DDIM (η = 0, the paper's) fails in closed loop on our
+            // transfer demonstrations where the same weights succeed with noise (BENCHMARKS.md
+            // "Diffusion Policy's sampler").
+            sampler: Sampler::Ddim {
+                steps: 10,
+                eta: 1.0,
+            },
             clip_sample_range: Some(1.0),
             vision: VisionConfig::default(),
             n_obs_steps: 1,
@@ -149,7 +159,7 @@ impl DiffusionConfig {
         self.horizon - self.history()
     }
 
-    /// The paper's network (Chi et al.'s and LeRobot's widths 512/1024/2048, horizon 48, DDIM 10):
+    /// The paper's network (Chi et al.'s and LeRobot's widths 512/1024/2048, horizon 48, DDIM 10 at η = 1):
     /// ~250 M parameters, a GPU's network.
     pub fn paper() -> Self {
         Self {
@@ -223,13 +233,16 @@ impl DiffusionConfig {
                 "≥ 1",
             ));
         }
-        if let Sampler::Ddim { steps } = self.sampler {
+        if let Sampler::Ddim { steps, eta } = self.sampler {
             if steps == 0 || steps > self.num_train_timesteps {
                 return Err(bad(
                     "sampler.steps",
                     steps.to_string(),
                     "1 ≤ S ≤ num_train_timesteps",
                 ));
+            }
+            if !(0.0..=1.0).contains(&eta) {
+                return Err(bad("sampler.eta", eta.to_string(), "0 ≤ η ≤ 1"));
             }
         }
         Ok(())
@@ -392,13 +405,25 @@ impl Diffusion {
         }
     }
 
+    /// Samples with `sampler` from now on (`eval --sampler`, `label --sampler`), checked as
+    /// the configuration is.
+    pub fn set_sampler(&mut self, sampler: Sampler) -> Result<(), PolicyError> {
+        let config = DiffusionConfig {
+            sampler,
+            ..self.config.clone()
+        };
+        config.validate()?;
+        self.config = config;
+        Ok(())
+    }
+
     /// The configured sampler.
     pub fn scheduler(&self) -> Box<dyn Scheduler> {
         let clip = self.config.clip_sample_range;
         match self.config.sampler {
             Sampler::Ddpm => Box::new(Ddpm::new(self.alphas_cumprod.clone(), clip)),
-            Sampler::Ddim { steps } => {
-                Box::new(Ddim::new(self.alphas_cumprod.clone(), steps, clip))
+            Sampler::Ddim { steps, eta } => {
+                Box::new(Ddim::new(self.alphas_cumprod.clone(), steps, clip, eta))
             }
         }
     }

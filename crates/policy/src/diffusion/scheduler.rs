@@ -1,7 +1,8 @@
 //! Noise schedules and samplers of Diffusion Policy: the `squaredcos_cap_v2` β schedule, and a
 //! [`Scheduler`] trait beside its DDPM (ancestral, all T steps — what the official ALOHA code runs)
-//! and DDIM (η = 0, S steps, "leading" spacing — the paper's 10 evaluation steps) samplers, with
-//! ε-prediction and x̂₀ clipped to ±`clip` as diffusers does.
+//! and DDIM (S steps, "leading" spacing — the paper's 10 evaluation steps; η = 0 deterministic,
+//! η > 0 adds diffusers' σ_t = η·√β̃ of fresh noise per step) samplers, with ε-prediction and x̂₀
+//! clipped to ±`clip` as diffusers does.
 
 use tch::Tensor;
 
@@ -103,28 +104,41 @@ impl Scheduler for Ddpm {
     }
 }
 
-/// Deterministic DDIM (η = 0) over `steps` timesteps t_k = k·⌊T/S⌋, from the noisiest; ᾱ before
-/// the first timestep is 1 (`set_alpha_to_one`).
+/// DDIM over `steps` timesteps t_k = k·⌊T/S⌋, from the noisiest; ᾱ before the first timestep is
+/// 1 (`set_alpha_to_one`). η = 0 is deterministic given x_T; η > 0 draws σ_t = η·√β̃_t of noise
+/// per step, β̃_t = (1 − ᾱ_prev)/(1 − ᾱ_t)·(1 − ᾱ_t/ᾱ_prev) (diffusers' `eta`; η = 1 over all
+/// T steps is DDPM's posterior variance).
 #[derive(Debug, Clone)]
 pub struct Ddim {
     alphas_cumprod: Vec<f64>,
     steps: usize,
     clip: Option<f64>,
+    eta: f64,
 }
 
 impl Ddim {
-    /// `steps` (1 ≤ S ≤ T) sampling steps over `alphas_cumprod`, x̂₀ clipped to ±`clip`.
-    pub fn new(alphas_cumprod: Vec<f64>, steps: usize, clip: Option<f64>) -> Self {
+    /// `steps` (1 ≤ S ≤ T) sampling steps over `alphas_cumprod`, x̂₀ clipped to ±`clip`, noise
+    /// scale `eta` (0: deterministic).
+    pub fn new(alphas_cumprod: Vec<f64>, steps: usize, clip: Option<f64>, eta: f64) -> Self {
         let steps = steps.clamp(1, alphas_cumprod.len().max(1));
         Self {
             alphas_cumprod,
             steps,
             clip,
+            eta,
         }
     }
 
     fn stride(&self) -> usize {
         self.alphas_cumprod.len() / self.steps
+    }
+
+    /// σ_t of the step from `t` (ᾱ_t = `ab`) to ᾱ_prev = `ab_prev`.
+    fn sigma(&self, ab: f64, ab_prev: f64) -> f64 {
+        self.eta
+            * ((1.0 - ab_prev) / (1.0 - ab) * (1.0 - ab / ab_prev))
+                .max(0.0)
+                .sqrt()
     }
 }
 
@@ -134,17 +148,22 @@ impl Scheduler for Ddim {
     }
 
     fn needs_noise(&self) -> bool {
-        false
+        self.eta > 0.0
     }
 
-    fn step(&self, eps: &Tensor, t: usize, x: &Tensor, _noise: Option<&Tensor>) -> Tensor {
+    fn step(&self, eps: &Tensor, t: usize, x: &Tensor, noise: Option<&Tensor>) -> Tensor {
         let ab = self.alphas_cumprod[t];
         let ab_prev = t
             .checked_sub(self.stride())
             .map_or(1.0, |p| self.alphas_cumprod[p]);
         let x0 = predicted_x0(x, eps, ab, self.clip);
+        let sigma = self.sigma(ab, ab_prev);
         // ε as the model predicted it (diffusers' default: not re-derived from the clipped x̂₀).
-        x0 * ab_prev.sqrt() + eps * (1.0 - ab_prev).sqrt()
+        let mean = x0 * ab_prev.sqrt() + eps * (1.0 - ab_prev - sigma * sigma).max(0.0).sqrt();
+        match noise {
+            Some(z) if sigma > 0.0 => mean + z * sigma,
+            _ => mean,
+        }
     }
 }
 
@@ -209,7 +228,7 @@ mod tests {
     #[test]
     fn ddim_step_by_hand_and_its_timesteps() {
         let ab = alphas_cumprod(100);
-        let s = Ddim::new(ab.clone(), 10, Some(1.0));
+        let s = Ddim::new(ab.clone(), 10, Some(1.0), 0.0);
         assert_eq!(s.timesteps(), vec![90, 80, 70, 60, 50, 40, 30, 20, 10, 0]);
         assert!(!s.needs_noise());
         let (x, eps) = (0.4, -0.2);
@@ -229,7 +248,7 @@ mod tests {
         let ab = alphas_cumprod(100);
         let x0 = 0.35;
         for s in [
-            Box::new(Ddim::new(ab.clone(), 10, Some(1.0))) as Box<dyn Scheduler>,
+            Box::new(Ddim::new(ab.clone(), 10, Some(1.0), 0.0)) as Box<dyn Scheduler>,
             Box::new(Ddpm::new(ab.clone(), Some(1.0))),
         ] {
             let eps_true = 0.8;
@@ -241,6 +260,38 @@ mod tests {
                 x = value(&s.step(&scalar(eps), t, &scalar(x), None));
             }
             assert!((x - x0).abs() < 1e-4, "{x}");
+        }
+    }
+
+    #[test]
+    fn stochastic_ddim_step_by_hand() {
+        let ab = alphas_cumprod(100);
+        let s = Ddim::new(ab.clone(), 10, Some(1.0), 1.0);
+        assert!(s.needs_noise());
+        let (x, eps, z) = (0.4, -0.2, 0.7);
+        let (a, p) = (ab[50], ab[40]);
+        let sigma = ((1.0 - p) / (1.0 - a) * (1.0 - a / p)).sqrt();
+        let x0 = ((x - (1.0 - a).sqrt() * eps) / a.sqrt()).clamp(-1.0, 1.0);
+        let want = p.sqrt() * x0 + (1.0 - p - sigma * sigma).sqrt() * eps + sigma * z;
+        let got = value(&s.step(&scalar(eps), 50, &scalar(x), Some(&scalar(z))));
+        assert!((got - want).abs() < 1e-6, "{got} vs {want}");
+        // Half the noise at η = 0.5; no noise on the last step (σ = 0 where ᾱ_prev is 1).
+        let half = Ddim::new(ab.clone(), 10, Some(1.0), 0.5);
+        let want = p.sqrt() * x0 + (1.0 - p - sigma * sigma / 4.0).sqrt() * eps + sigma / 2.0 * z;
+        let got = value(&half.step(&scalar(eps), 50, &scalar(x), Some(&scalar(z))));
+        assert!((got - want).abs() < 1e-6, "{got} vs {want}");
+        let last = value(&s.step(&scalar(eps), 0, &scalar(x), Some(&scalar(z))));
+        let x0 = (x - (1.0 - ab[0]).sqrt() * eps) / ab[0].sqrt();
+        assert!((last - x0).abs() < 1e-6, "{last} vs {x0}");
+        // η = 1 over all T steps is DDPM's step where x̂₀ is not clipped.
+        let (full, ddpm) = (
+            Ddim::new(ab.clone(), 100, None, 1.0),
+            Ddpm::new(ab.clone(), None),
+        );
+        for t in [1, 37, 99] {
+            let d = value(&full.step(&scalar(eps), t, &scalar(x), Some(&scalar(z))));
+            let q = value(&ddpm.step(&scalar(eps), t, &scalar(x), Some(&scalar(z))));
+            assert!((d - q).abs() < 1e-5, "t {t}: {d} vs {q}");
         }
     }
 }
