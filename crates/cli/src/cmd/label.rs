@@ -532,26 +532,22 @@ fn finish(args: &Args, setup: &Setup, h: f64, sampled: Sampled) -> Result<()> {
         &LabelToml::new(args, dataset, &estimator, h, rule, setup.dims.as_deref()),
     )?;
     let frames = ds.total_frames();
-    super::record_metrics(
-        &args.out,
-        "label",
-        serde_json::json!({
-            "episodes": ds.episodes.len(), "frames": frames, "N": args.samples, "K": k,
-            "precision": args.precision,
-            // The entropy's units: the proxy's normalised actions.
-            "proxy_policy": setup.proxy.file.family.name(),
-            // A Diffusion Policy proxy's sampler (its own, or --sampler's).
-            "sampler": match &setup.proxy.file.family {
-                demospeedup_policy::run::FamilyConfig::Diffusion(c) => Some(super::sampler_text(c.sampler)),
-                _ => None,
-            },
-            "action_units": super::kebab_name(setup.proxy.norm.action_norm),
-            "sampling_seconds": sample_s, "entropy_seconds": entropy_s,
-            "frames_per_second": frames as f64 / (sample_s + entropy_s).max(1e-9),
-            "sample_chunks_per_second": (frames * args.samples) as f64 / sample_s.max(1e-9),
-            "sampling_hosts": sampled.hosts,
-        }),
-    )?;
+    let mut metrics = serde_json::json!({
+        "episodes": ds.episodes.len(), "frames": frames, "N": args.samples, "K": k,
+        "precision": args.precision,
+        // The entropy's units: the proxy's normalised actions.
+        "proxy_policy": setup.proxy.file.family.name(),
+        "action_units": super::kebab_name(setup.proxy.norm.action_norm),
+        "sampling_seconds": sample_s, "entropy_seconds": entropy_s,
+        "frames_per_second": frames as f64 / (sample_s + entropy_s).max(1e-9),
+        "sample_chunks_per_second": (frames * args.samples) as f64 / sample_s.max(1e-9),
+        "sampling_hosts": sampled.hosts,
+    });
+    // A Diffusion Policy proxy's sampler (its own, or --sampler's); ACT's metrics as before.
+    if let demospeedup_policy::run::FamilyConfig::Diffusion(c) = &setup.proxy.file.family {
+        metrics["sampler"] = super::sampler_text(c.sampler).into();
+    }
+    super::record_metrics(&args.out, "label", metrics)?;
     println!(
         "label: {} episodes, {frames} frames × N = {} samples of K = {k} from {} in {sample_s:.1} s, entropy ({estimator}, h = {}) in {entropy_s:.1} s",
         ds.episodes.len(),
