@@ -38,12 +38,6 @@ pub use entropy::{
     entropy_curve, episode_entropy, Bandwidth, ChunkSamples, EntropyConfig, Estimator,
 };
 pub use error::CoreError;
-
-/// Serde's `skip_serializing_if` for options that are off at their default (0 steps, a 0.0
-/// weight), so files written before an option existed read and write as before.
-pub fn is_default<T: Default + PartialEq>(v: &T) -> bool {
-    *v == T::default()
-}
 pub use hdbscan::{hdbscan, HdbscanConfig};
 pub use outliers::IsolationForestConfig;
 pub use plan::walk_rates;
@@ -55,3 +49,9 @@ pub use segment::{
     anticipate, closing_coverage, gripper_closings, guard_closings, segment, smooth, GripperCloses,
     Phase, PrecisionRule, SegmentConfig, Segmentation, Smoothing, MISSED_CLOSING,
 };
+
+/// Serde's `skip_serializing_if` for options that are off at their default (0 steps, a 0.0
+/// weight), so files written before an option existed read and write as before.
+pub fn is_default<T: Default + PartialEq>(v: &T) -> bool {
+    *v == T::default()
+}

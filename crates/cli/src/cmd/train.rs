@@ -276,6 +276,7 @@ pub fn run(args: Args) -> Result<()> {
         ..TrainConfig::default()
     };
     let (family, execution) = if diffusion {
+        let preset = DiffusionConfig::preset(args.preset);
         let dp = DiffusionConfig {
             horizon: chunk,
             // ±2σ either way: the official ALOHA code's (a − μ)/2σ actions are clipped at ±1.
@@ -292,10 +293,8 @@ pub fn run(args: Args) -> Result<()> {
                 ..VisionConfig::default()
             },
             n_obs_steps: args.n_obs_steps,
-            sampler: args
-                .sampler
-                .unwrap_or(DiffusionConfig::preset(args.preset).sampler),
-            ..DiffusionConfig::preset(args.preset)
+            sampler: args.sampler.unwrap_or(preset.sampler),
+            ..preset
         };
         dp.validate()?;
         // The official code executes the whole chunk open loop, then queries again.
