@@ -513,12 +513,14 @@ fn act_train_label_eval_and_run_are_deterministic() {
         "{default_config}"
     );
     // With `relative` the `auto` segmentation is the paper's cut 0 (nothing recorded),
-    // HDBSCAN clusters of at least 10 frames and the labels smoothed (gaps ≤ 10, runs ≥ 30).
+    // HDBSCAN clusters of at least 10 frames, the labels smoothed (gaps ≤ 10, runs ≥ 30) and
+    // the gripper guard of 30 frames (ALOHA's dataset names its grippers).
     let segment_config = std::fs::read_to_string(label.join("config/segment.toml")).unwrap();
     assert!(
         !segment_config.contains("precision_cut")
             && segment_config.contains("min_cluster_size = 10")
-            && segment_config.contains("smoothing = \"10,30\""),
+            && segment_config.contains("smoothing = \"10,30\"")
+            && segment_config.contains("gripper_guard = 30"),
         "{segment_config}"
     );
     // `--estimator paper` keeps the paper's pool of all K (nothing recorded), and `auto` gives
@@ -564,10 +566,31 @@ fn act_train_label_eval_and_run_are_deterministic() {
         &entropy_on_saved("entropy_window", &["--pool-chunks", "3"]),
         &window_entropy,
     );
+    // `--gripper-guard 0`: the same entropy, the labels before the guard (what the guard and
+    // the anticipation below are checked against).
+    let unguarded = tmp.path().join("label_unguarded");
+    run_ok(
+        &["label", "--samples", "3", "--gripper-guard", "0"],
+        &[("--proxy", &proxy), ("--out", &unguarded)],
+    );
+    assert_eq!(
+        read_json(&unguarded.join("entropy.json"))["episodes"],
+        entropy["episodes"]
+    );
+    let guarded_by_default = labels;
+    let labels = read_json(&unguarded.join("labels.json"));
     // `--anticipate 5`: the same entropy, each precision phase started 5 frames earlier.
     let ahead = tmp.path().join("label_ahead");
     run_ok(
-        &["label", "--samples", "3", "--anticipate", "5"],
+        &[
+            "label",
+            "--samples",
+            "3",
+            "--anticipate",
+            "5",
+            "--gripper-guard",
+            "0",
+        ],
         &[("--proxy", &proxy), ("--out", &ahead)],
     );
     assert_eq!(
@@ -592,6 +615,7 @@ fn act_train_label_eval_and_run_are_deterministic() {
     }
     // `--gripper-guard 5`: the same labels, and precision from 5 frames before each closing of
     // a gripper (its command falling by > 1e-3 a frame; ALOHA's dimensions 6 and 13) to its end.
+    // The default (`auto`) is the same with 30 frames.
     let guarded = tmp.path().join("label_guard");
     run_ok(
         &["label", "--samples", "3", "--gripper-guard", "5"],
@@ -602,54 +626,59 @@ fn act_train_label_eval_and_run_are_deterministic() {
     let mut closings = 0;
     // Per closing, the share of its frames t..=u the unguarded labels mark precision.
     let mut shares: Vec<f64> = Vec::new();
-    for (i, (a, b)) in guard_labels["episodes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .zip(labels["episodes"].as_array().unwrap())
-        .enumerate()
-    {
-        let (a, b) = (
-            a["labels"].as_array().unwrap(),
-            b["labels"].as_array().unwrap(),
-        );
-        let actions = &ds.episodes[i].action;
-        let mut want: Vec<bool> = b.iter().map(|p| p == 0).collect();
-        for dim in [6, 13] {
-            let c = |t: usize| f64::from(actions.row(t)[dim]);
-            let falls = |t: usize| c(t + 1) - c(t) < -1e-3;
-            let mut t = 0;
-            while t + 1 < actions.rows {
-                if falls(t) {
-                    let mut u = t;
-                    while u + 1 < actions.rows && falls(u) {
-                        u += 1;
+    for (window, guard_labels) in [(30, &guarded_by_default), (5, &guard_labels)] {
+        closings = 0;
+        shares.clear();
+        for (i, (a, b)) in guard_labels["episodes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(labels["episodes"].as_array().unwrap())
+            .enumerate()
+        {
+            let (a, b) = (
+                a["labels"].as_array().unwrap(),
+                b["labels"].as_array().unwrap(),
+            );
+            let actions = &ds.episodes[i].action;
+            let mut want: Vec<bool> = b.iter().map(|p| p == 0).collect();
+            for dim in [6, 13] {
+                let c = |t: usize| f64::from(actions.row(t)[dim]);
+                let falls = |t: usize| c(t + 1) - c(t) < -1e-3;
+                let mut t = 0;
+                while t + 1 < actions.rows {
+                    if falls(t) {
+                        let mut u = t;
+                        while u + 1 < actions.rows && falls(u) {
+                            u += 1;
+                        }
+                        for w in want.iter_mut().take(u + 1).skip(t.saturating_sub(window)) {
+                            *w = true;
+                        }
+                        closings += 1;
+                        shares.push(
+                            b[t..=u].iter().filter(|p| **p == 0).count() as f64
+                                / (u + 1 - t) as f64,
+                        );
+                        t = u;
+                    } else {
+                        t += 1;
                     }
-                    for w in want.iter_mut().take(u + 1).skip(t.saturating_sub(5)) {
-                        *w = true;
-                    }
-                    closings += 1;
-                    shares.push(
-                        b[t..=u].iter().filter(|p| **p == 0).count() as f64 / (u + 1 - t) as f64,
-                    );
-                    t = u;
-                } else {
-                    t += 1;
                 }
             }
+            let got: Vec<bool> = a.iter().map(|p| p == 0).collect();
+            assert_eq!(got, want, "episode {i}, guard {window}");
         }
-        let got: Vec<bool> = a.iter().map(|p| p == 0).collect();
-        assert_eq!(got, want, "episode {i}");
     }
     assert!(
         closings >= 3,
         "the scripted demonstrations close their grippers"
     );
     assert_ne!(guard_labels["episodes"], labels["episodes"]);
-    // Both labellings' metrics say how much of the closings the labels (before the guard) mark.
+    // Every labelling's metrics say how much of the closings the labels (before the guard) mark.
     let missed = shares.iter().filter(|&&c| c < 0.2).count();
     let labelled = shares.iter().sum::<f64>() / shares.len() as f64;
-    for run in [&label, &guarded] {
+    for run in [&unguarded, &label, &guarded] {
         let found = &read_json(&run.join("metrics.json"))["segment"]["gripper_closings"];
         assert_eq!(found["closings"], closings, "{}", run.display());
         assert_eq!(found["missed_before_guard"], missed);

@@ -783,8 +783,8 @@ fn mutated_run_files_give_errors_not_panics() {
 }
 
 /// The gripper guard on a dataset that does not say which action dimensions command a gripper
-/// (LeRobot names `a0`…`a13`) is refused before anything is sampled or written; without it the
-/// same dataset labels.
+/// (LeRobot names `a0`…`a13`) is refused before anything is sampled or written; by default the
+/// same dataset labels without it.
 #[test]
 fn the_gripper_guard_needs_a_dataset_that_names_its_grippers() {
     let tmp = tempfile::tempdir().unwrap();
@@ -814,7 +814,16 @@ fn the_gripper_guard_needs_a_dataset_that_names_its_grippers() {
         &["lerobot_v30", "--gripper-guard 5", "command a gripper"],
     );
     assert!(!l5.join("entropy.json").exists() && !l5.join("labels.json").exists());
+    // The default (`auto`) labels it without the guard, and says so.
     let l = tmp.path().join("l");
-    ok(&label(&l, &[]));
+    let out = label(&l, &[]);
+    ok(&out);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("the gripper guard is off") && stdout.contains("lerobot_v30"),
+        "{stdout}"
+    );
     assert!(l.join("labels.json").is_file());
+    let segment = std::fs::read_to_string(l.join("config/segment.toml")).unwrap();
+    assert!(!segment.contains("gripper_guard"), "{segment}");
 }

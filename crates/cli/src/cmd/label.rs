@@ -91,9 +91,11 @@ pub struct Args {
     #[arg(long, default_value = "auto", value_parser = super::smoothing)]
     pub smoothing: super::SmoothingArg,
     /// The gripper guard (`segment --gripper-guard`): frames from W before each closing of a
-    /// gripper to its end labelled precision (0: off, the paper's labels).
-    #[arg(long, default_value_t = 0, value_parser = super::anticipate)]
-    pub gripper_guard: usize,
+    /// gripper to its end labelled precision. `auto` (the default): 30 with `relative` where the
+    /// dataset names its grippers, chosen on selection data; off with the other estimators and
+    /// on a dataset that does not name them. 0: off, the paper's labels.
+    #[arg(long, default_value = "auto", value_parser = super::gripper_guard)]
+    pub gripper_guard: super::GripperGuard,
     /// Frames before each precision phase also labelled precision (`segment --anticipate`; 0:
     /// the paper's labels).
     #[arg(long, default_value_t = 0, value_parser = super::anticipate)]
@@ -148,6 +150,10 @@ struct Setup {
     k: usize,
     /// The action dimensions the entropy sees (None: all).
     dims: Option<Vec<usize>>,
+    /// Whether the dataset says which action dimensions command a gripper.
+    grippers: bool,
+    /// The gripper guard's window, resolved (0: off).
+    guard: usize,
 }
 
 impl Setup {
@@ -197,12 +203,20 @@ impl Setup {
         };
         let k = proxy.file.family.chunk_size();
         let dims = args.entropy_dims.resolve(Some(&ds), ds.action_dim())?;
+        let grippers = ds.gripper_dims().is_some();
         // Before any sampling, so a guard the dataset cannot serve writes nothing.
-        if args.gripper_guard > 0 && ds.gripper_dims().is_none() {
+        if let (super::GripperGuard::Frames(w @ 1..), false) = (args.gripper_guard, grippers) {
             bail!(
-                "{}: --gripper-guard {}: {}",
+                "{}: --gripper-guard {w}: {}",
                 dataset.display(),
-                args.gripper_guard,
+                super::segment::NO_GRIPPER
+            );
+        }
+        let guard = args.gripper_guard.resolve(args.estimator, grippers);
+        if guard == 0 && args.gripper_guard.resolve(args.estimator, true) > 0 {
+            println!(
+                "label: the gripper guard is off: {}: {}",
+                dataset.display(),
                 super::segment::NO_GRIPPER
             );
         }
@@ -213,6 +227,8 @@ impl Setup {
             rule,
             k,
             dims,
+            grippers,
+            guard,
         })
     }
 
@@ -569,8 +585,8 @@ fn finish(args: &Args, setup: &Setup, h: f64, sampled: Sampled) -> Result<()> {
         cut: args.precision_cut.resolve(args.rule, args.estimator),
         smoothing: args.smoothing.resolve(args.estimator).into(),
         truth: has_truth.then(|| dataset.clone()),
-        gripper_guard: args.gripper_guard,
-        dataset: ds.gripper_dims().is_some().then(|| dataset.clone()),
+        gripper_guard: setup.guard,
+        dataset: setup.grippers.then(|| dataset.clone()),
     })?;
     super::plan::run(super::plan::Args {
         auto: args.auto_rates,

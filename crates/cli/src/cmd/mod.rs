@@ -252,6 +252,13 @@ pub const RELATIVE_SMOOTHING: demospeedup_core::Smoothing = demospeedup_core::Sm
     min_precision: 30,
 };
 
+/// `--gripper-guard auto`'s window with `relative`: every frame from 30 before each closing of
+/// a gripper to its end labelled precision. Chosen on the seed-100 selection labels (F1 against
+/// the recorded phases, best of 0–40 on transfer) and adopted by the selection closed loop over
+/// seeds 100, 200 and 300 (BENCHMARKS.md, "The gripper guard's selection closed loop"): where
+/// the entropy misses a grasp, the fast policy rushes it.
+pub const RELATIVE_GRIPPER_GUARD: usize = 30;
+
 /// What the `auto` segmentation options resolve to for one estimator. `study labels` chose
 /// each estimator's settings together on selection demonstrations, so they stand in one table;
 /// `paper` and `official` keep the paper's pool and cluster size, so they stay the paper's and
@@ -266,6 +273,8 @@ pub struct AutoDefaults {
     pub min_cluster_size: usize,
     /// `--smoothing auto` (None: the paper's labels, unsmoothed).
     pub smoothing: Option<demospeedup_core::Smoothing>,
+    /// `--gripper-guard auto` where the dataset names its grippers (0: the paper's labels).
+    pub gripper_guard: usize,
 }
 
 impl AutoDefaults {
@@ -279,18 +288,21 @@ impl AutoDefaults {
                 paper_cut: 0.0,
                 min_cluster_size: RELATIVE_MIN_CLUSTER_SIZE,
                 smoothing: Some(RELATIVE_SMOOTHING),
+                gripper_guard: RELATIVE_GRIPPER_GUARD,
             },
             E::Centred => Self {
                 pool_chunks: Some(DEFAULT_POOL_CHUNKS),
                 paper_cut: DEFAULT_PAPER_CUT,
                 min_cluster_size: PAPER_MIN_CLUSTER_SIZE,
                 smoothing: None,
+                gripper_guard: 0,
             },
             E::Paper | E::Official | E::PaperLiteral | E::ChunkSpread => Self {
                 pool_chunks: None,
                 paper_cut: DEFAULT_PAPER_CUT,
                 min_cluster_size: PAPER_MIN_CLUSTER_SIZE,
                 smoothing: None,
+                gripper_guard: 0,
             },
         }
     }
@@ -482,6 +494,38 @@ impl From<Option<demospeedup_core::Smoothing>> for SmoothingArg {
     /// A resolved smoothing as the flag that names it.
     fn from(s: Option<demospeedup_core::Smoothing>) -> Self {
         s.map_or(Self::Off, Self::Fixed)
+    }
+}
+
+/// The gripper guard's window (`--gripper-guard`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GripperGuard {
+    /// The estimator's [`AutoDefaults::gripper_guard`], where the dataset names its grippers.
+    Auto,
+    /// This many frames (0: off).
+    Frames(usize),
+}
+
+impl GripperGuard {
+    /// The window for `estimator` on a dataset that does (`grippers`) or does not say which
+    /// action dimensions command a gripper. `auto` on one that does not is off, not an error: a
+    /// user's own dataset labels as it did; an explicit window there is `label`'s error.
+    pub fn resolve(self, estimator: demospeedup_core::Estimator, grippers: bool) -> usize {
+        match self {
+            Self::Auto if grippers => AutoDefaults::of(estimator).gripper_guard,
+            Self::Auto => 0,
+            Self::Frames(w) => w,
+        }
+    }
+}
+
+/// `--gripper-guard`: `auto` or a window of 0–100000 frames.
+pub fn gripper_guard(text: &str) -> Result<GripperGuard, String> {
+    match text {
+        "auto" => Ok(GripperGuard::Auto),
+        _ => anticipate(text).map(GripperGuard::Frames).map_err(|_| {
+            format!("expected `auto` or a number of frames 0..=100000, found `{text}`")
+        }),
     }
 }
 
@@ -690,10 +734,34 @@ pub fn print(text: &str) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::{
-        entropy_dims, min_cluster_size, pool_chunks, precision_cut, sampler, sampler_text,
-        smoothing, EntropyDims, MinClusterSize, PoolChunks, PrecisionCut, SmoothingArg,
+        entropy_dims, gripper_guard, min_cluster_size, pool_chunks, precision_cut, sampler,
+        sampler_text, smoothing, EntropyDims, GripperGuard, MinClusterSize, PoolChunks,
+        PrecisionCut, SmoothingArg,
     };
     use demospeedup_core::{Estimator, PrecisionRule};
+
+    #[test]
+    fn gripper_guard_parse_and_resolve() {
+        assert_eq!(gripper_guard("auto"), Ok(GripperGuard::Auto));
+        assert_eq!(gripper_guard("0"), Ok(GripperGuard::Frames(0)));
+        assert_eq!(gripper_guard("30"), Ok(GripperGuard::Frames(30)));
+        for bad in ["-1", "x", "100001", ""] {
+            let e = gripper_guard(bad).unwrap_err();
+            assert!(e.contains(&format!("`{bad}`")) && e.contains("auto"), "{e}");
+        }
+        // `auto`: 30 frames with `relative` on a dataset that names its grippers; off on one
+        // that does not, and with every other estimator (the paper's labels).
+        let r = Estimator::Relative;
+        assert_eq!(GripperGuard::Auto.resolve(r, true), 30);
+        assert_eq!(GripperGuard::Auto.resolve(r, false), 0);
+        for e in [Estimator::Centred, Estimator::Paper, Estimator::Official] {
+            assert_eq!(GripperGuard::Auto.resolve(e, true), 0, "{e:?}");
+        }
+        // A number is that number whatever the estimator (`label` refuses one > 0 on a dataset
+        // without grippers before resolving).
+        assert_eq!(GripperGuard::Frames(5).resolve(Estimator::Paper, false), 5);
+        assert_eq!(GripperGuard::Frames(0).resolve(r, true), 0);
+    }
 
     #[test]
     fn precision_cut_parse_and_resolve() {

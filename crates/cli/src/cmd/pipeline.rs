@@ -130,9 +130,10 @@ pub struct Stages {
     #[arg(long, default_value = "auto", value_parser = super::smoothing)]
     pub smoothing: super::SmoothingArg,
     /// The gripper guard (`label --gripper-guard`): frames from W before each closing of a
-    /// gripper to its end labelled precision (0: off, the default and the paper's labels).
-    #[arg(long, default_value_t = 0, value_parser = super::anticipate)]
-    pub gripper_guard: usize,
+    /// gripper to its end labelled precision. `auto` (the default): 30 with `relative`, off with
+    /// the other estimators; 0: off, the paper's labels.
+    #[arg(long, default_value = "auto", value_parser = super::gripper_guard)]
+    pub gripper_guard: super::GripperGuard,
     /// Frames before each precision phase also labelled precision (`label --anticipate`; 0:
     /// the paper's labels).
     #[arg(long, default_value_t = 0, value_parser = super::anticipate)]
@@ -242,7 +243,8 @@ impl Stages {
             min_cluster_size: crate::cmd::MinClusterSize::Auto.resolve(self.estimator),
             smoothing: self.smoothing.resolve(self.estimator),
             anticipation: self.anticipate,
-            gripper_guard: self.gripper_guard,
+            // The simulator's tasks are ALOHA's: the dataset names its grippers.
+            gripper_guard: self.gripper_guard.resolve(self.estimator, true),
             r_low: self.r_low,
             r_high: self.r_high,
             lead: self.lead,
@@ -714,7 +716,7 @@ impl TryFrom<&Args> for RunToml {
                 .resolve(a.estimator)
                 .map(|s| crate::cmd::SmoothingArg::arg(Some(s))),
             anticipate: a.anticipate,
-            gripper_guard: a.gripper_guard,
+            gripper_guard: a.gripper_guard.resolve(a.estimator, true),
             r_low: a.r_low,
             r_high: a.r_high,
             lead: a.lead,
