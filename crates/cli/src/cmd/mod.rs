@@ -253,10 +253,10 @@ pub const RELATIVE_SMOOTHING: demospeedup_core::Smoothing = demospeedup_core::Sm
 };
 
 /// `--gripper-guard auto`'s window with `relative`: every frame from 30 before each closing of
-/// a gripper to its end labelled precision. Chosen on the seed-100 selection labels (F1 against
-/// the recorded phases, best of 0–40 on transfer) and adopted by the selection closed loop over
-/// seeds 100, 200 and 300 (BENCHMARKS.md, "The gripper guard's selection closed loop"): where
-/// the entropy misses a grasp, the fast policy rushes it.
+/// a gripper to its end labelled precision, because where the entropy misses a grasp the fast
+/// policy rushes it. The window was chosen on the seed-100 selection labels (F1 against the
+/// recorded phases, best of 0–40 on transfer); the default by the selection closed loop over
+/// seeds 100, 200 and 300 (BENCHMARKS.md, "The gripper guard's selection closed loop").
 pub const RELATIVE_GRIPPER_GUARD: usize = 30;
 
 /// What the `auto` segmentation options resolve to for one estimator. `study labels` chose
