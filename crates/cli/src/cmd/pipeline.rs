@@ -243,8 +243,7 @@ impl Stages {
             min_cluster_size: crate::cmd::MinClusterSize::Auto.resolve(self.estimator),
             smoothing: self.smoothing.resolve(self.estimator),
             anticipation: self.anticipate,
-            // The simulator's tasks are ALOHA's: the dataset names its grippers.
-            gripper_guard: self.gripper_guard.resolve(self.estimator, true),
+            gripper_guard: self.gripper_guard(),
             r_low: self.r_low,
             r_high: self.r_high,
             lead: self.lead,
@@ -298,6 +297,12 @@ impl Stages {
     /// Every training's learning rate.
     pub fn lr(&self) -> f64 {
         self.lr.unwrap_or(self.policy.defaults(self.preset).lr)
+    }
+
+    /// The gripper guard's window, resolved. The simulator's tasks are ALOHA's, whose datasets
+    /// name their grippers.
+    pub fn gripper_guard(&self) -> usize {
+        self.gripper_guard.resolve(self.estimator, true)
     }
 
     /// Every training's action scaling.
@@ -716,7 +721,7 @@ impl TryFrom<&Args> for RunToml {
                 .resolve(a.estimator)
                 .map(|s| crate::cmd::SmoothingArg::arg(Some(s))),
             anticipate: a.anticipate,
-            gripper_guard: a.gripper_guard.resolve(a.estimator, true),
+            gripper_guard: a.gripper_guard(),
             r_low: a.r_low,
             r_high: a.r_high,
             lead: a.lead,
