@@ -15,6 +15,9 @@
 //!
 //! [`rates`] chooses r_low / r_high automatically (candidates, admission, the pick).
 //!
+//! [`tracking`] fits the arm's tracking lag on the demonstrations and leads accelerated targets
+//! by it.
+//!
 //! [`awe`] is the AWE* waypoint baseline the comparison measures the method against.
 //!
 //! [`policy`] holds the interface the evaluation runner drives, shared by simulator and policies.
@@ -33,6 +36,7 @@ pub mod policy;
 pub mod rates;
 pub mod segment;
 pub mod stats;
+pub mod tracking;
 
 pub use entropy::{
     entropy_curve, episode_entropy, Bandwidth, ChunkSamples, EntropyConfig, Estimator,

@@ -137,6 +137,10 @@ pub struct PolicyFile {
     /// ablation); absent from files where false.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub no_rbd: bool,
+    /// The arm's tracking fitted on the demonstrations, where the targets were led by it
+    /// (`train --lag-lead auto`, [`demospeedup_core::tracking`]); absent where they were not.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lag_lead: Option<Vec<demospeedup_core::tracking::JointTracking>>,
     /// How `eval` executes it unless told otherwise.
     pub execution: Execution,
     /// Whether `eval` raises the gripper gain unless told otherwise (on for accelerated policies).

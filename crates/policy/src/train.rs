@@ -238,6 +238,8 @@ pub struct TrainingData {
     history: usize,
     /// Per episode and frame, the frame one control step before, where a plan defines it.
     previous: Option<Vec<Vec<usize>>>,
+    /// Per episode, `[T × A]` `lag · q / scale` in normalised action units ([`Self::with_lead`]).
+    lead: Option<Vec<Vec<f32>>>,
 }
 
 impl TrainingData {
@@ -332,7 +334,49 @@ impl TrainingData {
             frames: None,
             history: 0,
             previous: None,
+            lead: None,
         })
+    }
+
+    /// Leads every planned target by the arm's tracking lag (`lag`: control steps per action
+    /// dimension, 0 for none; [`demospeedup_core::tracking`]): the target a[i] of an arm standing
+    /// at frame x is trained as `a[i] + lag · (q[i] − q[x])`, q the state's same dimension, so
+    /// the accelerated arm trails its command no further than the demonstrations' did.
+    pub fn with_lead(
+        mut self,
+        ds: &Dataset,
+        norm: &Normalizer,
+        lag: &[f64],
+    ) -> Result<Self, PolicyError> {
+        let (s, _, a) = self.dims;
+        if self.plans.is_none() {
+            return Err(PolicyError::Input(
+                "a tracking lead needs a plan: it leads accelerated targets".into(),
+            ));
+        }
+        if lag.len() != a || lag.iter().enumerate().any(|(d, &l)| l != 0.0 && d >= s) {
+            return Err(PolicyError::Input(format!(
+                "tracking lead: expected {a} lags, each led dimension below the state's {s}, found {} lags",
+                lag.len()
+            )));
+        }
+        let lead = ds
+            .episodes
+            .iter()
+            .map(|e| {
+                (0..e.len())
+                    .flat_map(|t| {
+                        let q = e.state.row(t);
+                        (0..a).map(move |d| match lag[d] {
+                            0.0 => 0.0,
+                            l => (l * q[d] as f64 / norm.action.scale[d] as f64) as f32,
+                        })
+                    })
+                    .collect()
+            })
+            .collect();
+        self.lead = Some(lead);
+        Ok(self)
     }
 
     /// Gives every frame the observations (and past targets) of `steps` control steps before
@@ -514,16 +558,32 @@ impl TrainingData {
         for (&(e, t), steps) in frames.iter().zip(&past) {
             let ep = &self.episodes[e];
             let (mut idx, mut p) = (Vec::with_capacity(k), Vec::with_capacity(k));
+            // Each target's frame where the arm stands when it is commanded (the lead's x).
+            let mut at = Vec::with_capacity(k);
             for &(f, before) in steps {
                 // A past step's target: the first of its own chunk.
                 idx.push(self.targets(e, f).0[0]);
                 p.push(before);
+                at.push(f);
             }
             let (now, now_pad) = self.targets(e, t);
+            at.push(t);
+            at.extend(
+                now.iter()
+                    .take(now.len() - 1)
+                    .map(|&i| (i + 1).min(ep.len - 1)),
+            );
             idx.extend(now);
             p.extend(now_pad);
-            for &i in &idx {
-                action.extend_from_slice(&ep.action[i * a..(i + 1) * a]);
+            for (&i, &x) in idx.iter().zip(&at) {
+                let target = &ep.action[i * a..(i + 1) * a];
+                match &self.lead {
+                    Some(lead) => {
+                        let l = &lead[e];
+                        action.extend((0..a).map(|d| target[d] + l[i * a + d] - l[x * a + d]));
+                    }
+                    None => action.extend_from_slice(target),
+                }
             }
             pad.extend(p.into_iter().map(u8::from));
         }

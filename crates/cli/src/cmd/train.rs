@@ -2,6 +2,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
+use demospeedup_core::tracking::lead_steps;
 use demospeedup_data::read_any;
 use demospeedup_policy::act::{ActConfig, ActSpec, Execution, Preset};
 use demospeedup_policy::diffusion::{DiffusionConfig, VisionConfig};
@@ -129,6 +130,12 @@ pub struct Args {
     /// episode per demonstration), without replicate-before-downsample — the paper's ablation.
     #[arg(long, requires = "plan")]
     pub no_rbd: bool,
+    /// With `--plan`: `auto` leads each accelerated arm target by the arm's tracking lag,
+    /// fitted on the demonstrations (DESIGN.md "The tracking lead"), so the fast arm trails its
+    /// command no further than the demonstrator's did; `off` trains the plan's targets as they
+    /// are (the paper).
+    #[arg(long, default_value = "off", value_parser = ["off", "auto"], requires = "plan")]
+    pub lag_lead: String,
     /// Device of the training: `auto` (CUDA when libtorch sees a GPU, else the CPU), `cpu`, `cuda` or `cuda:N`.
     #[arg(long, default_value = "auto", value_parser = |s: &str| demospeedup_policy::run::parse_device(s))]
     pub device: demospeedup_policy::Device,
@@ -259,6 +266,15 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(f) = walk_frames {
         data = data.with_frames(f)?;
     }
+    let lag_lead = match args.lag_lead.as_str() {
+        "auto" => {
+            let fits = super::tracking_fit(&ds)?;
+            println!("train: {}", super::tracking_text(&fits));
+            data = data.with_lead(&ds, &norm, &lead_steps(&fits, ds.action_dim()))?;
+            Some(fits)
+        }
+        _ => None,
+    };
     let train_cfg = TrainConfig {
         steps: args.steps,
         batch_size: args.batch_size,
@@ -317,6 +333,7 @@ pub fn run(args: Args) -> Result<()> {
         dataset: absolute(&args.dataset),
         plan: args.plan.as_deref().map(absolute),
         no_rbd: args.no_rbd,
+        lag_lead,
         execution,
         high_gain_gripper: args.plan.is_some(),
         trained_on: demospeedup_policy::run::device_name(args.device),
@@ -496,7 +513,13 @@ struct TrainToml {
     backbone_weights: Option<PathBuf>,
     lr_backbone: Option<f64>,
     no_rbd: bool,
+    #[serde(skip_serializing_if = "is_off")]
+    lag_lead: String,
     seed: u64,
+}
+
+fn is_off(s: &String) -> bool {
+    s == "off"
 }
 
 impl From<&Args> for TrainToml {
@@ -531,6 +554,7 @@ impl From<&Args> for TrainToml {
             backbone_weights: a.backbone_weights.clone(),
             lr_backbone: a.lr_backbone,
             no_rbd: a.no_rbd,
+            lag_lead: a.lag_lead.clone(),
             seed: a.seed,
         }
     }
