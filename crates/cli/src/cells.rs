@@ -209,6 +209,10 @@ pub struct Train {
     /// request's name when false).
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub no_rbd: bool,
+    /// Lead the plan's arm targets by the fitted tracking lag (`train --lag-lead auto`; not part
+    /// of the name when false).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub lag_lead: bool,
     /// The proxy's training variant (the labels study; not part of the name at the default).
     #[serde(skip_serializing_if = "ProxyOptions::is_default")]
     pub proxy: ProxyOptions,
@@ -305,6 +309,9 @@ impl Train {
         }
         if self.no_rbd {
             v.push("--no-rbd".into());
+        }
+        if self.lag_lead {
+            v.extend(["--lag-lead".into(), "auto".into()]);
         }
         v.extend(["--device".into(), device_arg(t.cuda)]);
         v.extend(self.proxy.argv());

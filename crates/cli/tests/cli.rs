@@ -710,6 +710,46 @@ fn act_train_label_eval_and_run_are_deterministic() {
     let pf = read_json(&fast.join("policy.json"));
     assert_eq!(pf["config"]["chunk_size"], plan["chunk"]);
     assert_eq!(pf["high_gain_gripper"], true);
+    // The tracking lead: fitted on the demonstrations' arm joints (not the grippers), printed,
+    // recorded in policy.json; the paper's targets without it.
+    let led = tmp.path().join("fast_led");
+    let out = run_ok(
+        &[
+            "train",
+            "--steps",
+            "20",
+            "--batch-size",
+            "8",
+            "--lag-lead",
+            "auto",
+        ],
+        &[("--dataset", &data), ("--plan", &label), ("--out", &led)],
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("train: tracking lead on "), "{text}");
+    let joints = read_json(&led.join("policy.json"))["lag_lead"].clone();
+    let joints = joints.as_array().unwrap();
+    let dims: Vec<u64> = joints.iter().map(|j| j["dim"].as_u64().unwrap()).collect();
+    assert_eq!(dims, [0, 1, 2, 3, 4, 5, 7, 8, 9, 10, 11, 12]);
+    assert!(
+        joints
+            .iter()
+            .any(|j| j["lag_steps"].as_f64().unwrap() > 1.0),
+        "{joints:?}"
+    );
+    assert!(pf.get("lag_lead").is_none());
+    assert_ne!(
+        std::fs::read(led.join("checkpoints/last/model.safetensors")).unwrap(),
+        std::fs::read(fast.join("checkpoints/last/model.safetensors")).unwrap()
+    );
+    let err = run_err(
+        &["train", "--lag-lead", "auto"],
+        &[
+            ("--dataset", &data),
+            ("--out", &tmp.path().join("led_no_plan")),
+        ],
+    );
+    assert!(err.contains("--plan"), "{err}");
     let ev = tmp.path().join("eval");
     run_ok(
         &[

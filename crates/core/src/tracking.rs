@@ -12,9 +12,11 @@
 //! Model, per joint, least squares over every frame of every demonstration:
 //! `q[n+1] − q[n] = β (a[n] − q[n]) + γ (q[n] − q[n−1]) + b` (a servo with inertia). In steady
 //! motion of v per control step the joint trails its command by `λ v`, `λ = (1 − γ) / β` control
-//! steps. A target `a[i]` commanded one control step after frame x (the frame the arm stands at)
-//! asks for `q[i+1] − q[x]` of motion in that step where the demonstration took `q[i+1] − q[i]`;
-//! the lead adds the extra trail, `λ (q[i] − q[x])`, which is zero at stride 1 (x = i).
+//! steps (1 for an arm that reaches each command in one step, `a[i]` being the target that
+//! brings it to frame i+1). So the demonstration's `a[i] ≈ q[i] + λ (q[i+1] − q[i])`, and the
+//! command that moves an arm standing at frame x to frame i+1 in one step at the same trail is
+//! `q[x] + λ (q[i+1] − q[x])`. Their difference is the lead:
+//! `a[i] + (λ − 1) (q[i] − q[x])`, zero at stride 1 (x = i) and for an arm without lag (λ = 1).
 //!
 //! Assumes the state's joint d is the position the action's dimension d commands (ALOHA's
 //! `qpos` and `action`), and a servo that stays linear at the accelerated speeds (no velocity
@@ -148,23 +150,24 @@ fn solve3(m: [[f64; 3]; 3], r: [f64; 3]) -> Option<[f64; 3]> {
     Some(out)
 }
 
-/// Per action dimension, the lead in control steps (0 where none): the trained policy's
-/// `a[i] + lag[d] · (q[i] − q[x])`.
+/// Per action dimension, the lead's factor `λ − 1` (0 where the joint is not led, or trails by
+/// no more than the one step every target takes): the trained target is
+/// `a[i] + lead[d] · (q[i] − q[x])`.
 pub fn lead_steps(fits: &[JointTracking], a_dim: usize) -> Vec<f64> {
     let mut out = vec![0.0; a_dim];
     for f in fits {
-        out[f.dim] = f.lag_steps;
+        out[f.dim] = (f.lag_steps - 1.0).max(0.0);
     }
     out
 }
 
-/// The target `a[i]` led for an arm standing at frame x: `a[i] + lag · (q[i] − q[x])` per
-/// dimension (`lag` from [`lead_steps`]; states indexed like actions).
-pub fn led_target(action_i: &[f64], state_i: &[f64], state_x: &[f64], lag: &[f64]) -> Vec<f64> {
+/// The target `a[i]` led for an arm standing at frame x: `a[i] + lead · (q[i] − q[x])` per
+/// dimension (`lead` from [`lead_steps`]; states indexed like actions).
+pub fn led_target(action_i: &[f64], state_i: &[f64], state_x: &[f64], lead: &[f64]) -> Vec<f64> {
     action_i
         .iter()
         .enumerate()
-        .map(|(d, &a)| a + lag[d] * (state_i[d] - state_x[d]))
+        .map(|(d, &a)| a + lead[d] * (state_i[d] - state_x[d]))
         .collect()
 }
 
@@ -199,7 +202,20 @@ mod tests {
         assert!((j.lag_steps - 7.0).abs() < 0.1, "{j:?}");
         // The still joint: singular, no lead.
         assert_eq!(fit[1].lag_steps, 0.0);
-        assert_eq!(lead_steps(&fit, 3), vec![j.lag_steps, 0.0, 0.0]);
+        assert_eq!(lead_steps(&fit, 3), vec![j.lag_steps - 1.0, 0.0, 0.0]);
+        // An arm that reaches each command in one step (q[n+1] = a[n]) trails by exactly the
+        // step every target takes: λ 1, no lead.
+        let (a, _) = simulate(0.06, 0.58, 0.0, 300);
+        let s: Vec<f32> = (0..300)
+            .flat_map(|k| [if k == 0 { a[0] } else { a[2 * (k - 1)] }, 0.5])
+            .collect();
+        let one = fit_tracking(&[(&a, &s)], 2, 2, &[0]).unwrap()[0];
+        assert!(
+            (one.beta - 1.0).abs() < 1e-6 && one.gamma.abs() < 1e-6,
+            "{one:?}"
+        );
+        assert!((one.lag_steps - 1.0).abs() < 1e-6, "{one:?}");
+        assert_eq!(lead_steps(&[one], 1), vec![0.0]);
     }
 
     #[test]

@@ -338,10 +338,11 @@ impl TrainingData {
         })
     }
 
-    /// Leads every planned target by the arm's tracking lag (`lag`: control steps per action
-    /// dimension, 0 for none; [`demospeedup_core::tracking`]): the target a[i] of an arm standing
-    /// at frame x is trained as `a[i] + lag · (q[i] − q[x])`, q the state's same dimension, so
-    /// the accelerated arm trails its command no further than the demonstrations' did.
+    /// Leads every planned target by the arm's tracking lag (`lag`: per action dimension the
+    /// factor `λ − 1` of [`demospeedup_core::tracking::lead_steps`], 0 for none): the target a[i]
+    /// of an arm standing at frame x is trained as `a[i] + lag · (q[i] − q[x])`, q the state's
+    /// same dimension, so the accelerated arm trails its command no further than the
+    /// demonstrations' did.
     pub fn with_lead(
         mut self,
         ds: &Dataset,

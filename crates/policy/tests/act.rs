@@ -270,3 +270,61 @@ fn plan_targets_are_the_planned_frames() {
         .to_string();
     assert!(err.contains("K = 2"), "{err}");
 }
+
+#[test]
+fn a_tracking_lead_moves_each_target_by_lag_times_the_skipped_motion() {
+    let _rng = torch_rng();
+    use demospeedup_core::EpisodePlan;
+    let ds = toy_dataset(1, 8);
+    let norm = Normalizer::from_dataset(&ds, false, ActionNorm::Std).unwrap();
+    // K = 2, stride 3: frame t targets t+2 and t+5 (the paper walk from t − 1), padded at 7.
+    let (mut indices, mut pad) = (Vec::new(), Vec::new());
+    for t in 0..8usize {
+        for k in [2, 5] {
+            indices.push((t + k).min(7));
+            pad.push(t + k > 7);
+        }
+    }
+    let plan = EpisodePlan {
+        chunk: 2,
+        indices,
+        pad,
+    };
+    let lag = [4.0, 0.0];
+    let data = TrainingData::new(&ds, &norm, 2, Some(vec![plan.clone()]))
+        .unwrap()
+        .with_lead(&ds, &norm, &lag)
+        .unwrap();
+    let b = data.batch(&[(0, 1)]);
+    // Frame 1: target 3 with the arm at 1, target 6 with the arm at 4 (one past target 3).
+    let e = &ds.episodes[0];
+    let q = |t: usize, d: usize| e.state.row(t)[d] as f64;
+    let want: Vec<f32> = [(3usize, 1usize), (6, 4)]
+        .iter()
+        .flat_map(|&(i, x)| {
+            let a = e.action.row(i);
+            let led = [a[0] as f64 + 4.0 * (q(i, 0) - q(x, 0)), a[1] as f64];
+            norm.action.apply_f64(&led)
+        })
+        .collect();
+    let got = Vec::<f32>::try_from(b.action.flatten(0, -1)).unwrap();
+    assert!(largest_gap(&got, &want) < 1e-5, "{got:?} vs {want:?}");
+    // Dimension 1 (lag 0) is the plan's target unchanged; a lag of 0 everywhere is no lead.
+    let plain = TrainingData::new(&ds, &norm, 2, Some(vec![plan.clone()])).unwrap();
+    let unled = Vec::<f32>::try_from(plain.batch(&[(0, 1)]).action.flatten(0, -1)).unwrap();
+    assert_eq!((got[1], got[3]), (unled[1], unled[3]));
+    assert_ne!(got[0], unled[0]);
+    let zero = TrainingData::new(&ds, &norm, 2, Some(vec![plan]))
+        .unwrap()
+        .with_lead(&ds, &norm, &[0.0, 0.0])
+        .unwrap();
+    let z = Vec::<f32>::try_from(zero.batch(&[(0, 1)]).action.flatten(0, -1)).unwrap();
+    assert_eq!(z, unled);
+    // A lead needs a plan and one lag per action dimension.
+    let err = TrainingData::new(&ds, &norm, 2, None)
+        .unwrap()
+        .with_lead(&ds, &norm, &lag)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("needs a plan"), "{err}");
+}

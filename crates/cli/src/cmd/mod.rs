@@ -741,6 +741,18 @@ mod tests {
     use demospeedup_core::{Estimator, PrecisionRule};
 
     #[test]
+    fn a_dataset_that_tracks_within_a_step_has_no_lag_to_lead() {
+        // The synthetic state is the action one frame late: β 1, γ 0, a trail of the one step
+        // every target takes.
+        let ds = crate::synthetic::dataset(2, 120, 3, 5);
+        let e = super::tracking_fit(&ds).unwrap_err().to_string();
+        assert!(
+            e.contains("no joint trails its command") && e.contains("--lag-lead off"),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn gripper_guard_parse_and_resolve() {
         assert_eq!(gripper_guard("auto"), Ok(GripperGuard::Auto));
         assert_eq!(gripper_guard("0"), Ok(GripperGuard::Frames(0)));
@@ -1011,9 +1023,12 @@ pub fn tracking_fit(
         .collect();
     let fits = demospeedup_core::tracking::fit_tracking(&episodes, a, s, &dims)
         .with_context(|| format!("{}: fitting the arm's tracking", ds.root.display()))?;
-    if fits.iter().all(|f| f.lag_steps == 0.0) {
+    if demospeedup_core::tracking::lead_steps(&fits, a)
+        .iter()
+        .all(|&l| l == 0.0)
+    {
         bail!(
-            "{}: --lag-lead auto: no joint's state follows its action (R² ≥ {} of the model in DESIGN.md \"The tracking lead\"), so there is no lag to lead; use --lag-lead off",
+            "{}: --lag-lead auto: no joint trails its command by more than the one control step each target takes (or the model of DESIGN.md \"The tracking lead\" explains under R² {} of its state), so there is no lag to lead; use --lag-lead off",
             ds.root.display(),
             demospeedup_core::tracking::MIN_R2
         );
@@ -1025,7 +1040,7 @@ pub fn tracking_fit(
 pub fn tracking_text(fits: &[demospeedup_core::tracking::JointTracking]) -> String {
     let led: Vec<String> = fits
         .iter()
-        .filter(|f| f.lag_steps > 0.0)
+        .filter(|f| f.lag_steps > 1.0)
         .map(|f| format!("{}: {:.1}", f.dim, f.lag_steps))
         .collect();
     format!(

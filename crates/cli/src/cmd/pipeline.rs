@@ -148,6 +148,12 @@ pub struct Stages {
     /// chooses its own).
     #[arg(long, default_value_t = 0, value_parser = |s: &str| super::usize_in(s, 0, 1000))]
     pub lead: usize,
+    /// The fast policies' tracking lead (`train --lag-lead`): `auto` leads each accelerated arm
+    /// target by the arm's tracking lag fitted on the demonstrations, so the fast arm trails its
+    /// command no further than the demonstrator's; `off` trains the plan's targets as they are
+    /// (the paper).
+    #[arg(long, default_value = "off", value_parser = ["off", "auto"])]
+    pub lag_lead: String,
     /// Rollouts per policy.
     #[arg(long, default_value_t = 50, value_parser = |s: &str| super::usize_in(s, 1, 100_000))]
     pub eval_episodes: usize,
@@ -211,6 +217,7 @@ impl Stages {
             steps: self.proxy_steps,
             training: self.training(seed)?,
             no_rbd: false,
+            lag_lead: false,
             proxy: Default::default(),
         })
     }
@@ -225,6 +232,7 @@ impl Stages {
             steps: self.fast_steps,
             training: self.training(seed)?,
             no_rbd,
+            lag_lead: self.lag_lead == "auto",
             proxy: Default::default(),
         })
     }
@@ -674,6 +682,9 @@ struct RunToml {
     r_high: usize,
     #[serde(skip_serializing_if = "demospeedup_core::is_default")]
     lead: usize,
+    /// `auto` (absent: off, as every earlier run).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    lag_lead: Option<String>,
     eval_episodes: usize,
     eval_seed: u64,
     high_gain_gripper: bool,
@@ -725,6 +736,7 @@ impl TryFrom<&Args> for RunToml {
             r_low: a.r_low,
             r_high: a.r_high,
             lead: a.lead,
+            lag_lead: Some(a.lag_lead.clone()).filter(|l| l != "off"),
             eval_episodes: a.eval_episodes,
             eval_seed: a.eval_seed,
             high_gain_gripper: args.high_gain_gripper,
