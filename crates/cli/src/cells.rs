@@ -369,6 +369,10 @@ pub struct Labelling {
         serialize_with = "auto_rule"
     )]
     pub auto_rates: bool,
+    /// With `auto_rates`: replay the candidates led by the arm's tracking lag, as the fast
+    /// policy is trained (`--lag-lead auto`; not part of the name when false).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub lag_lead: bool,
     /// The GPU the proxy is sampled on (None: the CPU, not part of the name).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cuda: Option<usize>,
@@ -502,6 +506,9 @@ impl Label {
         v.extend(["--device".into(), device_arg(l.cuda)]);
         if l.auto_rates {
             v.extend(["--auto-rates".into(), "--assets".into(), s(&self.assets)]);
+            if l.lag_lead {
+                v.extend(["--lag-lead".into(), "auto".into()]);
+            }
         }
         if self.save_samples {
             v.push("--save-samples".into());

@@ -171,6 +171,26 @@ pub fn led_target(action_i: &[f64], state_i: &[f64], state_x: &[f64], lead: &[f6
         .collect()
 }
 
+/// A walk from frame 0 (`targets`, one per control step) as led targets: step k's arm stands at
+/// frame 0 for k = 0, else one past the previous target. States indexed like actions.
+pub fn led_walk(
+    actions: &[Vec<f64>],
+    states: &[Vec<f64>],
+    targets: &[usize],
+    lead: &[f64],
+) -> Vec<Vec<f64>> {
+    let last = states.len().saturating_sub(1);
+    let mut at = 0;
+    targets
+        .iter()
+        .map(|&i| {
+            let led = led_target(&actions[i], &states[i], &states[at], lead);
+            at = (i + 1).min(last);
+            led
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -230,6 +250,16 @@ mod tests {
             led_target(&[1.5, 0.2], &[1.25, 9.0], &[1.25, 1.0], &lag),
             vec![1.5, 0.2]
         );
+    }
+
+    #[test]
+    fn a_led_walk_stands_one_past_each_target() {
+        // One dimension, q[t] = t², a[t] = 10 t; walk 2, 5, 6 from frame 0; lead 3.
+        let a: Vec<Vec<f64>> = (0..7).map(|t| vec![10.0 * t as f64]).collect();
+        let q: Vec<Vec<f64>> = (0..7).map(|t| vec![(t * t) as f64]).collect();
+        let w = led_walk(&a, &q, &[2, 5, 6], &[3.0]);
+        // 2 from 0: 20 + 3·(4 − 0); 5 from 3: 50 + 3·(25 − 9); 6 from 6: 60 + 0.
+        assert_eq!(w, vec![vec![32.0], vec![98.0], vec![60.0]]);
     }
 
     #[test]

@@ -334,6 +334,7 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                     &demos,
                     cells::Labelling {
                         auto_rates,
+                        lag_lead: auto_rates && st.lag_lead == "auto",
                         ..st.labelling(seed, fast_k)
                     },
                     &st.assets,

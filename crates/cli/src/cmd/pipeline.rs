@@ -257,6 +257,7 @@ impl Stages {
             lead: self.lead,
             chunk,
             auto_rates: false,
+            lag_lead: false,
             cuda: self.cuda(),
         }
     }
@@ -465,6 +466,7 @@ pub fn run(args: Args) -> Result<()> {
         &demos,
         cells::Labelling {
             auto_rates: args.auto_rates,
+            lag_lead: args.auto_rates && st.lag_lead == "auto",
             ..st.labelling(args.seed, st.fast_chunk(args.fast_chunk))
         },
         &st.assets,

@@ -72,6 +72,11 @@ pub struct Args {
     /// nothing (README "How good the labels are, and choosing the rates").
     #[arg(long, requires = "auto", value_parser = super::positive)]
     pub auto_tracking: Option<f64>,
+    /// With `--auto --auto-by sim`: `auto` replays each candidate's targets led by the arm's
+    /// tracking lag fitted on `--dataset`, as `train --lag-lead auto` will train them; `off`
+    /// replays the plan's targets as they are.
+    #[arg(long, default_value = "off", value_parser = ["off", "auto"], requires = "auto")]
+    pub lag_lead: String,
     /// With `--awe`: the speed-up η is bisected to (waypoints = frames / this).
     #[arg(long, default_value_t = 2.0, requires = "awe", value_parser = super::speedup)]
     pub awe_speedup: f64,
@@ -91,6 +96,7 @@ impl Args {
             auto: false,
             auto_by: None,
             auto_tracking: None,
+            lag_lead: "off".into(),
             awe_speedup: 2.0,
             contacts_from: None,
             window: None,
@@ -406,6 +412,27 @@ fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRa
             })
             .collect::<Result<_>>()?;
         let budget = task.episode_len();
+        // With the lead, each walk's targets as `train --lag-lead auto` trains them.
+        let lead = match args.lag_lead.as_str() {
+            "auto" => {
+                let fits = super::tracking_fit(&ds)?;
+                println!("plan: {}", super::tracking_text(&fits));
+                Some(demospeedup_core::tracking::lead_steps(
+                    &fits,
+                    ds.action_dim(),
+                ))
+            }
+            _ => None,
+        };
+        let states: Vec<Vec<Vec<f64>>> = ds
+            .episodes
+            .iter()
+            .map(|e| {
+                (0..e.len())
+                    .map(|t| e.state.row(t).iter().map(|&v| v as f64).collect())
+                    .collect()
+            })
+            .collect();
         // Replays of each episode's walk; the tracking errors of the steps whose target is
         // precision (all steps with `precision_only` false).
         let replay = |model: &demospeedup_sim::AlohaModel,
@@ -414,8 +441,14 @@ fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRa
          -> Result<(f64, f64)> {
             let policies: Vec<demospeedup_sim::ReplayPolicy> = walks
                 .iter()
-                .zip(&actions)
-                .map(|(w, a)| demospeedup_sim::ReplayPolicy::at_targets(a, w))
+                .zip(actions.iter().zip(&states))
+                .map(|(w, (a, q))| match &lead {
+                    Some(l) => demospeedup_sim::ReplayPolicy::at_targets(
+                        &demospeedup_core::tracking::led_walk(a, q, w, l),
+                        &(0..w.len()).collect::<Vec<_>>(),
+                    ),
+                    None => demospeedup_sim::ReplayPolicy::at_targets(a, w),
+                })
                 .collect::<Result<_, _>>()?;
             let make = |i: usize| -> Result<Box<dyn demospeedup_core::policy::Policy>, String> {
                 Ok(Box::new(policies[i].clone()))
@@ -481,9 +514,13 @@ fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRa
         pb.finish_and_clear();
         (
             scores,
-            serde_json::json!({"success": ref_success, "tracking_p99": ref_p99, "tracking_bound": args.auto_tracking, "gripper": "normal", "benchmark": super::kebab_name(benchmark)}),
+            // With the lead, tracking is measured against the led commands.
+            serde_json::json!({"success": ref_success, "tracking_p99": ref_p99, "tracking_bound": args.auto_tracking, "gripper": "normal", "benchmark": super::kebab_name(benchmark), "lag_lead": lead.is_some()}),
         )
     } else {
+        if args.lag_lead == "auto" {
+            bail!("--lag-lead auto: the `demos` rule replays nothing to lead; use --auto-by sim (a dataset recorded by `demospeedup record`) or --lag-lead off");
+        }
         let (max_lo, max_hi) = velocity_limits(&actions, phases, 95.0);
         // The rule's own pair is a candidate too: it passes by construction when no grid
         // point does (a demonstrator whose casual motion has little speed headroom).
