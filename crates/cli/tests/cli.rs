@@ -2011,6 +2011,48 @@ fn plan_auto_scores_candidates_and_picks_the_fastest_admissible() {
             .collect();
         assert!(speed.windows(2).all(|w| w[1] <= w[0]), "{l}/{h}: {speed:?}");
     }
+    // With the lead the replays are of the led targets: recorded, and they replay otherwise.
+    let led = tmp.path().join("sim_led");
+    run_ok(
+        &["plan", "--proxy-chunk", "50", "--auto", "--lag-lead", "auto"],
+        &[
+            ("--run", &led),
+            ("--phases-from", &data),
+            ("--dataset", &data),
+            ("--assets", &assets),
+        ],
+    );
+    let led_auto = read_json(&led.join("auto.json"));
+    assert_eq!(led_auto["reference"]["lag_lead"], true);
+    assert_eq!(auto["reference"]["lag_lead"], false);
+    // Unaccelerated, the lead is zero: the same reference replay.
+    assert_eq!(led_auto["reference"]["success"], auto["reference"]["success"]);
+    let lc = led_auto["candidates"].as_array().unwrap();
+    assert_eq!(lc.len(), c.len());
+    assert!(
+        lc.iter()
+            .zip(c)
+            .any(|(a, b)| a["admission"]["tracking_p99"] != b["admission"]["tracking_p99"]),
+        "the lead changes the replays"
+    );
+    let err = run_err(
+        &[
+            "plan",
+            "--proxy-chunk",
+            "50",
+            "--auto",
+            "--auto-by",
+            "demos",
+            "--lag-lead",
+            "auto",
+        ],
+        &[
+            ("--run", &tmp.path().join("demos_led")),
+            ("--phases-from", &data),
+            ("--dataset", &data),
+        ],
+    );
+    assert!(err.contains("--auto-by sim"), "{err}");
     assert_eq!(picked["admissible"], true);
     let fastest = c
         .iter()
