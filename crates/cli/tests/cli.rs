@@ -2014,7 +2014,14 @@ fn plan_auto_scores_candidates_and_picks_the_fastest_admissible() {
     // With the lead the replays are of the led targets: recorded, and they replay otherwise.
     let led = tmp.path().join("sim_led");
     run_ok(
-        &["plan", "--proxy-chunk", "50", "--auto", "--lag-lead", "auto"],
+        &[
+            "plan",
+            "--proxy-chunk",
+            "50",
+            "--auto",
+            "--lag-lead",
+            "auto",
+        ],
         &[
             ("--run", &led),
             ("--phases-from", &data),
@@ -2026,7 +2033,10 @@ fn plan_auto_scores_candidates_and_picks_the_fastest_admissible() {
     assert_eq!(led_auto["reference"]["lag_lead"], true);
     assert_eq!(auto["reference"]["lag_lead"], false);
     // Unaccelerated, the lead is zero: the same reference replay.
-    assert_eq!(led_auto["reference"]["success"], auto["reference"]["success"]);
+    assert_eq!(
+        led_auto["reference"]["success"],
+        auto["reference"]["success"]
+    );
     let lc = led_auto["candidates"].as_array().unwrap();
     assert_eq!(lc.len(), c.len());
     assert!(

@@ -197,10 +197,10 @@ mod tests {
 
     /// A joint simulated by the model itself, driven by a ramp with pauses.
     fn simulate(beta: f64, gamma: f64, drift: f64, t: usize) -> (Vec<f32>, Vec<f32>) {
-        let (mut q, mut a) = (vec![0.0f64; t], vec![0.0f64; t]);
-        for k in 0..t {
-            a[k] = (k as f64 * 0.013).sin() + if k % 97 < 20 { 0.0 } else { 0.002 * k as f64 };
-        }
+        let a: Vec<f64> = (0..t)
+            .map(|k| (k as f64 * 0.013).sin() + if k % 97 < 20 { 0.0 } else { 0.002 * k as f64 })
+            .collect();
+        let mut q = vec![0.0f64; t];
         for k in 1..t - 1 {
             q[k + 1] = q[k] + beta * (a[k] - q[k]) + gamma * (q[k] - q[k - 1]) + drift;
         }

@@ -731,6 +731,49 @@ pub fn print(text: &str) -> Result<()> {
     }
 }
 
+/// The arm's tracking fitted on a dataset's demonstrations: every action dimension but the
+/// grippers (whose command is not their position), state column d against action column d.
+pub fn tracking_fit(
+    ds: &demospeedup_data::Dataset,
+) -> Result<Vec<demospeedup_core::tracking::JointTracking>> {
+    let (a, s) = (ds.action_dim(), ds.state_dim());
+    let grippers = ds.gripper_dims().unwrap_or_default();
+    let dims: Vec<usize> = (0..a.min(s)).filter(|d| !grippers.contains(d)).collect();
+    let episodes: Vec<(&[f32], &[f32])> = ds
+        .episodes
+        .iter()
+        .map(|e| (e.action.data.as_slice(), e.state.data.as_slice()))
+        .collect();
+    let fits = demospeedup_core::tracking::fit_tracking(&episodes, a, s, &dims)
+        .with_context(|| format!("{}: fitting the arm's tracking", ds.root.display()))?;
+    if demospeedup_core::tracking::lead_steps(&fits, a)
+        .iter()
+        .all(|&l| l == 0.0)
+    {
+        bail!(
+            "{}: --lag-lead auto: no joint trails its command by more than the one control step each target takes (or the model of DESIGN.md \"The tracking lead\" explains under R² {} of its state), so there is no lag to lead; use --lag-lead off",
+            ds.root.display(),
+            demospeedup_core::tracking::MIN_R2
+        );
+    }
+    Ok(fits)
+}
+
+/// One line: each led joint's lag in control steps.
+pub fn tracking_text(fits: &[demospeedup_core::tracking::JointTracking]) -> String {
+    let led: Vec<String> = fits
+        .iter()
+        .filter(|f| f.lag_steps > 1.0)
+        .map(|f| format!("{}: {:.1}", f.dim, f.lag_steps))
+        .collect();
+    format!(
+        "tracking lead on {} of {} joints, lag in control steps (dim: steps) {}",
+        led.len(),
+        fits.len(),
+        led.join(", ")
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::{
@@ -1006,47 +1049,4 @@ mod tests {
             assert!(err.contains("--image-size") && err.contains(bad), "{err}");
         }
     }
-}
-
-/// The arm's tracking fitted on a dataset's demonstrations: every action dimension but the
-/// grippers (whose command is not their position), state column d against action column d.
-pub fn tracking_fit(
-    ds: &demospeedup_data::Dataset,
-) -> Result<Vec<demospeedup_core::tracking::JointTracking>> {
-    let (a, s) = (ds.action_dim(), ds.state_dim());
-    let grippers = ds.gripper_dims().unwrap_or_default();
-    let dims: Vec<usize> = (0..a.min(s)).filter(|d| !grippers.contains(d)).collect();
-    let episodes: Vec<(&[f32], &[f32])> = ds
-        .episodes
-        .iter()
-        .map(|e| (e.action.data.as_slice(), e.state.data.as_slice()))
-        .collect();
-    let fits = demospeedup_core::tracking::fit_tracking(&episodes, a, s, &dims)
-        .with_context(|| format!("{}: fitting the arm's tracking", ds.root.display()))?;
-    if demospeedup_core::tracking::lead_steps(&fits, a)
-        .iter()
-        .all(|&l| l == 0.0)
-    {
-        bail!(
-            "{}: --lag-lead auto: no joint trails its command by more than the one control step each target takes (or the model of DESIGN.md \"The tracking lead\" explains under R² {} of its state), so there is no lag to lead; use --lag-lead off",
-            ds.root.display(),
-            demospeedup_core::tracking::MIN_R2
-        );
-    }
-    Ok(fits)
-}
-
-/// One line: each led joint's lag in control steps.
-pub fn tracking_text(fits: &[demospeedup_core::tracking::JointTracking]) -> String {
-    let led: Vec<String> = fits
-        .iter()
-        .filter(|f| f.lag_steps > 1.0)
-        .map(|f| format!("{}: {:.1}", f.dim, f.lag_steps))
-        .collect();
-    format!(
-        "tracking lead on {} of {} joints, lag in control steps (dim: steps) {}",
-        led.len(),
-        fits.len(),
-        led.join(", ")
-    )
 }
