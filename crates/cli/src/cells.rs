@@ -209,10 +209,10 @@ pub struct Train {
     /// request's name when false).
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub no_rbd: bool,
-    /// Lead the plan's arm targets by the fitted tracking lag (`train --lag-lead auto`; not part
-    /// of the name when false).
-    #[serde(skip_serializing_if = "std::ops::Not::not")]
-    pub lag_lead: bool,
+    /// Lead the plan's arm targets by the fitted tracking lag (`train --lag-lead`; not part of
+    /// the name when off).
+    #[serde(skip_serializing_if = "demospeedup_core::is_default")]
+    pub lag_lead: crate::cmd::LagLead,
     /// The proxy's training variant (the labels study; not part of the name at the default).
     #[serde(skip_serializing_if = "ProxyOptions::is_default")]
     pub proxy: ProxyOptions,
@@ -310,8 +310,8 @@ impl Train {
         if self.no_rbd {
             v.push("--no-rbd".into());
         }
-        if self.lag_lead {
-            v.extend(["--lag-lead".into(), "auto".into()]);
+        if self.lag_lead != crate::cmd::LagLead::Off {
+            v.extend(["--lag-lead".into(), kebab_name(self.lag_lead)]);
         }
         v.extend(["--device".into(), device_arg(t.cuda)]);
         v.extend(self.proxy.argv());
@@ -370,9 +370,9 @@ pub struct Labelling {
     )]
     pub auto_rates: bool,
     /// With `auto_rates`: replay the candidates led by the arm's tracking lag, as the fast
-    /// policy is trained (`--lag-lead auto`; not part of the name when false).
-    #[serde(skip_serializing_if = "std::ops::Not::not")]
-    pub lag_lead: bool,
+    /// policy is trained (`--lag-lead`; not part of the name when off).
+    #[serde(skip_serializing_if = "demospeedup_core::is_default")]
+    pub lag_lead: crate::cmd::LagLead,
     /// The GPU the proxy is sampled on (None: the CPU, not part of the name).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cuda: Option<usize>,
@@ -506,8 +506,8 @@ impl Label {
         v.extend(["--device".into(), device_arg(l.cuda)]);
         if l.auto_rates {
             v.extend(["--auto-rates".into(), "--assets".into(), s(&self.assets)]);
-            if l.lag_lead {
-                v.extend(["--lag-lead".into(), "auto".into()]);
+            if l.lag_lead != crate::cmd::LagLead::Off {
+                v.extend(["--lag-lead".into(), kebab_name(l.lag_lead)]);
             }
         }
         if self.save_samples {

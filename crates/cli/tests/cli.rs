@@ -2030,8 +2030,8 @@ fn plan_auto_scores_candidates_and_picks_the_fastest_admissible() {
         ],
     );
     let led_auto = read_json(&led.join("auto.json"));
-    assert_eq!(led_auto["reference"]["lag_lead"], true);
-    assert_eq!(auto["reference"]["lag_lead"], false);
+    assert_eq!(led_auto["reference"]["lag_lead"], "auto");
+    assert_eq!(auto["reference"]["lag_lead"], "off");
     // Unaccelerated, the lead is zero: the same reference replay.
     assert_eq!(
         led_auto["reference"]["success"],

@@ -172,19 +172,24 @@ pub fn led_target(action_i: &[f64], state_i: &[f64], state_x: &[f64], lead: &[f6
 }
 
 /// A walk from frame 0 (`targets`, one per control step) as led targets: step k's arm stands at
-/// frame 0 for k = 0, else one past the previous target. States indexed like actions.
+/// frame 0 for k = 0, else one past the previous target. States indexed like actions. With
+/// `only`, a target is led only where `only[i]` (`--lag-lead casual`: its frame is casual).
 pub fn led_walk(
     actions: &[Vec<f64>],
     states: &[Vec<f64>],
     targets: &[usize],
     lead: &[f64],
+    only: Option<&[bool]>,
 ) -> Vec<Vec<f64>> {
     let last = states.len().saturating_sub(1);
     let mut at = 0;
     targets
         .iter()
         .map(|&i| {
-            let led = led_target(&actions[i], &states[i], &states[at], lead);
+            let led = match only {
+                Some(m) if !m[i] => actions[i].clone(),
+                _ => led_target(&actions[i], &states[i], &states[at], lead),
+            };
             at = (i + 1).min(last);
             led
         })
@@ -257,9 +262,13 @@ mod tests {
         // One dimension, q[t] = t², a[t] = 10 t; walk 2, 5, 6 from frame 0; lead 3.
         let a: Vec<Vec<f64>> = (0..7).map(|t| vec![10.0 * t as f64]).collect();
         let q: Vec<Vec<f64>> = (0..7).map(|t| vec![(t * t) as f64]).collect();
-        let w = led_walk(&a, &q, &[2, 5, 6], &[3.0]);
+        let w = led_walk(&a, &q, &[2, 5, 6], &[3.0], None);
         // 2 from 0: 20 + 3·(4 − 0); 5 from 3: 50 + 3·(25 − 9); 6 from 6: 60 + 0.
         assert_eq!(w, vec![vec![32.0], vec![98.0], vec![60.0]]);
+        // Only frames 0–4 led (casual): target 5 keeps its action.
+        let only = [true, true, true, true, true, false, false];
+        let w = led_walk(&a, &q, &[2, 5, 6], &[3.0], Some(&only));
+        assert_eq!(w, vec![vec![32.0], vec![50.0], vec![60.0]]);
     }
 
     #[test]

@@ -240,6 +240,8 @@ pub struct TrainingData {
     previous: Option<Vec<Vec<usize>>>,
     /// Per episode, `[T × A]` `lag · q / scale` in normalised action units ([`Self::with_lead`]).
     lead: Option<Vec<Vec<f32>>>,
+    /// Per episode and frame, whether a target there is led (None: every target).
+    led: Option<Vec<Vec<bool>>>,
 }
 
 impl TrainingData {
@@ -335,6 +337,7 @@ impl TrainingData {
             history: 0,
             previous: None,
             lead: None,
+            led: None,
         })
     }
 
@@ -342,13 +345,24 @@ impl TrainingData {
     /// factor `λ − 1` of [`demospeedup_core::tracking::lead_steps`], 0 for none): the target a[i]
     /// of an arm standing at frame x is trained as `a[i] + lag · (q[i] − q[x])`, q the state's
     /// same dimension, so the accelerated arm trails its command no further than the
-    /// demonstrations' did.
+    /// demonstrations' did. With `only`, a target is led only where `only[e][i]` (its frame
+    /// casual, `--lag-lead casual`).
     pub fn with_lead(
         mut self,
         ds: &Dataset,
         norm: &Normalizer,
         lag: &[f64],
+        only: Option<Vec<Vec<bool>>>,
     ) -> Result<Self, PolicyError> {
+        if let Some(m) = &only {
+            if m.len() != ds.episodes.len()
+                || m.iter().zip(&ds.episodes).any(|(m, e)| m.len() != e.len())
+            {
+                return Err(PolicyError::Input(
+                    "tracking lead: the frames to lead do not match the dataset's episodes".into(),
+                ));
+            }
+        }
         let (s, _, a) = self.dims;
         if self.plans.is_none() {
             return Err(PolicyError::Input(
@@ -377,6 +391,7 @@ impl TrainingData {
             })
             .collect();
         self.lead = Some(lead);
+        self.led = only;
         Ok(self)
     }
 
@@ -579,11 +594,11 @@ impl TrainingData {
             for (&i, &x) in idx.iter().zip(&at) {
                 let target = &ep.action[i * a..(i + 1) * a];
                 match &self.lead {
-                    Some(lead) => {
+                    Some(lead) if self.led.as_ref().is_none_or(|m| m[e][i]) => {
                         let l = &lead[e];
                         action.extend((0..a).map(|d| target[d] + l[i * a + d] - l[x * a + d]));
                     }
-                    None => action.extend_from_slice(target),
+                    _ => action.extend_from_slice(target),
                 }
             }
             pad.extend(p.into_iter().map(u8::from));

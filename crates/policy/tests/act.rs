@@ -293,7 +293,7 @@ fn a_tracking_lead_moves_each_target_by_lag_times_the_skipped_motion() {
     let lag = [4.0, 0.0];
     let data = TrainingData::new(&ds, &norm, 2, Some(vec![plan.clone()]))
         .unwrap()
-        .with_lead(&ds, &norm, &lag)
+        .with_lead(&ds, &norm, &lag, None)
         .unwrap();
     let b = data.batch(&[(0, 1)]);
     // Frame 1: target 3 with the arm at 1, target 6 with the arm at 4 (one past target 3).
@@ -314,16 +314,27 @@ fn a_tracking_lead_moves_each_target_by_lag_times_the_skipped_motion() {
     let unled = Vec::<f32>::try_from(plain.batch(&[(0, 1)]).action.flatten(0, -1)).unwrap();
     assert_eq!((got[1], got[3]), (unled[1], unled[3]));
     assert_ne!(got[0], unled[0]);
-    let zero = TrainingData::new(&ds, &norm, 2, Some(vec![plan]))
+    let zero = TrainingData::new(&ds, &norm, 2, Some(vec![plan.clone()]))
         .unwrap()
-        .with_lead(&ds, &norm, &[0.0, 0.0])
+        .with_lead(&ds, &norm, &[0.0, 0.0], None)
         .unwrap();
     let z = Vec::<f32>::try_from(zero.batch(&[(0, 1)]).action.flatten(0, -1)).unwrap();
     assert_eq!(z, unled);
+    // Only frames 0–4 led (`casual`): target 3 led, target 6 as planned.
+    let only = vec![(0..8).map(|t| t < 5).collect()];
+    let some = TrainingData::new(&ds, &norm, 2, Some(vec![plan.clone()]))
+        .unwrap()
+        .with_lead(&ds, &norm, &lag, Some(only))
+        .unwrap();
+    let s = Vec::<f32>::try_from(some.batch(&[(0, 1)]).action.flatten(0, -1)).unwrap();
+    assert_eq!(
+        (s[0], s[1], s[2], s[3]),
+        (got[0], got[1], unled[2], unled[3])
+    );
     // A lead needs a plan and one lag per action dimension.
     let err = TrainingData::new(&ds, &norm, 2, None)
         .unwrap()
-        .with_lead(&ds, &norm, &lag)
+        .with_lead(&ds, &norm, &lag, None)
         .unwrap_err()
         .to_string();
     assert!(err.contains("needs a plan"), "{err}");

@@ -334,7 +334,11 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                     &demos,
                     cells::Labelling {
                         auto_rates,
-                        lag_lead: auto_rates && st.lag_lead == "auto",
+                        lag_lead: if auto_rates {
+                            st.lag_lead
+                        } else {
+                            Default::default()
+                        },
                         ..st.labelling(seed, fast_k)
                     },
                     &st.assets,

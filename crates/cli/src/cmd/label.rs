@@ -114,8 +114,8 @@ pub struct Args {
     pub auto_rates: bool,
     /// With `--auto-rates`: `auto` replays each candidate's targets led by the arm's tracking
     /// lag, as `train --lag-lead auto` trains them (`plan --lag-lead`).
-    #[arg(long, default_value = "off", value_parser = ["off", "auto"], requires = "auto_rates")]
-    pub lag_lead: String,
+    #[arg(long, default_value = "off", value_parser = |s: &str| super::parse_kebab::<super::LagLead>(s, &super::LAG_LEADS), requires = "auto_rates")]
+    pub lag_lead: super::LagLead,
     /// With `--auto-rates`: the task assets of the simulator.
     #[arg(long, default_value = "third_party/aloha-assets")]
     pub assets: PathBuf,
@@ -595,7 +595,7 @@ fn finish(args: &Args, setup: &Setup, h: f64, sampled: Sampled) -> Result<()> {
     super::plan::run(super::plan::Args {
         auto: args.auto_rates,
         dataset: args.auto_rates.then(|| dataset.clone()),
-        lag_lead: args.lag_lead.clone(),
+        lag_lead: args.lag_lead,
         assets: args.assets.clone(),
         ..super::plan::Args::for_run(args.out.clone(), args.plan.clone())
     })

@@ -731,6 +731,23 @@ pub fn print(text: &str) -> Result<()> {
     }
 }
 
+/// Where the fast policy's arm targets are led by the arm's tracking lag (`--lag-lead`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LagLead {
+    /// The plan's targets as they are (the paper).
+    #[default]
+    Off,
+    /// Every accelerated arm target.
+    Auto,
+    /// Only targets whose frame is labelled casual: the precision phases keep the
+    /// demonstrator's targets, and the slower arrival the lag gives them.
+    Casual,
+}
+
+/// `--lag-lead` values.
+pub const LAG_LEADS: [&str; 3] = ["off", "auto", "casual"];
+
 /// The arm's tracking fitted on a dataset's demonstrations: every action dimension but the
 /// grippers (whose command is not their position), state column d against action column d.
 pub fn tracking_fit(
@@ -757,6 +774,23 @@ pub fn tracking_fit(
         );
     }
     Ok(fits)
+}
+
+/// Per episode of `ds`, whether each frame is casual in a plan run's labels.json (which frames
+/// `--lag-lead casual` leads).
+pub fn casual_frames(ds: &demospeedup_data::Dataset, run: &Path) -> Result<Vec<Vec<bool>>> {
+    let path = crate::run::require(run, "labels.json", "label")
+        .context("--lag-lead casual leads the frames the labels call casual")?;
+    let labels: crate::run::LabelsFile = crate::run::read_json(&path)?;
+    Ok(labels
+        .phases_of(ds, &path)?
+        .iter()
+        .map(|p| {
+            p.iter()
+                .map(|&x| x == demospeedup_core::Phase::Casual)
+                .collect()
+        })
+        .collect())
 }
 
 /// One line: each led joint's lag in control steps.

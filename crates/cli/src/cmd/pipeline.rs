@@ -152,8 +152,8 @@ pub struct Stages {
     /// target by the arm's tracking lag fitted on the demonstrations, so the fast arm trails its
     /// command no further than the demonstrator's; `off` trains the plan's targets as they are
     /// (the paper).
-    #[arg(long, default_value = "off", value_parser = ["off", "auto"])]
-    pub lag_lead: String,
+    #[arg(long, default_value = "off", value_parser = |s: &str| super::parse_kebab::<super::LagLead>(s, &super::LAG_LEADS))]
+    pub lag_lead: super::LagLead,
     /// Rollouts per policy.
     #[arg(long, default_value_t = 50, value_parser = |s: &str| super::usize_in(s, 1, 100_000))]
     pub eval_episodes: usize,
@@ -217,7 +217,7 @@ impl Stages {
             steps: self.proxy_steps,
             training: self.training(seed)?,
             no_rbd: false,
-            lag_lead: false,
+            lag_lead: Default::default(),
             proxy: Default::default(),
         })
     }
@@ -232,7 +232,7 @@ impl Stages {
             steps: self.fast_steps,
             training: self.training(seed)?,
             no_rbd,
-            lag_lead: self.lag_lead == "auto",
+            lag_lead: self.lag_lead,
             proxy: Default::default(),
         })
     }
@@ -257,7 +257,7 @@ impl Stages {
             lead: self.lead,
             chunk,
             auto_rates: false,
-            lag_lead: false,
+            lag_lead: Default::default(),
             cuda: self.cuda(),
         }
     }
@@ -466,7 +466,11 @@ pub fn run(args: Args) -> Result<()> {
         &demos,
         cells::Labelling {
             auto_rates: args.auto_rates,
-            lag_lead: args.auto_rates && st.lag_lead == "auto",
+            lag_lead: if args.auto_rates {
+                st.lag_lead
+            } else {
+                Default::default()
+            },
             ..st.labelling(args.seed, st.fast_chunk(args.fast_chunk))
         },
         &st.assets,
@@ -738,7 +742,7 @@ impl TryFrom<&Args> for RunToml {
             r_low: a.r_low,
             r_high: a.r_high,
             lead: a.lead,
-            lag_lead: Some(a.lag_lead.clone()).filter(|l| l != "off"),
+            lag_lead: (a.lag_lead != super::LagLead::Off).then(|| super::kebab_name(a.lag_lead)),
             eval_episodes: a.eval_episodes,
             eval_seed: a.eval_seed,
             high_gain_gripper: args.high_gain_gripper,

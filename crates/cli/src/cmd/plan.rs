@@ -75,8 +75,8 @@ pub struct Args {
     /// With `--auto --auto-by sim`: `auto` replays each candidate's targets led by the arm's
     /// tracking lag fitted on `--dataset`, as `train --lag-lead auto` will train them; `off`
     /// replays the plan's targets as they are.
-    #[arg(long, default_value = "off", value_parser = ["off", "auto"], requires = "auto")]
-    pub lag_lead: String,
+    #[arg(long, default_value = "off", value_parser = |s: &str| super::parse_kebab::<super::LagLead>(s, &super::LAG_LEADS), requires = "auto")]
+    pub lag_lead: super::LagLead,
     /// With `--awe`: the speed-up η is bisected to (waypoints = frames / this).
     #[arg(long, default_value_t = 2.0, requires = "awe", value_parser = super::speedup)]
     pub awe_speedup: f64,
@@ -96,7 +96,7 @@ impl Args {
             auto: false,
             auto_by: None,
             auto_tracking: None,
-            lag_lead: "off".into(),
+            lag_lead: Default::default(),
             awe_speedup: 2.0,
             contacts_from: None,
             window: None,
@@ -413,8 +413,9 @@ fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRa
             .collect::<Result<_>>()?;
         let budget = task.episode_len();
         // With the lead, each walk's targets as `train --lag-lead auto` trains them.
-        let lead = match args.lag_lead.as_str() {
-            "auto" => {
+        let lead = match args.lag_lead {
+            super::LagLead::Off => None,
+            _ => {
                 let fits = super::tracking_fit(&ds)?;
                 println!("plan: {}", super::tracking_text(&fits));
                 Some(demospeedup_core::tracking::lead_steps(
@@ -422,8 +423,8 @@ fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRa
                     ds.action_dim(),
                 ))
             }
-            _ => None,
         };
+        let casual_only = args.lag_lead == super::LagLead::Casual;
         let states: Vec<Vec<Vec<f64>>> = ds
             .episodes
             .iter()
@@ -441,10 +442,18 @@ fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRa
          -> Result<(f64, f64)> {
             let policies: Vec<demospeedup_sim::ReplayPolicy> = walks
                 .iter()
-                .zip(actions.iter().zip(&states))
-                .map(|(w, (a, q))| match &lead {
+                .zip(actions.iter().zip(&states).zip(phases))
+                .map(|(w, ((a, q), p))| match &lead {
                     Some(l) => demospeedup_sim::ReplayPolicy::at_targets(
-                        &demospeedup_core::tracking::led_walk(a, q, w, l),
+                        &demospeedup_core::tracking::led_walk(
+                            a,
+                            q,
+                            w,
+                            l,
+                            casual_only
+                                .then(|| p.iter().map(|&x| x == Phase::Casual).collect::<Vec<_>>())
+                                .as_deref(),
+                        ),
                         &(0..w.len()).collect::<Vec<_>>(),
                     ),
                     None => demospeedup_sim::ReplayPolicy::at_targets(a, w),
@@ -515,10 +524,10 @@ fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRa
         (
             scores,
             // With the lead, tracking is measured against the led commands.
-            serde_json::json!({"success": ref_success, "tracking_p99": ref_p99, "tracking_bound": args.auto_tracking, "gripper": "normal", "benchmark": super::kebab_name(benchmark), "lag_lead": lead.is_some()}),
+            serde_json::json!({"success": ref_success, "tracking_p99": ref_p99, "tracking_bound": args.auto_tracking, "gripper": "normal", "benchmark": super::kebab_name(benchmark), "lag_lead": super::kebab_name(args.lag_lead)}),
         )
     } else {
-        if args.lag_lead == "auto" {
+        if args.lag_lead != super::LagLead::Off {
             bail!("--lag-lead auto: the `demos` rule replays nothing to lead; use --auto-by sim (a dataset recorded by `demospeedup record`) or --lag-lead off");
         }
         let (max_lo, max_hi) = velocity_limits(&actions, phases, 95.0);

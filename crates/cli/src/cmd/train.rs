@@ -132,10 +132,11 @@ pub struct Args {
     pub no_rbd: bool,
     /// With `--plan`: `auto` leads each accelerated arm target by the arm's tracking lag,
     /// fitted on the demonstrations (DESIGN.md "The tracking lead"), so the fast arm trails its
-    /// command no further than the demonstrator's did; `off` trains the plan's targets as they
+    /// command no further than the demonstrator's did; `casual` leads only the targets whose
+    /// frame the plan run's labels.json calls casual; `off` trains the plan's targets as they
     /// are (the paper).
-    #[arg(long, default_value = "off", value_parser = ["off", "auto"], requires = "plan")]
-    pub lag_lead: String,
+    #[arg(long, default_value = "off", value_parser = |s: &str| super::parse_kebab::<super::LagLead>(s, &super::LAG_LEADS), requires = "plan")]
+    pub lag_lead: super::LagLead,
     /// Device of the training: `auto` (CUDA when libtorch sees a GPU, else the CPU), `cpu`, `cuda` or `cuda:N`.
     #[arg(long, default_value = "auto", value_parser = |s: &str| demospeedup_policy::run::parse_device(s))]
     pub device: demospeedup_policy::Device,
@@ -266,14 +267,18 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(f) = walk_frames {
         data = data.with_frames(f)?;
     }
-    let lag_lead = match args.lag_lead.as_str() {
-        "auto" => {
+    let lag_lead = match (args.lag_lead, &args.plan) {
+        (super::LagLead::Off, _) | (_, None) => None,
+        (which, Some(run)) => {
             let fits = super::tracking_fit(&ds)?;
             println!("train: {}", super::tracking_text(&fits));
-            data = data.with_lead(&ds, &norm, &lead_steps(&fits, ds.action_dim()))?;
+            let casual = match which {
+                super::LagLead::Casual => Some(super::casual_frames(&ds, run)?),
+                _ => None,
+            };
+            data = data.with_lead(&ds, &norm, &lead_steps(&fits, ds.action_dim()), casual)?;
             Some(fits)
         }
-        _ => None,
     };
     let train_cfg = TrainConfig {
         steps: args.steps,
@@ -513,13 +518,9 @@ struct TrainToml {
     backbone_weights: Option<PathBuf>,
     lr_backbone: Option<f64>,
     no_rbd: bool,
-    #[serde(skip_serializing_if = "is_off")]
-    lag_lead: String,
+    #[serde(skip_serializing_if = "demospeedup_core::is_default")]
+    lag_lead: super::LagLead,
     seed: u64,
-}
-
-fn is_off(s: &String) -> bool {
-    s == "off"
 }
 
 impl From<&Args> for TrainToml {
@@ -554,7 +555,7 @@ impl From<&Args> for TrainToml {
             backbone_weights: a.backbone_weights.clone(),
             lr_backbone: a.lr_backbone,
             no_rbd: a.no_rbd,
-            lag_lead: a.lag_lead.clone(),
+            lag_lead: a.lag_lead,
             seed: a.seed,
         }
     }
