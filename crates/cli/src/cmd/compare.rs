@@ -185,6 +185,19 @@ fn arm_spec(name: &str, st: &Stages) -> Option<ArmSpec> {
     })
 }
 
+/// An arm's tracking lead: `casual` leads by the arm's own labels, so the arms whose strides
+/// use no labels (constant-Nx, whose labels.json holds the recorded phases; AWE*, which has
+/// none) are led everywhere instead of by phases they never used.
+fn arm_lead(source: &Source, lead: super::LagLead) -> super::LagLead {
+    match (source, lead) {
+        (Source::Phases { r_low, r_high, .. }, super::LagLead::Casual) if r_low == r_high => {
+            super::LagLead::Auto
+        }
+        (Source::Awe, super::LagLead::Casual) => super::LagLead::Auto,
+        _ => lead,
+    }
+}
+
 /// One stage to run, in its hashed folder.
 enum Job {
     Record(cells::Record),
@@ -431,7 +444,10 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                 Some(p) => {
                     let mut each = Vec::new();
                     for f in super::FastSeed::all(&args.fast_seeds, seed)? {
-                        let req = st.fast(&demos, p, f, spec.no_rbd)?;
+                        let req = cells::Train {
+                            lag_lead: arm_lead(&spec.source, st.lag_lead),
+                            ..st.fast(&demos, p, f, spec.no_rbd)?
+                        };
                         let fast_seed = (f != seed).then_some(f);
                         let dir = g.add(
                             "train",

@@ -148,11 +148,13 @@ pub struct Stages {
     /// chooses its own).
     #[arg(long, default_value_t = 0, value_parser = |s: &str| super::usize_in(s, 0, 1000))]
     pub lead: usize,
-    /// The fast policies' tracking lead (`train --lag-lead`): `auto` leads each accelerated arm
-    /// target by the arm's tracking lag fitted on the demonstrations, so the fast arm trails its
-    /// command no further than the demonstrator's; `off` trains the plan's targets as they are
-    /// (the paper).
-    #[arg(long, default_value = "off", value_parser = |s: &str| super::parse_kebab::<super::LagLead>(s, &super::LAG_LEADS))]
+    /// The fast policies' tracking lead (`train --lag-lead`): `casual` (the default, chosen on
+    /// selection data: BENCHMARKS.md "The tracking lead") leads the accelerated arm targets of
+    /// casual frames by the arm's tracking lag fitted on the demonstrations, so the fast arm
+    /// trails its command no further than the demonstrator's; `auto` leads every target; `off`
+    /// trains the plan's targets as they are (the paper). In `compare`, arms whose strides use
+    /// no labels (constant-Nx, AWE*) are led everywhere under `casual`.
+    #[arg(long, default_value = "casual", value_parser = |s: &str| super::parse_kebab::<super::LagLead>(s, &super::LAG_LEADS))]
     pub lag_lead: super::LagLead,
     /// Rollouts per policy.
     #[arg(long, default_value_t = 50, value_parser = |s: &str| super::usize_in(s, 1, 100_000))]
