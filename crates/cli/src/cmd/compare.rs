@@ -345,15 +345,7 @@ fn plan_graph(args: &Args, arms: &[String]) -> Result<Comparison> {
                 let req = cells::Label::new(
                     &origin,
                     &demos,
-                    cells::Labelling {
-                        auto_rates,
-                        lag_lead: if auto_rates {
-                            st.lag_lead
-                        } else {
-                            Default::default()
-                        },
-                        ..st.labelling(seed, fast_k)
-                    },
+                    st.labelling_rates(seed, fast_k, auto_rates),
                     &st.assets,
                 );
                 let (what, cost) = if auto_rates {

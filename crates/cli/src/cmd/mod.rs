@@ -768,7 +768,7 @@ pub fn tracking_fit(
         .all(|&l| l == 0.0)
     {
         bail!(
-            "{}: --lag-lead auto: no joint trails its command by more than the one control step each target takes (or the model of DESIGN.md \"The tracking lead\" explains under R² {} of its state), so there is no lag to lead; use --lag-lead off",
+            "{}: --lag-lead: no joint trails its command by more than the one control step each target takes (or the model of DESIGN.md \"The tracking lead\" explains under R² {} of its state), so there is no lag to lead; use --lag-lead off",
             ds.root.display(),
             demospeedup_core::tracking::MIN_R2
         );

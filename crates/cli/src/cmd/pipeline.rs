@@ -264,6 +264,25 @@ impl Stages {
         }
     }
 
+    /// [`Self::labelling`], with `plan --auto`'s rates where `auto_rates`; their replays are led
+    /// as the fast policies will be trained.
+    pub fn labelling_rates(
+        &self,
+        seed: u64,
+        chunk: Option<usize>,
+        auto_rates: bool,
+    ) -> cells::Labelling {
+        cells::Labelling {
+            auto_rates,
+            lag_lead: if auto_rates {
+                self.lag_lead
+            } else {
+                Default::default()
+            },
+            ..self.labelling(seed, chunk)
+        }
+    }
+
     /// Evaluating one policy.
     pub fn eval(
         &self,
@@ -466,15 +485,7 @@ pub fn run(args: Args) -> Result<()> {
     cells::Label::new(
         &proxy,
         &demos,
-        cells::Labelling {
-            auto_rates: args.auto_rates,
-            lag_lead: if args.auto_rates {
-                st.lag_lead
-            } else {
-                Default::default()
-            },
-            ..st.labelling(args.seed, st.fast_chunk(args.fast_chunk))
-        },
+        st.labelling_rates(args.seed, st.fast_chunk(args.fast_chunk), args.auto_rates),
         &st.assets,
     )
     .ensure(&label)?;
@@ -690,7 +701,7 @@ struct RunToml {
     r_high: usize,
     #[serde(skip_serializing_if = "demospeedup_core::is_default")]
     lead: usize,
-    /// `auto` (absent: off, as every earlier run).
+    /// `auto` or `casual` (absent: off, as every run before the lead).
     #[serde(skip_serializing_if = "Option::is_none")]
     lag_lead: Option<String>,
     eval_episodes: usize,

@@ -73,8 +73,9 @@ pub struct Args {
     #[arg(long, requires = "auto", value_parser = super::positive)]
     pub auto_tracking: Option<f64>,
     /// With `--auto --auto-by sim`: `auto` replays each candidate's targets led by the arm's
-    /// tracking lag fitted on `--dataset`, as `train --lag-lead auto` will train them; `off`
-    /// replays the plan's targets as they are.
+    /// tracking lag fitted on `--dataset`, `casual` only those of frames the candidate's labels
+    /// call casual, as `train --lag-lead` will train them; `off` replays the plan's targets as
+    /// they are.
     #[arg(long, default_value = "off", value_parser = |s: &str| super::parse_kebab::<super::LagLead>(s, &super::LAG_LEADS), requires = "auto")]
     pub lag_lead: super::LagLead,
     /// With `--awe`: the speed-up η is bisected to (waypoints = frames / this).
@@ -262,12 +263,7 @@ fn awe(args: &Args, label_run: &Path, dataset: &Path) -> Result<()> {
         .episodes
         .iter()
         .zip(curves)
-        .map(|(e, h)| {
-            let x = (0..e.len())
-                .map(|t| e.action.row(t).iter().map(|&v| v as f64).collect())
-                .collect();
-            (x, h.entropy.clone())
-        })
+        .map(|(e, h)| (rows(&e.action), h.entropy.clone()))
         .collect();
     let config = AweConfig::default();
     let (eta, waypoints) = bisect_eta(&episodes, args.awe_speedup, &config)?;
@@ -359,15 +355,7 @@ fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRa
     }
     let ds = read_any(dataset)?;
     let phases = &labels.phases_of(&ds, &args.run.join("labels.json"))?[..];
-    let actions: Vec<Vec<Vec<f64>>> = ds
-        .episodes
-        .iter()
-        .map(|e| {
-            (0..e.len())
-                .map(|t| e.action.row(t).iter().map(|&v| v as f64).collect())
-                .collect()
-        })
-        .collect();
+    let actions: Vec<Vec<Vec<f64>>> = ds.episodes.iter().map(|e| rows(&e.action)).collect();
     for (e, p) in ds.episodes.iter().zip(phases) {
         if e.len() != p.len() {
             bail!(
@@ -412,28 +400,25 @@ fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRa
             })
             .collect::<Result<_>>()?;
         let budget = task.episode_len();
-        // With the lead, each walk's targets as `train --lag-lead auto` trains them.
+        // With the lead, each walk's targets as `train --lag-lead` trains them: the lead per
+        // dimension, each episode's states and, for `casual`, which frames are led.
         let lead = match args.lag_lead {
             super::LagLead::Off => None,
-            _ => {
+            which => {
                 let fits = super::tracking_fit(&ds)?;
                 println!("plan: {}", super::tracking_text(&fits));
-                Some(demospeedup_core::tracking::lead_steps(
-                    &fits,
-                    ds.action_dim(),
-                ))
+                let steps = demospeedup_core::tracking::lead_steps(&fits, ds.action_dim());
+                let states: Vec<Vec<Vec<f64>>> =
+                    ds.episodes.iter().map(|e| rows(&e.state)).collect();
+                let only: Option<Vec<Vec<bool>>> = (which == super::LagLead::Casual).then(|| {
+                    phases
+                        .iter()
+                        .map(|p| p.iter().map(|&x| x == Phase::Casual).collect())
+                        .collect()
+                });
+                Some((steps, states, only))
             }
         };
-        let casual_only = args.lag_lead == super::LagLead::Casual;
-        let states: Vec<Vec<Vec<f64>>> = ds
-            .episodes
-            .iter()
-            .map(|e| {
-                (0..e.len())
-                    .map(|t| e.state.row(t).iter().map(|&v| v as f64).collect())
-                    .collect()
-            })
-            .collect();
         // Replays of each episode's walk; the tracking errors of the steps whose target is
         // precision (all steps with `precision_only` false).
         let replay = |model: &demospeedup_sim::AlohaModel,
@@ -442,17 +427,16 @@ fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRa
          -> Result<(f64, f64)> {
             let policies: Vec<demospeedup_sim::ReplayPolicy> = walks
                 .iter()
-                .zip(actions.iter().zip(&states).zip(phases))
-                .map(|(w, ((a, q), p))| match &lead {
-                    Some(l) => demospeedup_sim::ReplayPolicy::at_targets(
+                .enumerate()
+                .zip(&actions)
+                .map(|((e, w), a)| match &lead {
+                    Some((l, states, only)) => demospeedup_sim::ReplayPolicy::at_targets(
                         &demospeedup_core::tracking::led_walk(
                             a,
-                            q,
+                            &states[e],
                             w,
                             l,
-                            casual_only
-                                .then(|| p.iter().map(|&x| x == Phase::Casual).collect::<Vec<_>>())
-                                .as_deref(),
+                            only.as_ref().map(|m| m[e].as_slice()),
                         ),
                         &(0..w.len()).collect::<Vec<_>>(),
                     ),
@@ -577,6 +561,13 @@ fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRa
         reference,
         candidates: scores,
     })
+}
+
+/// A matrix's rows as f64 (the simulator's and the rate rules' units).
+fn rows(m: &demospeedup_data::Matrix) -> Vec<Vec<f64>> {
+    (0..m.rows)
+        .map(|t| m.row(t).iter().map(|&v| v as f64).collect())
+        .collect()
 }
 
 /// What `--auto` chose and why (in plan.json and auto.json).
