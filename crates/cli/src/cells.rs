@@ -216,6 +216,9 @@ pub struct Train {
     /// The proxy's training variant (the labels study; not part of the name at the default).
     #[serde(skip_serializing_if = "ProxyOptions::is_default")]
     pub proxy: ProxyOptions,
+    /// The task assets `--lag-lead replay` replays in (where they are is not part of the name).
+    #[serde(skip)]
+    pub assets: PathBuf,
 }
 
 /// How a proxy is trained, beyond the shared settings: the labels study's proxy variants.
@@ -312,6 +315,9 @@ impl Train {
         }
         if self.lag_lead != crate::cmd::LagLead::Off {
             v.extend(["--lag-lead".into(), kebab_name(self.lag_lead)]);
+        }
+        if self.lag_lead == crate::cmd::LagLead::Replay {
+            v.extend(["--assets".into(), s(&self.assets)]);
         }
         v.extend(["--device".into(), device_arg(t.cuda)]);
         v.extend(self.proxy.argv());

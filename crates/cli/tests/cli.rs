@@ -750,6 +750,97 @@ fn act_train_label_eval_and_run_are_deterministic() {
         ],
     );
     assert!(err.contains("--plan"), "{err}");
+    // `replay`: everywhere where the plan's walks, led everywhere, replay within 4 points of
+    // the demonstrations replayed unaccelerated, else the casual frames. The test lands in the
+    // training's metrics, and the weights are those of the lead it chose.
+    let replayed = tmp.path().join("fast_replay");
+    let replay_args = [
+        "train",
+        "--steps",
+        "20",
+        "--batch-size",
+        "8",
+        "--lag-lead",
+        "replay",
+    ];
+    let out = run_ok(
+        &replay_args,
+        &[
+            ("--dataset", &data),
+            ("--plan", &label),
+            ("--out", &replayed),
+            ("--assets", &assets),
+        ],
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("train: --lag-lead replay: the plan's walks led everywhere replay "),
+        "{text}"
+    );
+    let test = read_json(&replayed.join("metrics.json"))["train"]["lag_lead_test"].clone();
+    let reference = test["reference_success"].as_f64().unwrap();
+    let led_everywhere = test["led_everywhere_success"].as_f64().unwrap();
+    for share in [reference, led_everywhere] {
+        // Three demonstrations: a success share is a whole number of thirds.
+        assert!(
+            ((share * 3.0) - (share * 3.0).round()).abs() < 1e-9,
+            "{test}"
+        );
+    }
+    assert_eq!(test["margin"], 0.04);
+    let chosen = test["chosen"].as_str().unwrap();
+    assert_eq!(
+        chosen,
+        if led_everywhere >= reference - 0.04 {
+            "auto"
+        } else {
+            "casual"
+        },
+        "{test}"
+    );
+    let same = if chosen == "auto" {
+        led.clone()
+    } else {
+        let casual = tmp.path().join("fast_casual");
+        run_ok(
+            &[
+                "train",
+                "--steps",
+                "20",
+                "--batch-size",
+                "8",
+                "--lag-lead",
+                "casual",
+            ],
+            &[("--dataset", &data), ("--plan", &label), ("--out", &casual)],
+        );
+        casual
+    };
+    assert_eq!(
+        std::fs::read(replayed.join("checkpoints/last/model.safetensors")).unwrap(),
+        std::fs::read(same.join("checkpoints/last/model.safetensors")).unwrap()
+    );
+    // Without the simulator's record of the dataset there is nothing to replay.
+    let unrecorded = tmp.path().join("demos_unrecorded");
+    std::fs::create_dir(&unrecorded).unwrap();
+    for entry in std::fs::read_dir(&data).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "hdf5") {
+            std::fs::copy(&path, unrecorded.join(path.file_name().unwrap())).unwrap();
+        }
+    }
+    let err = run_err(
+        &replay_args,
+        &[
+            ("--dataset", &unrecorded),
+            ("--plan", &label),
+            ("--out", &tmp.path().join("replay_unrecorded")),
+        ],
+    );
+    assert!(
+        err.contains("--lag-lead replay") && err.contains("not a dataset recorded by"),
+        "{err}"
+    );
     let ev = tmp.path().join("eval");
     run_ok(
         &[

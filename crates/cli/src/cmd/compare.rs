@@ -185,15 +185,17 @@ fn arm_spec(name: &str, st: &Stages) -> Option<ArmSpec> {
     })
 }
 
-/// An arm's tracking lead: `casual` leads by the arm's own labels, so the arms whose strides
-/// use no labels (constant-Nx, whose labels.json holds the recorded phases; AWE*, which has
+/// An arm's tracking lead: `casual` (and `replay`'s fallback) leads by the arm's own labels, so
+/// the arms whose strides use no labels (constant-Nx, whose labels.json holds the recorded phases; AWE*, which has
 /// none) are led everywhere instead of by phases they never used.
 fn arm_lead(source: &Source, lead: super::LagLead) -> super::LagLead {
     match (source, lead) {
-        (Source::Phases { r_low, r_high, .. }, super::LagLead::Casual) if r_low == r_high => {
+        (Source::Phases { r_low, r_high, .. }, super::LagLead::Casual | super::LagLead::Replay)
+            if r_low == r_high =>
+        {
             super::LagLead::Auto
         }
-        (Source::Awe, super::LagLead::Casual) => super::LagLead::Auto,
+        (Source::Awe, super::LagLead::Casual | super::LagLead::Replay) => super::LagLead::Auto,
         _ => lead,
     }
 }

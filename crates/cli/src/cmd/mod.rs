@@ -12,6 +12,7 @@ pub mod label;
 pub mod pipeline;
 pub mod plan;
 pub mod record;
+pub mod replay;
 pub mod segment;
 pub mod speed_test;
 pub mod study;
@@ -731,6 +732,13 @@ pub fn print(text: &str) -> Result<()> {
     }
 }
 
+/// A matrix's rows as f64 (the simulator's and the rate rules' units).
+pub fn rows(m: &demospeedup_data::Matrix) -> Vec<Vec<f64>> {
+    (0..m.rows)
+        .map(|t| m.row(t).iter().map(|&v| v as f64).collect())
+        .collect()
+}
+
 /// Where the fast policy's arm targets are led by the arm's tracking lag (`--lag-lead`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -743,10 +751,13 @@ pub enum LagLead {
     /// Only targets whose frame is labelled casual: the precision phases keep the
     /// demonstrator's targets, and the slower arrival the lag gives them.
     Casual,
+    /// `auto` where the plan's walks, led everywhere, replay in the simulator as well as the
+    /// demonstrations do (within 4 points), else `casual` ([`replay::lead_by_replay`]).
+    Replay,
 }
 
 /// `--lag-lead` values.
-pub const LAG_LEADS: [&str; 3] = ["off", "auto", "casual"];
+pub const LAG_LEADS: [&str; 4] = ["off", "auto", "casual", "replay"];
 
 /// The arm's tracking fitted on a dataset's demonstrations: every action dimension but the
 /// grippers (whose command is not their position), state column d against action column d.

@@ -221,6 +221,7 @@ impl Stages {
             no_rbd: false,
             lag_lead: Default::default(),
             proxy: Default::default(),
+            assets: self.assets.clone(),
         })
     }
 
@@ -236,6 +237,7 @@ impl Stages {
             no_rbd,
             lag_lead: self.lag_lead,
             proxy: Default::default(),
+            assets: self.assets.clone(),
         })
     }
 

@@ -1,6 +1,6 @@
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use demospeedup_core::awe::{bisect_eta, waypoint_plan, AweConfig};
 use demospeedup_core::plan::suggested_chunk;
 use demospeedup_core::segment::{window_for_share, window_labels};
@@ -263,7 +263,7 @@ fn awe(args: &Args, label_run: &Path, dataset: &Path) -> Result<()> {
         .episodes
         .iter()
         .zip(curves)
-        .map(|(e, h)| (rows(&e.action), h.entropy.clone()))
+        .map(|(e, h)| (super::rows(&e.action), h.entropy.clone()))
         .collect();
     let config = AweConfig::default();
     let (eta, waypoints) = bisect_eta(&episodes, args.awe_speedup, &config)?;
@@ -355,7 +355,7 @@ fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRa
     }
     let ds = read_any(dataset)?;
     let phases = &labels.phases_of(&ds, &args.run.join("labels.json"))?[..];
-    let actions: Vec<Vec<Vec<f64>>> = ds.episodes.iter().map(|e| rows(&e.action)).collect();
+    let actions: Vec<Vec<Vec<f64>>> = ds.episodes.iter().map(|e| super::rows(&e.action)).collect();
     for (e, p) in ds.episodes.iter().zip(phases) {
         if e.len() != p.len() {
             bail!(
@@ -382,93 +382,40 @@ fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRa
     };
     let speedup = |lo, hi, lead| crate::stages::overall_speedup(phases, &config(lo, hi, lead));
     let (scores, reference) = if by == "sim" {
-        let (task, benchmark) = recorded?;
-        let dynamics = benchmark.dynamics();
-        let normal = super::load_model(&args.assets, task, false, dynamics)?;
-        let high = super::load_model(&args.assets, task, true, dynamics)?;
-        let poses: Vec<Vec<f64>> = ds
-            .episodes
-            .iter()
-            .map(|e| {
-                demospeedup_sim::ReplayPolicy::initial_pose(e).with_context(|| {
-                    format!(
-                        "{}: episode {}: field `env_state`: expected the recorded object pose",
-                        dataset.display(),
-                        e.index
-                    )
-                })
-            })
-            .collect::<Result<_>>()?;
-        let budget = task.episode_len();
-        // With the lead, each walk's targets as `train --lag-lead` trains them: the lead per
-        // dimension, each episode's states and, for `casual`, which frames are led.
+        let benchmark = recorded?.1;
+        let sim = super::replay::Replays::load(&ds, dataset, &args.assets, "--auto-by sim")?;
+        // With the lead, each walk's targets as `train --lag-lead` trains them (`replay`: as
+        // `casual`, the lead it falls back to; its test runs on the pick).
         let lead = match args.lag_lead {
             super::LagLead::Off => None,
             which => {
                 let fits = super::tracking_fit(&ds)?;
                 println!("plan: {}", super::tracking_text(&fits));
-                let steps = demospeedup_core::tracking::lead_steps(&fits, ds.action_dim());
-                let states: Vec<Vec<Vec<f64>>> =
-                    ds.episodes.iter().map(|e| rows(&e.state)).collect();
-                let only: Option<Vec<Vec<bool>>> = (which == super::LagLead::Casual).then(|| {
-                    phases
-                        .iter()
-                        .map(|p| p.iter().map(|&x| x == Phase::Casual).collect())
-                        .collect()
-                });
-                Some((steps, states, only))
+                Some(super::replay::WalkLead {
+                    steps: demospeedup_core::tracking::lead_steps(&fits, ds.action_dim()),
+                    states: ds.episodes.iter().map(|e| super::rows(&e.state)).collect(),
+                    only: (which != super::LagLead::Auto).then(|| {
+                        phases
+                            .iter()
+                            .map(|p| p.iter().map(|&x| x == Phase::Casual).collect())
+                            .collect()
+                    }),
+                })
             }
         };
-        // Replays of each episode's walk; the tracking errors of the steps whose target is
-        // precision (all steps with `precision_only` false).
+        // Replays of each episode's walk: success, and the tracking errors of the steps whose
+        // target is precision (all steps with `precision_only` false).
         let replay = |model: &demospeedup_sim::AlohaModel,
                       walks: &[Vec<usize>],
                       precision_only: bool|
          -> Result<(f64, f64)> {
-            let policies: Vec<demospeedup_sim::ReplayPolicy> = walks
-                .iter()
-                .enumerate()
-                .zip(&actions)
-                .map(|((e, w), a)| match &lead {
-                    Some((l, states, only)) => demospeedup_sim::ReplayPolicy::at_targets(
-                        &demospeedup_core::tracking::led_walk(
-                            a,
-                            &states[e],
-                            w,
-                            l,
-                            only.as_ref().map(|m| m[e].as_slice()),
-                        ),
-                        &(0..w.len()).collect::<Vec<_>>(),
-                    ),
-                    None => demospeedup_sim::ReplayPolicy::at_targets(a, w),
-                })
-                .collect::<Result<_, _>>()?;
-            let make = |i: usize| -> Result<Box<dyn demospeedup_core::policy::Policy>, String> {
-                Ok(Box::new(policies[i].clone()))
-            };
-            let results = demospeedup_sim::rollout::evaluate(model, &make, &poses, budget, None)?;
-            let success =
-                results.iter().filter(|r| r.success).count() as f64 / results.len().max(1) as f64;
-            let errors: Vec<f64> = results
-                .iter()
-                .zip(walks.iter().zip(phases))
-                .flat_map(|(r, (w, p))| {
-                    r.tracking_error
-                        .iter()
-                        .zip(w)
-                        .filter(move |(_, &t)| !precision_only || p[t] == Phase::Precision)
-                        .map(|(e, _)| *e)
-                })
-                .collect();
-            let p99 = if errors.is_empty() {
-                0.0
-            } else {
-                demospeedup_core::stats::percentile(&errors, 99.0)
-            };
-            Ok((success, p99))
+            let results = sim.replay(model, walks, lead.as_ref())?;
+            Ok((
+                super::replay::success_rate(&results),
+                super::replay::tracking_p99(&results, walks, phases, precision_only),
+            ))
         };
-        let identity: Vec<Vec<usize>> = actions.iter().map(|a| (0..a.len()).collect()).collect();
-        let (ref_success, ref_p99) = replay(&normal, &identity, false)?;
+        let (ref_success, ref_p99) = replay(&sim.normal, &sim.identity(), false)?;
         let grid = candidates_with_leads();
         let pb = crate::progress::bar(grid.len() as u64, "auto rates");
         let mut scores = Vec::new();
@@ -483,7 +430,7 @@ fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRa
                         .collect()
                 })
                 .collect();
-            let (success, tracking_p99) = replay(&high, &walks, true)?;
+            let (success, tracking_p99) = replay(&sim.high, &walks, true)?;
             scores.push(CandidateScore {
                 r_low: lo,
                 r_high: hi,
@@ -498,7 +445,7 @@ fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRa
                     tracking_p99,
                     ref_success,
                     ref_p99,
-                    0.04,
+                    super::replay::REPLAY_MARGIN,
                     args.auto_tracking,
                 ),
             });
@@ -561,13 +508,6 @@ fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRa
         reference,
         candidates: scores,
     })
-}
-
-/// A matrix's rows as f64 (the simulator's and the rate rules' units).
-fn rows(m: &demospeedup_data::Matrix) -> Vec<Vec<f64>> {
-    (0..m.rows)
-        .map(|t| m.row(t).iter().map(|&v| v as f64).collect())
-        .collect()
 }
 
 /// What `--auto` chose and why (in plan.json and auto.json).

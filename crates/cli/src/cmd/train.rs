@@ -133,10 +133,15 @@ pub struct Args {
     /// With `--plan`: `auto` leads each accelerated arm target by the arm's tracking lag,
     /// fitted on the demonstrations (DESIGN.md "The tracking lead"), so the fast arm trails its
     /// command no further than the demonstrator's did; `casual` leads only the targets whose
-    /// frame the plan run's labels.json calls casual; `off` trains the plan's targets as they
-    /// are (the paper).
+    /// frame the plan run's labels.json calls casual; `replay` (a dataset recorded by
+    /// `demospeedup record`) is `auto` where the plan's walks, led everywhere, replay in the
+    /// simulator within 4 points of the demonstrations, else `casual`; `off` trains the plan's
+    /// targets as they are (the paper).
     #[arg(long, default_value = "off", value_parser = |s: &str| super::parse_kebab::<super::LagLead>(s, &super::LAG_LEADS), requires = "plan")]
     pub lag_lead: super::LagLead,
+    /// With `--lag-lead replay`: the task assets the replays load.
+    #[arg(long, default_value = "third_party/aloha-assets")]
+    pub assets: PathBuf,
     /// Device of the training: `auto` (CUDA when libtorch sees a GPU, else the CPU), `cpu`, `cuda` or `cuda:N`.
     #[arg(long, default_value = "auto", value_parser = |s: &str| demospeedup_policy::run::parse_device(s))]
     pub device: demospeedup_policy::Device,
@@ -267,16 +272,33 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(f) = walk_frames {
         data = data.with_frames(f)?;
     }
+    let mut lead_test = None;
     let lag_lead = match (args.lag_lead, &args.plan) {
         (super::LagLead::Off, _) | (_, None) => None,
         (which, Some(run)) => {
             let fits = super::tracking_fit(&ds)?;
             println!("train: {}", super::tracking_text(&fits));
+            let steps = lead_steps(&fits, ds.action_dim());
+            let which = if which == super::LagLead::Replay {
+                let test =
+                    super::replay::lead_by_replay(&ds, &args.dataset, run, &args.assets, &steps)?;
+                println!(
+                    "train: --lag-lead replay: the plan's walks led everywhere replay {:.2} (the demonstrations {:.2}) → {}",
+                    test.led_everywhere_success,
+                    test.reference_success,
+                    super::kebab_name(test.chosen)
+                );
+                let chosen = test.chosen;
+                lead_test = Some(test);
+                chosen
+            } else {
+                which
+            };
             let casual = match which {
                 super::LagLead::Casual => Some(super::casual_frames(&ds, run)?),
                 _ => None,
             };
-            data = data.with_lead(&ds, &norm, &lead_steps(&fits, ds.action_dim()), casual)?;
+            data = data.with_lead(&ds, &norm, &steps, casual)?;
             Some(fits)
         }
     };
@@ -447,6 +469,7 @@ pub fn run(args: Args) -> Result<()> {
             "val_episodes": state.val_episodes.len(),
             "chunk": chunk,
             "accelerated": args.plan.is_some(),
+            "lag_lead_test": lead_test,
             "wall_seconds": started.elapsed().as_secs_f64(),
         }),
     )?;
