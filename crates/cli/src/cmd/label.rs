@@ -112,8 +112,9 @@ pub struct Args {
     /// `demospeedup record`) instead of `--r-low/--r-high`.
     #[arg(long)]
     pub auto_rates: bool,
-    /// With `--auto-rates`: `auto` or `casual` replays each candidate's targets led by the arm's
-    /// tracking lag, as `train --lag-lead` trains them (`plan --lag-lead`).
+    /// With `--auto-rates`: `auto` or `casual` (or `replay`, as `casual`) replays each
+    /// candidate's targets led by the arm's tracking lag, as `train --lag-lead` trains them
+    /// (`plan --lag-lead`).
     #[arg(long, default_value = "off", value_parser = |s: &str| super::parse_kebab::<super::LagLead>(s, &super::LAG_LEADS), requires = "auto_rates")]
     pub lag_lead: super::LagLead,
     /// With `--auto-rates`: the task assets of the simulator.

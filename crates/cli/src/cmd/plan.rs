@@ -74,8 +74,8 @@ pub struct Args {
     pub auto_tracking: Option<f64>,
     /// With `--auto --auto-by sim`: `auto` replays each candidate's targets led by the arm's
     /// tracking lag fitted on `--dataset`, `casual` only those of frames the candidate's labels
-    /// call casual, as `train --lag-lead` will train them; `off` replays the plan's targets as
-    /// they are.
+    /// call casual, as `train --lag-lead` will train them (`replay` as `casual`, the lead it
+    /// falls back to; `train` tests the pick); `off` replays the plan's targets as they are.
     #[arg(long, default_value = "off", value_parser = |s: &str| super::parse_kebab::<super::LagLead>(s, &super::LAG_LEADS), requires = "auto")]
     pub lag_lead: super::LagLead,
     /// With `--awe`: the speed-up η is bisected to (waypoints = frames / this).
