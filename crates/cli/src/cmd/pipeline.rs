@@ -148,15 +148,15 @@ pub struct Stages {
     /// chooses its own).
     #[arg(long, default_value_t = 0, value_parser = |s: &str| super::usize_in(s, 0, 1000))]
     pub lead: usize,
-    /// The fast policies' tracking lead (`train --lag-lead`): `casual` (the default, chosen on
-    /// selection data: BENCHMARKS.md "The tracking lead") leads the accelerated arm targets of
-    /// casual frames by the arm's tracking lag fitted on the demonstrations, so the fast arm
-    /// trails its command no further than the demonstrator's; `auto` leads every target;
-    /// `replay` leads every target where the plan's walks, led everywhere, replay in the
-    /// simulator within 4 points of the demonstrations, else as `casual`; `off` trains the
-    /// plan's targets as they are (the paper). In `compare`, arms whose strides use
-    /// no labels (constant-Nx, AWE*) are led everywhere under `casual` and `replay`.
-    #[arg(long, default_value = "casual", value_parser = |s: &str| super::parse_kebab::<super::LagLead>(s, &super::LAG_LEADS))]
+    /// The fast policies' tracking lead (`train --lag-lead`), by the arm's tracking lag fitted
+    /// on the demonstrations, so the fast arm trails its command no further than the
+    /// demonstrator's: `replay` (the default, chosen on selection data: BENCHMARKS.md "Where to
+    /// lead, by replay") leads every accelerated arm target where the plan's walks, led
+    /// everywhere, replay in the simulator within 4 points of the demonstrations, else as
+    /// `casual`; `casual` leads the targets of casual frames; `auto` every target; `off` trains
+    /// the plan's targets as they are (the paper). In `compare`, arms whose strides use no
+    /// labels (constant-Nx, AWE*) are led everywhere under `casual` and `replay`.
+    #[arg(long, default_value = "replay", value_parser = |s: &str| super::parse_kebab::<super::LagLead>(s, &super::LAG_LEADS))]
     pub lag_lead: super::LagLead,
     /// Rollouts per policy.
     #[arg(long, default_value_t = 50, value_parser = |s: &str| super::usize_in(s, 1, 100_000))]
