@@ -712,17 +712,21 @@ fn act_train_label_eval_and_run_are_deterministic() {
     assert_eq!(pf["high_gain_gripper"], true);
     // The tracking lead: fitted on the demonstrations' arm joints (not the grippers), printed,
     // recorded in policy.json; the paper's targets without it.
-    let led = tmp.path().join("fast_led");
-    let out = run_ok(
-        &[
+    // One tiny led training's argv per lead.
+    let led_train = |lead| {
+        [
             "train",
             "--steps",
             "20",
             "--batch-size",
             "8",
             "--lag-lead",
-            "auto",
-        ],
+            lead,
+        ]
+    };
+    let led = tmp.path().join("fast_led");
+    let out = run_ok(
+        &led_train("auto"),
         &[("--dataset", &data), ("--plan", &label), ("--out", &led)],
     );
     let text = String::from_utf8_lossy(&out.stdout);
@@ -754,15 +758,7 @@ fn act_train_label_eval_and_run_are_deterministic() {
     // the demonstrations replayed unaccelerated, else the casual frames. The test lands in the
     // training's metrics, and the weights are those of the lead it chose.
     let replayed = tmp.path().join("fast_replay");
-    let replay_args = [
-        "train",
-        "--steps",
-        "20",
-        "--batch-size",
-        "8",
-        "--lag-lead",
-        "replay",
-    ];
+    let replay_args = led_train("replay");
     let out = run_ok(
         &replay_args,
         &[
@@ -803,15 +799,7 @@ fn act_train_label_eval_and_run_are_deterministic() {
     } else {
         let casual = tmp.path().join("fast_casual");
         run_ok(
-            &[
-                "train",
-                "--steps",
-                "20",
-                "--batch-size",
-                "8",
-                "--lag-lead",
-                "casual",
-            ],
+            &led_train("casual"),
             &[("--dataset", &data), ("--plan", &label), ("--out", &casual)],
         );
         casual

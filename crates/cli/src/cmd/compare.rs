@@ -185,9 +185,9 @@ fn arm_spec(name: &str, st: &Stages) -> Option<ArmSpec> {
     })
 }
 
-/// An arm's tracking lead: `casual` (and `replay`'s fallback) leads by the arm's own labels, so
-/// the arms whose strides use no labels (constant-Nx, whose labels.json holds the recorded phases; AWE*, which has
-/// none) are led everywhere instead of by phases they never used.
+/// An arm's tracking lead: `casual` (and `replay`'s fallback) leads by the arm's own labels,
+/// so the arms whose strides use no labels (constant-Nx, whose labels.json holds the recorded
+/// phases; AWE*, which has none) are led everywhere instead of by phases they never used.
 fn arm_lead(source: &Source, lead: super::LagLead) -> super::LagLead {
     match (source, lead) {
         (Source::Phases { r_low, r_high, .. }, super::LagLead::Casual | super::LagLead::Replay)

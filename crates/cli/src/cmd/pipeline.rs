@@ -705,7 +705,7 @@ struct RunToml {
     r_high: usize,
     #[serde(skip_serializing_if = "demospeedup_core::is_default")]
     lead: usize,
-    /// `auto` or `casual` (absent: off, as every run before the lead).
+    /// `auto`, `casual` or `replay` (absent: off, as every run before the lead).
     #[serde(skip_serializing_if = "Option::is_none")]
     lag_lead: Option<String>,
     eval_episodes: usize,

@@ -355,7 +355,6 @@ fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRa
     }
     let ds = read_any(dataset)?;
     let phases = &labels.phases_of(&ds, &args.run.join("labels.json"))?[..];
-    let actions: Vec<Vec<Vec<f64>>> = ds.episodes.iter().map(|e| super::rows(&e.action)).collect();
     for (e, p) in ds.episodes.iter().zip(phases) {
         if e.len() != p.len() {
             bail!(
@@ -459,8 +458,14 @@ fn auto_rates(args: &Args, labels: &LabelsFile, dataset: &Path) -> Result<AutoRa
         )
     } else {
         if args.lag_lead != super::LagLead::Off {
-            bail!("--lag-lead auto: the `demos` rule replays nothing to lead; use --auto-by sim (a dataset recorded by `demospeedup record`) or --lag-lead off");
+            bail!(
+                "--lag-lead {}: the `demos` rule replays nothing to lead; use --auto-by sim (a dataset recorded by `demospeedup record`) or --lag-lead off",
+                super::kebab_name(args.lag_lead)
+            );
         }
+        // The simulator's replays hold their own rows; the velocity rule needs them here only.
+        let actions: Vec<Vec<Vec<f64>>> =
+            ds.episodes.iter().map(|e| super::rows(&e.action)).collect();
         let (max_lo, max_hi) = velocity_limits(&actions, phases, 95.0);
         // The rule's own pair is a candidate too: it passes by construction when no grid
         // point does (a demonstrator whose casual motion has little speed headroom).

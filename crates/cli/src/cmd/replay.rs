@@ -197,7 +197,16 @@ pub fn lead_by_replay(
         success_rate(&replays.replay(&replays.normal, &replays.identity(), None)?);
     let led_everywhere_success =
         success_rate(&replays.replay(&replays.high, &walks, Some(&lead))?);
-    let chosen = if led_everywhere_success >= reference_success - REPLAY_MARGIN - 1e-12 {
+    // `plan --auto`'s admission, without its optional tracking bound.
+    let admitted = demospeedup_core::rates::replay_admissible(
+        led_everywhere_success,
+        0.0,
+        reference_success,
+        0.0,
+        REPLAY_MARGIN,
+        None,
+    );
+    let chosen = if admitted {
         super::LagLead::Auto
     } else {
         super::LagLead::Casual
